@@ -1,0 +1,21 @@
+"""prsa: learning-based mapless navigation for industrial mobile robots.
+
+Importing the package registers the gymnasium environment ``prsa/MaplessNav-v0``.
+The registration only records an entry-point string, so it does not import torch,
+pymunk or mlflow; ``prsa --help`` stays fast.
+"""
+
+from __future__ import annotations
+
+__version__ = "0.1.0"
+
+
+def _register_envs() -> None:
+    try:
+        from prsa_cli.env.registration import register_envs
+    except ImportError:  # the env package is optional at build time of the skeleton
+        return
+    register_envs()
+
+
+_register_envs()

@@ -1,0 +1,46 @@
+"""Shared CLI plumbing: error reporting and JSON/rich output helpers.
+
+Every command is wrapped in :func:`friendly_errors`, so a :class:`PrsaError`
+becomes one paragraph on stderr and ``typer.Exit(code)``. This works the same from
+the console script and from ``typer.testing.CliRunner``.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+from collections.abc import Callable
+from typing import Any, ParamSpec, TypeVar
+
+import typer
+
+from prsa_cli.errors import PrsaError
+
+P = ParamSpec("P")
+R = TypeVar("R")
+
+
+def report_error(exc: PrsaError) -> None:
+    """Print a user-facing error as one paragraph on stderr (no traceback)."""
+    from rich.console import Console
+
+    Console(stderr=True, soft_wrap=True).print(f"[bold red]error:[/] {exc.message}", highlight=False, markup=True)
+
+
+def friendly_errors(func: Callable[P, R]) -> Callable[P, R]:
+    """Turn :class:`PrsaError` into a readable message and its exit code."""
+
+    @functools.wraps(func)
+    def wrapper(*args: P.args, **kwargs: P.kwargs) -> R:
+        try:
+            return func(*args, **kwargs)
+        except PrsaError as exc:
+            report_error(exc)
+            raise typer.Exit(exc.exit_code) from None
+
+    return wrapper
+
+
+def print_json(obj: Any) -> None:
+    """Print one JSON document on stdout (no rich markup, machine-readable)."""
+    typer.echo(json.dumps(obj, indent=2, sort_keys=False, default=str))
