@@ -30,9 +30,11 @@ def _register_groups() -> None:
     groups: list[tuple[str, str, str | None]] = [
         ("prsa_cli.cli.worlds", "app", "worlds"),
         ("prsa_cli.cli.bench", "app", "bench"),
-        ("prsa_cli.cli.figure", "app", "figure"),
         ("prsa_cli.cli.experiments", "register", None),
     ]
+    from prsa_cli.cli.figure import figure
+
+    app.command("figure")(figure)
     for module_name, attr, group in groups:
         try:
             module = importlib.import_module(module_name)

@@ -1,0 +1,45 @@
+"""``prsa figure N --out FILE``: draw one of the paper's figures as a PNG.
+
+Figure 2 (risk maps of PRSA, LN and Rec) needs no runs; the others are built only
+from tracked MLflow runs. Each figure is a function ``draw(out: Path, **options)``
+in the module named below, imported only when asked for.
+"""
+
+from __future__ import annotations
+
+import importlib
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from prsa_cli.cli.common import friendly_errors
+from prsa_cli.errors import input_error
+
+# figure number -> (module, function)
+FIGURES: dict[int, tuple[str, str]] = {
+    2: ("prsa_cli.env.risk_figure", "draw_figure2"),
+    7: ("prsa_cli.experiments.figures", "draw_figure7"),
+    8: ("prsa_cli.experiments.figures", "draw_figure8"),
+    9: ("prsa_cli.experiments.figures", "draw_figure9"),
+    10: ("prsa_cli.experiments.figures", "draw_figure10"),
+    11: ("prsa_cli.experiments.figures", "draw_figure11"),
+}
+
+
+@friendly_errors
+def figure(
+    number: Annotated[int, typer.Argument(help="Paper figure number: 2, 7, 8, 9, 10 or 11.")],
+    out: Annotated[Path, typer.Option("--out", "-o", help="Output PNG file.")] = Path("figure.png"),
+) -> None:
+    """Draw one of the paper's figures to a PNG file."""
+    if number not in FIGURES:
+        raise input_error(None, "NUMBER", f"figure {number} is not available", f"choose one of {sorted(FIGURES)}")
+    module_name, func_name = FIGURES[number]
+    module = importlib.import_module(module_name)
+    draw = getattr(module, func_name)
+    written = draw(out)
+    typer.echo(f"wrote {written if written is not None else out}")
+
+
+app = figure
