@@ -1,0 +1,70 @@
+"""What every agent shares: the ``Agent`` protocol the trainer drives, the NaN guard,
+Polyak averaging and optimizer construction."""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from typing import Any, Protocol
+
+import numpy as np
+import torch
+from numpy.typing import NDArray
+from torch import Tensor, nn
+
+from prsa_cli.agents.buffer import ReplayBatch
+from prsa_cli.errors import TrainingError
+
+
+class Agent(Protocol):
+    """An off-policy agent acting on [-1, 1]^A (the trainer rescales to the env's bounds)."""
+
+    def act(self, obs: NDArray[Any], deterministic: bool = False) -> NDArray[np.float32]:
+        """One action for one observation; ``deterministic`` gives the evaluation action."""
+        ...
+
+    def update(self, batch: ReplayBatch, update_index: int) -> dict[str, Tensor]:
+        """One gradient update; returns detached scalar tensors keyed ``losses/...``, ``charts/...``."""
+        ...
+
+    def state_dict(self) -> dict[str, Any]:
+        """Every module, optimizer and generator state, as tensors and plain containers."""
+        ...
+
+    def load_state_dict(self, state: dict[str, Any]) -> None: ...
+
+    @property
+    def modules(self) -> dict[str, nn.Module]:
+        """The named networks (for inspection, tests and parameter comparison)."""
+        ...
+
+
+def check_finite(name: str, value: Tensor, update_index: int) -> None:
+    """Raise :class:`TrainingError` if ``value`` is NaN or infinite (the NaN guard).
+
+    Called before each optimizer step, so the networks in memory stay finite.
+    """
+    if not bool(torch.isfinite(value).all()):
+        raise TrainingError(
+            f"non-finite loss '{name}' = {value.detach().reshape(-1)[0].item()} at gradient update "
+            f"{update_index}; training stopped and the last good checkpoint is kept. Check the reward "
+            "and observation for NaN/inf values, or lower the learning rate."
+        )
+
+
+@torch.no_grad()
+def polyak_update(target: nn.Module, online: nn.Module, tau: float) -> None:
+    """target ← (1 - τ)·target + τ·online, for all parameters in one foreach call."""
+    t_params = list(target.parameters())
+    o_params = list(online.parameters())
+    torch._foreach_lerp_(t_params, o_params, tau)
+
+
+def adam(groups: Iterable[tuple[Iterable[nn.Parameter], float]]) -> torch.optim.Adam:
+    """One fused Adam over several parameter groups (each with its own learning rate)."""
+    param_groups: list[dict[str, Any]] = [{"params": list(params), "lr": lr} for params, lr in groups]
+    return torch.optim.Adam(param_groups, fused=True)
+
+
+def obs_tensor(obs: NDArray[Any]) -> Tensor:
+    """A single observation as a (1, obs_dim) float32 tensor (no copy when already float32)."""
+    return torch.as_tensor(np.asarray(obs, dtype=np.float32)).unsqueeze(0)

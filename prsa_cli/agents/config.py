@@ -1,0 +1,134 @@
+"""Configs of the learning agents: SAC, IRSAC (SAC + ICM) and TD3 (optionally with CLN).
+
+Import-light on purpose (pydantic only, no torch), so the experiment spec can compose
+these models into a discriminated union on ``kind`` without paying for torch::
+
+    AgentConfig = Annotated[SACConfig | IRSACConfig | TD3Config, Field(discriminator="kind")]
+
+Every number has a range. Defaults that the paper does not print (its Table 2 and Fig. 4
+are missing from our copy) are our choices; ``docs/agents.md`` says why for each.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+HiddenSizes = Annotated[
+    tuple[Annotated[int, Field(gt=0, le=8192)], ...],
+    Field(min_length=1, max_length=8, description="widths of the hidden layers, e.g. [256, 256]"),
+]
+LidarSlice = Annotated[
+    tuple[Annotated[int, Field(ge=0)], Annotated[int, Field(gt=0)]],
+    Field(description="[start, stop) of the observation entries that hold the pooled LiDAR values"),
+]
+
+
+class _AgentBase(BaseModel):
+    """Fields shared by every off-policy agent here (one env, replay buffer, Polyak targets)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    actor_hidden: HiddenSizes = (256, 256)
+    critic_hidden: HiddenSizes = (256, 256)
+    batch_size: int = Field(256, gt=0, le=1_000_000)
+    gamma: float = Field(0.99, ge=0.0, le=1.0, description="discount factor γ")
+    tau: float = Field(0.005, gt=0.0, le=1.0, description="Polyak factor: target ← (1-τ)·target + τ·online")
+    buffer_size: int = Field(1_000_000, gt=0, le=100_000_000)
+    learning_starts: int = Field(
+        1_000, ge=0, description="env steps of uniform random actions before the first update"
+    )
+    train_every: int = Field(1, gt=0, le=10_000, description="env steps between update phases")
+    gradient_steps: int = Field(1, gt=0, le=10_000, description="gradient updates per update phase")
+    threads: int = Field(1, gt=0, le=256, description="torch intra-op threads (part of the determinism key)")
+    compile: bool = Field(False, description="wrap the update in torch.compile (measured: does not pay here)")
+    log_every: int = Field(100, gt=0, description="gradient updates per averaged metrics record")
+
+    @model_validator(mode="after")
+    def _check_batch_fits(self) -> _AgentBase:
+        if self.batch_size > self.buffer_size:
+            raise ValueError(f"batch_size ({self.batch_size}) exceeds buffer_size ({self.buffer_size})")
+        return self
+
+
+class _SACFields(_AgentBase):
+    lr_actor: float = Field(3e-4, gt=0.0, le=1.0)
+    lr_critic: float = Field(3e-4, gt=0.0, le=1.0)
+    lr_alpha: float = Field(3e-4, gt=0.0, le=1.0)
+    alpha_init: float = Field(1.0, gt=0.0, le=1e3, description="initial entropy temperature α")
+    autotune_alpha: bool = Field(True, description="learn α towards the target entropy")
+    target_entropy: float | None = Field(
+        None, ge=-1e3, le=1e3, description="target entropy; None means -|A| (SAC default)"
+    )
+    ipaprec: bool = Field(False, description="apply the IPAPRec layer h = 1/(x + α) to lidar_slice")
+    ipaprec_alpha_init: float = Field(1.0, ge=1e-8, le=1e3, description="initial IPAPRec offset α [m]")
+    lidar_slice: LidarSlice | None = None
+
+    @model_validator(mode="after")
+    def _check_ipaprec(self) -> _SACFields:
+        if self.ipaprec and self.lidar_slice is None:
+            raise ValueError("ipaprec=true needs lidar_slice = [start, stop) of the pooled ranges in the obs")
+        if self.lidar_slice is not None and self.lidar_slice[0] >= self.lidar_slice[1]:
+            raise ValueError(f"lidar_slice {list(self.lidar_slice)} is empty: start must be < stop")
+        return self
+
+
+class SACConfig(_SACFields):
+    """Soft Actor-Critic (paper eqs. 4-7), optionally with the IPAPRec input layer."""
+
+    kind: Literal["sac"] = "sac"
+
+
+class IRSACConfig(_SACFields):
+    """SAC plus the Intrinsic Curiosity Module (paper section 4.3, eqs. 20-23; Algorithm 1)."""
+
+    kind: Literal["irsac"] = "irsac"
+    icm_lambda: float = Field(0.1, ge=0.0, le=1e3, description="λ in r_in = λ/2·‖φ̂' - φ'‖² (eq. 22)")
+    icm_sigma: float = Field(0.2, ge=0.0, le=1.0, description="σ in σ·L_FM + (1-σ)·L_IM (eq. 23)")
+    lr_icm: float = Field(1e-3, gt=0.0, le=1.0)
+    icm_feature_hidden: HiddenSizes = (512, 256)
+    icm_feature_dim: int = Field(64, gt=0, le=8192)
+    icm_inverse_hidden: int = Field(256, gt=0, le=8192)
+    icm_forward_hidden: int = Field(128, gt=0, le=8192)
+
+
+class TD3Config(_AgentBase):
+    """TD3 (twin critics, delayed policy updates, target smoothing); ``cln`` adds the
+    channel-based convolutional laser network, ``n_step`` and ``prioritized`` the replay
+    options of ITD3-CLN."""
+
+    kind: Literal["td3"] = "td3"
+    lr_actor: float = Field(3e-4, gt=0.0, le=1.0)
+    lr_critic: float = Field(3e-4, gt=0.0, le=1.0)
+    policy_delay: int = Field(2, gt=0, le=1000)
+    exploration_noise: float = Field(0.1, ge=0.0, le=10.0, description="std of the acting noise")
+    target_noise: float = Field(0.2, ge=0.0, le=10.0, description="std of the target-policy smoothing")
+    target_noise_clip: float = Field(0.5, ge=0.0, le=10.0)
+    cln: bool = Field(False, description="1-D conv encoder over lidar_slice before the MLPs")
+    cln_channels: HiddenSizes = (16, 32)
+    cln_kernel: int = Field(5, gt=0, le=64)
+    cln_stride: int = Field(2, gt=0, le=64)
+    lidar_slice: LidarSlice | None = None
+    n_step: int = Field(1, gt=0, le=100, description="n-step returns")
+    prioritized: bool = Field(False, description="proportional prioritized replay")
+    per_alpha: float = Field(0.6, ge=0.0, le=1.0)
+    per_beta: float = Field(0.4, ge=0.0, le=1.0, description="initial IS exponent, annealed to 1")
+    per_beta_steps: int = Field(100_000, gt=0, description="updates over which β anneals to 1")
+    per_eps: float = Field(1e-6, gt=0.0, le=1.0)
+
+    @model_validator(mode="after")
+    def _check_cln(self) -> TD3Config:
+        if self.cln and self.lidar_slice is None:
+            raise ValueError("cln=true needs lidar_slice = [start, stop) of the LiDAR values in the obs")
+        if self.lidar_slice is not None and self.lidar_slice[0] >= self.lidar_slice[1]:
+            raise ValueError(f"lidar_slice {list(self.lidar_slice)} is empty: start must be < stop")
+        return self
+
+
+AgentConfig = Annotated[SACConfig | IRSACConfig | TD3Config, Field(discriminator="kind")]
+"""The discriminated union the experiment spec embeds."""
+
+AnyAgentConfig = SACConfig | IRSACConfig | TD3Config
+
+__all__ = ["AgentConfig", "AnyAgentConfig", "IRSACConfig", "SACConfig", "TD3Config"]

@@ -1,0 +1,261 @@
+"""Networks: MLPs, the tanh-squashed Gaussian actor, the fused twin-critic ensemble,
+the IPAPRec input layer and the 1-D convolutional laser encoder (CLN).
+
+Speed note: on a 2-core CPU most of the time of a small-network update is per-op
+overhead, so the twin critics are one *ensemble*: each layer holds a stacked weight
+``(n, in, out)`` and runs both critics in one ``torch.baddbmm``. Input encoders
+(IPAPRec, CLN) are ensembles too (one α per network; CLN as a grouped convolution).
+
+Every ``forward`` of an ensemble can run with ``frozen=True``: the weights are then
+detached, so the actor's loss back-propagates into the actions only, and autograd skips
+the weight-gradient matmuls of the critic (which the actor step would throw away).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+LOG_STD_MIN = -20.0  # clamp of the actor's log-std (Haarnoja et al. 2018, softlearning)
+LOG_STD_MAX = 2.0
+IPAPREC_ALPHA_MIN = 1e-8  # the IPAPRec offset α stays ≥ this (issue 4, item 5)
+_LOG_2PI = math.log(2.0 * math.pi)
+_LOG_2 = math.log(2.0)
+
+
+def _maybe_detach(t: Tensor, frozen: bool) -> Tensor:
+    return t.detach() if frozen else t
+
+
+def mlp(in_dim: int, hidden: Sequence[int], out_dim: int) -> nn.Sequential:
+    """``Linear-ReLU`` stack ending in a plain ``Linear`` to ``out_dim``."""
+    layers: list[nn.Module] = []
+    last = in_dim
+    for width in hidden:
+        layers += [nn.Linear(last, width), nn.ReLU()]
+        last = width
+    layers.append(nn.Linear(last, out_dim))
+    return nn.Sequential(*layers)
+
+
+# ---------------------------------------------------------------------------------------
+# Input encoders. Each maps obs (B, obs_dim) to per-member features (n, B, out_dim).
+# ---------------------------------------------------------------------------------------
+
+
+class IPAPRec(nn.Module):
+    """IPAPRec layer (Zhang et al., the paper's ref. [9]): h = 1/(x + α) on ``obs[lo:hi]``.
+
+    One learnable offset α ≥ 1e-8 per member network, parameterised as
+    α = 1e-8 + softplus(ρ) so it can never cross its bound. Entries outside the slice
+    pass through unchanged.
+    """
+
+    def __init__(self, n_members: int, obs_dim: int, lidar_slice: tuple[int, int], alpha_init: float) -> None:
+        super().__init__()
+        lo, hi = lidar_slice
+        if not 0 <= lo < hi <= obs_dim:
+            raise ValueError(f"lidar_slice {lidar_slice} does not fit an observation of {obs_dim} values")
+        self.lo, self.hi, self.n = lo, hi, n_members
+        self.out_dim = obs_dim
+        # inverse softplus of (alpha_init - 1e-8); alpha_init is validated ≥ 1e-8 by the config.
+        target = max(alpha_init - IPAPREC_ALPHA_MIN, 1e-12)
+        rho0 = target + math.log(-math.expm1(-target))
+        self.rho = nn.Parameter(torch.full((n_members,), rho0))
+
+    def alpha(self, frozen: bool = False) -> Tensor:
+        """The offsets α, shape ``(n,)``."""
+        return IPAPREC_ALPHA_MIN + F.softplus(_maybe_detach(self.rho, frozen))
+
+    def forward(self, obs: Tensor, frozen: bool = False) -> Tensor:
+        n, (B, _) = self.n, obs.shape
+        alpha = self.alpha(frozen).view(n, 1, 1)
+        rec = 1.0 / (obs[:, self.lo : self.hi].unsqueeze(0) + alpha)  # (n, B, hi-lo)
+        head = obs[:, : self.lo].unsqueeze(0).expand(n, B, self.lo)
+        tail = obs[:, self.hi :].unsqueeze(0).expand(n, B, obs.shape[1] - self.hi)
+        return torch.cat([head, rec, tail], dim=-1)
+
+
+class CLNEncoder(nn.Module):
+    """Channel-based convolutional laser network (our documented reading of ITD3-CLN).
+
+    The LiDAR slice of the observation is a 1-channel signal; 1-D convolutions
+    (ReLU) turn it into ``channels[-1]`` feature maps, which are flattened and
+    concatenated with the rest of the observation. The ``n`` member networks run as one
+    grouped convolution (``groups=n``).
+    """
+
+    def __init__(
+        self,
+        n_members: int,
+        obs_dim: int,
+        lidar_slice: tuple[int, int],
+        channels: Sequence[int],
+        kernel: int,
+        stride: int,
+    ) -> None:
+        super().__init__()
+        lo, hi = lidar_slice
+        if not 0 <= lo < hi <= obs_dim:
+            raise ValueError(f"lidar_slice {lidar_slice} does not fit an observation of {obs_dim} values")
+        self.lo, self.hi, self.n = lo, hi, n_members
+        self.convs = nn.ModuleList()
+        length, c_in = hi - lo, 1
+        for c_out in channels:
+            k = min(kernel, length)  # a kernel longer than the signal would leave nothing
+            self.convs.append(nn.Conv1d(n_members * c_in, n_members * c_out, k, stride, groups=n_members))
+            length = (length - k) // stride + 1
+            c_in = c_out
+        self.feature_dim = c_in * length
+        self.out_dim = self.feature_dim + obs_dim - (hi - lo)
+
+    def forward(self, obs: Tensor, frozen: bool = False) -> Tensor:
+        n, B = self.n, obs.shape[0]
+        x = obs[:, self.lo : self.hi].unsqueeze(1).expand(B, n, self.hi - self.lo)  # (B, n*1, L)
+        for conv in self.convs:
+            assert isinstance(conv, nn.Conv1d)
+            w, b = _maybe_detach(conv.weight, frozen), conv.bias
+            x = F.relu(F.conv1d(x, w, None if b is None else _maybe_detach(b, frozen), conv.stride, groups=n))
+        feats = x.reshape(B, n, -1).transpose(0, 1)  # (n, B, C*L')
+        rest = torch.cat([obs[:, : self.lo], obs[:, self.hi :]], dim=1).unsqueeze(0).expand(n, B, -1)
+        return torch.cat([feats, rest], dim=-1)
+
+
+Encoder = IPAPRec | CLNEncoder
+
+
+# ---------------------------------------------------------------------------------------
+# Actors
+# ---------------------------------------------------------------------------------------
+
+
+def squashed_gaussian(mean: Tensor, log_std: Tensor, eps: Tensor) -> tuple[Tensor, Tensor]:
+    """Reparameterised sample a = tanh(μ + σ·ε) and its log-density log π(a|s).
+
+    Change of variables for the tanh squashing (Haarnoja et al. 2018, appendix C):
+    log π(a) = Σ_i [log N(u_i; μ_i, σ_i) - log(1 - tanh²(u_i))], with the numerically
+    stable log(1 - tanh² u) = 2·(log 2 - u - softplus(-2u)). Returns (a, log π) with
+    shapes (B, A) and (B,).
+    """
+    u = mean + log_std.exp() * eps
+    gauss = -0.5 * eps.pow(2) - log_std - 0.5 * _LOG_2PI
+    log_det = 2.0 * (_LOG_2 - u - F.softplus(-2.0 * u))
+    return torch.tanh(u), (gauss - log_det).sum(dim=-1)
+
+
+class SquashedGaussianActor(nn.Module):
+    """SAC policy: MLP trunk → (μ, log σ) → tanh-squashed Gaussian on [-1, 1]^A."""
+
+    def __init__(self, obs_dim: int, act_dim: int, hidden: Sequence[int], encoder: Encoder | None) -> None:
+        super().__init__()
+        self.encoder = encoder
+        in_dim = obs_dim if encoder is None else encoder.out_dim
+        self.net = mlp(in_dim, hidden, 2 * act_dim)  # one head for μ and log σ: one matmul
+        self.act_dim = act_dim
+
+    def _features(self, obs: Tensor) -> Tensor:
+        return obs if self.encoder is None else self.encoder(obs)[0]
+
+    def dist_params(self, obs: Tensor) -> tuple[Tensor, Tensor]:
+        """(μ, log σ) with log σ clamped to [LOG_STD_MIN, LOG_STD_MAX]."""
+        mean, log_std = self.net(self._features(obs)).chunk(2, dim=-1)
+        return mean, log_std.clamp(LOG_STD_MIN, LOG_STD_MAX)
+
+    def forward(self, obs: Tensor, eps: Tensor) -> tuple[Tensor, Tensor]:
+        """Sample (a, log π(a|s)) with the given standard-normal noise ``eps``."""
+        mean, log_std = self.dist_params(obs)
+        return squashed_gaussian(mean, log_std, eps)
+
+    def mean_action(self, obs: Tensor) -> Tensor:
+        """The deterministic action tanh(μ) used at evaluation (paper section 4.4)."""
+        return torch.tanh(self.dist_params(obs)[0])
+
+
+class DeterministicActor(nn.Module):
+    """TD3 policy: MLP → tanh, on [-1, 1]^A."""
+
+    def __init__(self, obs_dim: int, act_dim: int, hidden: Sequence[int], encoder: Encoder | None) -> None:
+        super().__init__()
+        self.encoder = encoder
+        in_dim = obs_dim if encoder is None else encoder.out_dim
+        self.net = mlp(in_dim, hidden, act_dim)
+
+    def forward(self, obs: Tensor) -> Tensor:
+        x = obs if self.encoder is None else self.encoder(obs)[0]
+        return torch.tanh(self.net(x))
+
+
+# ---------------------------------------------------------------------------------------
+# Critics
+# ---------------------------------------------------------------------------------------
+
+
+class EnsembleLinear(nn.Module):
+    """``n`` independent linear layers run as one batched matmul: (n, B, in) → (n, B, out)."""
+
+    def __init__(self, n: int, in_dim: int, out_dim: int) -> None:
+        super().__init__()
+        bound = 1.0 / math.sqrt(in_dim)  # the init of nn.Linear, per member
+        self.weight = nn.Parameter(torch.empty(n, in_dim, out_dim).uniform_(-bound, bound))
+        self.bias = nn.Parameter(torch.empty(n, 1, out_dim).uniform_(-bound, bound))
+
+    def forward(self, x: Tensor, frozen: bool = False) -> Tensor:
+        return torch.baddbmm(_maybe_detach(self.bias, frozen), x, _maybe_detach(self.weight, frozen))
+
+
+class EnsembleCritic(nn.Module):
+    """``n`` Q-networks Q_k(s, a) evaluated together; returns shape (n, B)."""
+
+    def __init__(
+        self, obs_dim: int, act_dim: int, hidden: Sequence[int], encoder: Encoder | None, n: int = 2
+    ) -> None:
+        super().__init__()
+        self.n = n
+        self.encoder = encoder
+        in_dim = (obs_dim if encoder is None else encoder.out_dim) + act_dim
+        widths = [in_dim, *hidden, 1]
+        self.layers = nn.ModuleList(EnsembleLinear(n, a, b) for a, b in zip(widths[:-1], widths[1:], strict=True))
+
+    def forward(self, obs: Tensor, act: Tensor, frozen: bool = False) -> Tensor:
+        n, B = self.n, obs.shape[0]
+        if self.encoder is None:
+            x = torch.cat([obs, act], dim=1).unsqueeze(0).expand(n, B, -1)
+        else:
+            x = torch.cat([self.encoder(obs, frozen), act.unsqueeze(0).expand(n, B, -1)], dim=-1)
+        last = len(self.layers) - 1
+        for i, layer in enumerate(self.layers):
+            assert isinstance(layer, EnsembleLinear)
+            x = layer(x, frozen)
+            if i < last:
+                x = F.relu(x)
+        return x.squeeze(-1)
+
+
+def make_encoder(
+    n_members: int,
+    obs_dim: int,
+    *,
+    ipaprec: bool = False,
+    ipaprec_alpha_init: float = 1.0,
+    cln: bool = False,
+    cln_channels: Sequence[int] = (16, 32),
+    cln_kernel: int = 5,
+    cln_stride: int = 2,
+    lidar_slice: tuple[int, int] | None = None,
+) -> Encoder | None:
+    """The input encoder a config asks for (None: the raw observation)."""
+    if ipaprec and cln:
+        raise ValueError("choose one input encoder: ipaprec or cln")
+    if (ipaprec or cln) and lidar_slice is None:
+        raise ValueError("an input encoder needs lidar_slice")
+    if ipaprec:
+        assert lidar_slice is not None
+        return IPAPRec(n_members, obs_dim, lidar_slice, ipaprec_alpha_init)
+    if cln:
+        assert lidar_slice is not None
+        return CLNEncoder(n_members, obs_dim, lidar_slice, cln_channels, cln_kernel, cln_stride)
+    return None

@@ -1,0 +1,129 @@
+"""TD3 (Fujimoto et al. 2018) with the ITD3-CLN options: the channel-based convolutional
+laser network (``cln``), n-step returns and prioritized replay (the buffer's job).
+
+One gradient update:
+
+1. target-policy smoothing: ã' = clip(μ̄(s') + clip(ε, -c, c), -1, 1), ε ~ N(0, σ̃²);
+2. critics: y = r + (1 - d)·γ^k·min_i Q̄_i(s', ã'); loss Σ_i ½·mean_B w·(Q_i - y)²
+   (w: importance weights, 1 without prioritized replay); new priorities |δ|;
+3. every ``policy_delay`` updates: actor loss -mean Q_1(s, μ(s)), then Polyak targets
+   of actor and critics.
+"""
+
+from __future__ import annotations
+
+import copy
+from typing import Any
+
+import numpy as np
+import torch
+from numpy.typing import NDArray
+from torch import Tensor, nn
+
+from prsa_cli.agents.base import adam, check_finite, obs_tensor, polyak_update
+from prsa_cli.agents.buffer import ReplayBatch, rng_state, set_rng_state
+from prsa_cli.agents.config import TD3Config
+from prsa_cli.agents.networks import DeterministicActor, EnsembleCritic, make_encoder
+
+
+def td3_smoothed_action(next_mean: Tensor, eps: Tensor, noise_std: float, noise_clip: float) -> Tensor:
+    """ã' = clip(μ̄(s') + clip(σ̃·ε, -c, c), -1, 1) with ε standard normal (TD3 eq. 14)."""
+    noise = (noise_std * eps).clamp(-noise_clip, noise_clip)
+    return (next_mean + noise).clamp(-1.0, 1.0)
+
+
+def td3_target(reward: Tensor, terminated: Tensor, discount: Tensor, q_next: Tensor) -> Tensor:
+    """y = r + (1 - d)·γ^k·min_i Q̄_i(s', ã'); ``q_next`` is (n, B)."""
+    return reward + (1.0 - terminated) * discount * q_next.min(dim=0).values
+
+
+class TD3:
+    """TD3 / ITD3-CLN. Acts on [-1, 1]^A with Gaussian exploration noise."""
+
+    def __init__(self, config: TD3Config, obs_dim: int, act_dim: int, seed: int) -> None:
+        self.config = c = config
+        self.obs_dim, self.act_dim = obs_dim, act_dim
+        enc: dict[str, Any] = {
+            "cln": c.cln,
+            "cln_channels": c.cln_channels,
+            "cln_kernel": c.cln_kernel,
+            "cln_stride": c.cln_stride,
+            "lidar_slice": c.lidar_slice,
+        }
+        self.actor = DeterministicActor(obs_dim, act_dim, c.actor_hidden, make_encoder(1, obs_dim, **enc))
+        self.critic = EnsembleCritic(obs_dim, act_dim, c.critic_hidden, make_encoder(2, obs_dim, **enc))
+        self.actor_target = copy.deepcopy(self.actor).requires_grad_(False)
+        self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
+        self.actor_opt = adam([(self.actor.parameters(), c.lr_actor)])
+        self.critic_opt = adam([(self.critic.parameters(), c.lr_critic)])
+        self.generator = torch.Generator().manual_seed(seed)  # target smoothing noise
+        self.noise_rng = np.random.default_rng([seed, 1])  # exploration noise (own stream)
+        self.updates_done = 0
+
+    @torch.inference_mode()
+    def act(self, obs: NDArray[Any], deterministic: bool = False) -> NDArray[np.float32]:
+        action = self.actor(obs_tensor(obs))[0].numpy()
+        if not deterministic and self.config.exploration_noise > 0:
+            action = action + self.noise_rng.normal(0.0, self.config.exploration_noise, self.act_dim)
+        return np.clip(action, -1.0, 1.0).astype(np.float32)
+
+    def update(self, batch: ReplayBatch, update_index: int) -> dict[str, Tensor]:
+        c = self.config
+        with torch.no_grad():
+            eps = torch.randn(batch.actions.shape, generator=self.generator)
+            next_action = td3_smoothed_action(self.actor_target(batch.next_obs), eps, c.target_noise, c.target_noise_clip)
+            q_next = self.critic_target(batch.next_obs, next_action)
+            target = td3_target(batch.rewards, batch.terminated, batch.discounts, q_next)
+
+        q = self.critic(batch.obs, batch.actions)
+        td = q - target.unsqueeze(0)  # (2, B)
+        loss_q = 0.5 * (batch.weights * td.pow(2)).mean(dim=1).sum()
+        check_finite("losses/qf", loss_q, update_index)
+        self.critic_opt.zero_grad(set_to_none=True)
+        loss_q.backward()  # type: ignore[no-untyped-call]
+        self.critic_opt.step()
+        metrics: dict[str, Tensor] = {"losses/qf": loss_q.detach(), "charts/q_mean": q.detach().mean()}
+        if c.prioritized:
+            metrics["_td_abs"] = td.detach().abs().mean(dim=0)  # consumed by the trainer
+
+        self.updates_done += 1
+        if self.updates_done % c.policy_delay == 0:
+            q_pi = self.critic(batch.obs, self.actor(batch.obs), frozen=True)
+            loss_pi = -q_pi[0].mean()
+            check_finite("losses/actor", loss_pi, update_index)
+            self.actor_opt.zero_grad(set_to_none=True)
+            loss_pi.backward()  # type: ignore[no-untyped-call]
+            self.actor_opt.step()
+            polyak_update(self.critic_target, self.critic, c.tau)
+            polyak_update(self.actor_target, self.actor, c.tau)
+            metrics["losses/actor"] = loss_pi.detach()
+        return metrics
+
+    @property
+    def modules(self) -> dict[str, nn.Module]:
+        return {
+            "actor": self.actor,
+            "critic": self.critic,
+            "actor_target": self.actor_target,
+            "critic_target": self.critic_target,
+        }
+
+    def state_dict(self) -> dict[str, Any]:
+        state: dict[str, Any] = {name: m.state_dict() for name, m in self.modules.items()}
+        state |= {
+            "actor_opt": self.actor_opt.state_dict(),
+            "critic_opt": self.critic_opt.state_dict(),
+            "generator": self.generator.get_state(),
+            "noise_rng": rng_state(self.noise_rng),
+            "updates_done": self.updates_done,
+        }
+        return state
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        for name, module in self.modules.items():
+            module.load_state_dict(state[name])
+        self.actor_opt.load_state_dict(state["actor_opt"])
+        self.critic_opt.load_state_dict(state["critic_opt"])
+        self.generator.set_state(state["generator"])
+        set_rng_state(self.noise_rng, state["noise_rng"])
+        self.updates_done = int(state["updates_done"])

@@ -1,0 +1,1 @@
+"""Benchmark implementations behind ``prsa bench ...`` (they measure and report, never assert)."""

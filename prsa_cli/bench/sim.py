@@ -1,0 +1,168 @@
+"""``prsa bench sim``: LiDAR scan and full simulator step, against a naive pymunk scan.
+
+For each world a scripted robot drives through the world's evaluation tasks
+(wall-following wander: slow down and turn away when the scan shows an obstacle
+ahead, reset on collision or after 400 steps). Every step is timed on its own and
+the median is reported; the poses and times it visits are then replayed through
+each scanner:
+
+* ``numba``: the simulator's kernel (dynamic obstacles + scan + nearest obstacle),
+  the same call a step makes;
+* ``numpy``: the vectorised scanner (same semantics);
+* ``pymunk``: one ``space.segment_query_first`` per beam (the naive reference).
+
+JIT compilation is done before timing (warm-up steps are not counted), and the
+largest difference between the numba and pymunk scans is reported as a check.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import platform
+import time
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+WARMUP_STEPS = 200
+EPISODE_STEPS = 400
+
+
+def _wander(ranges: np.ndarray, n: int) -> tuple[float, float]:
+    """A simple reactive driver: forward when the front is clear, turn towards the open side."""
+    third = n // 3
+    right = float(ranges[:third].min())
+    front = float(ranges[third : 2 * third].min())
+    left = float(ranges[2 * third :].min())
+    if front < 0.9:
+        return 0.05, 0.8 if left >= right else -0.8
+    return 0.5, 0.4 * math.tanh(left - right)
+
+
+def bench_world(name: str, steps: int, reference_scans: int, seed: int = 0) -> dict[str, Any]:
+    """Benchmark one world; returns timings in microseconds and throughput in steps/s."""
+    from prsa_cli.simulator.catalog import load_world
+    from prsa_cli.simulator.geometry import Pose
+    from prsa_cli.simulator.lidar import scan_pymunk
+    from prsa_cli.simulator.physics import OBSTACLE_FILTER
+    from prsa_cli.simulator.scene import INFO_SIZE
+    from prsa_cli.simulator.simulator import Simulator, static_arrays
+    from prsa_cli.simulator.tasks import evaluation_tasks
+
+    world = load_world(name)
+    tasks = evaluation_tasks(world, 50, seed)
+    sim = Simulator(world)
+    rng = np.random.default_rng(seed)
+    n = sim.lidar.n_beams
+
+    def drive(count: int, record: bool) -> tuple[np.ndarray, list[tuple[Pose, float]]]:
+        times = np.empty(count, dtype=np.int64)
+        visited: list[tuple[Pose, float]] = []
+        k = 0
+        since_reset = 0
+        sim.reset(tasks[0].start, rng)
+        clock = time.perf_counter_ns
+        for i in range(count):
+            v, w = _wander(sim.ranges, n)
+            t0 = clock()
+            sim.step(v, w)
+            times[i] = clock() - t0
+            since_reset += 1
+            if record:
+                visited.append((sim.pose, sim.time))
+            if sim.collided or since_reset >= EPISODE_STEPS:
+                k = (k + 1) % len(tasks)
+                sim.reset(tasks[k].start, rng)
+                since_reset = 0
+        return times, visited
+
+    drive(WARMUP_STEPS, False)  # JIT / cache load, not counted
+    step_ns, visited = drive(steps, True)
+
+    # replay the visited states through the scanners
+    pick = np.linspace(0, len(visited) - 1, num=min(reference_scans, len(visited))).astype(int)
+    ranges = np.empty(n)
+    info = np.empty(INFO_SIZE)
+    scan_ns = np.empty(len(visited), dtype=np.int64)
+    clock = time.perf_counter_ns
+    for i, (pose, t) in enumerate(visited):
+        t0 = clock()
+        sim.scan_into(pose, t, ranges, info)
+        scan_ns[i] = clock() - t0
+
+    sim_np = Simulator(world, backend="numpy")
+    sim_np.reset(tasks[0].start, rng)
+    numpy_ns = np.empty(pick.size, dtype=np.int64)
+    for j, i in enumerate(pick):
+        pose, t = visited[i]
+        t0 = clock()
+        sim_np.scan_into(pose, t, ranges, info)
+        numpy_ns[j] = clock() - t0
+
+    naive_ns = np.empty(pick.size, dtype=np.int64)
+    max_diff = 0.0
+    angles = sim.beam_angles
+    sim.reset(tasks[0].start, rng)
+    for j, i in enumerate(pick):
+        pose, t = visited[i]
+        sim.teleport(pose, t)  # move the reference world to this state (not timed)
+        space = sim.space
+        t0 = clock()
+        ref = scan_pymunk(space, pose, sim.lidar, OBSTACLE_FILTER, angles)
+        naive_ns[j] = clock() - t0
+        max_diff = max(max_diff, float(np.abs(ref - sim.ranges).max()))
+
+    step_us = float(np.median(step_ns)) / 1e3
+    scan_us = float(np.median(scan_ns)) / 1e3
+    numpy_us = float(np.median(numpy_ns)) / 1e3
+    naive_us = float(np.median(naive_ns)) / 1e3
+    return {
+        "world": name,
+        "edges": static_arrays(world).n_edges,
+        "circles": int(static_arrays(world).circ.shape[0]),
+        "dynamic": len(world.dynamic),
+        "beams": n,
+        "steps": int(steps),
+        "reference_scans": int(pick.size),
+        "step_us": step_us,
+        "step_per_s": 1e6 / step_us,
+        "step_per_s_mean": 1e9 / float(step_ns.mean()),
+        "scan_us": scan_us,
+        "numpy_scan_us": numpy_us,
+        "naive_scan_us": naive_us,
+        "speedup_vs_naive": naive_us / scan_us,
+        "speedup_numpy_vs_naive": naive_us / numpy_us,
+        "max_abs_diff_vs_pymunk_m": max_diff,
+    }
+
+
+def run(worlds: Sequence[str] = ("senv2", "denv0"), steps: int = 10_000, reference_scans: int = 2000,
+        seed: int = 0) -> dict[str, Any]:  # fmt: skip
+    """Benchmark ``worlds``; the result is what ``prsa bench sim --json`` prints."""
+    import numba
+    import pymunk
+
+    per = [bench_world(w, steps, reference_scans, seed) for w in worlds]
+    load = os.getloadavg() if hasattr(os, "getloadavg") else (math.nan, math.nan, math.nan)
+    return {
+        "benchmark": "sim",
+        "steps": int(steps),
+        "step_per_s": {r["world"]: r["step_per_s"] for r in per},
+        "step_us": {r["world"]: r["step_us"] for r in per},
+        "scan_us": {r["world"]: r["scan_us"] for r in per},
+        "numpy_scan_us": {r["world"]: r["numpy_scan_us"] for r in per},
+        "naive_scan_us": {r["world"]: r["naive_scan_us"] for r in per},
+        "speedup_vs_naive": {r["world"]: r["speedup_vs_naive"] for r in per},
+        "max_abs_diff_vs_pymunk_m": {r["world"]: r["max_abs_diff_vs_pymunk_m"] for r in per},
+        "worlds": per,
+        "machine": {
+            "cpus": os.cpu_count(),
+            "load_avg_1m": load[0],
+            "python": platform.python_version(),
+            "numba": numba.__version__,
+            "pymunk": pymunk.version,
+            "numpy": np.__version__,
+        },
+    }

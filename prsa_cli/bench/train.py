@@ -1,0 +1,172 @@
+"""Training throughput: one env step plus one gradient update per step, batch 256.
+
+Compares this project's SAC, IRSAC and TD3 with Stable-Baselines3's SAC (the peer, from
+the optional ``bench`` extra) at the same hidden sizes, on the navigation env
+(``prsa/MaplessNav-v0``: PRSA state, R1 reward, the ``train`` world).
+
+Fairness on a shared machine: every agent is built and warmed up first, then the timed
+rounds alternate between agents (the order rotates each round), so a load spike from
+another process hits all of them alike; each agent's figure is the median of its
+rounds. All agents run in this one process with the same torch thread count.
+"""
+
+from __future__ import annotations
+
+import os
+import statistics
+import time
+from collections.abc import Callable, Sequence
+from typing import Any
+
+from pydantic import BaseModel
+
+AGENTS = ("sac", "irsac", "td3", "sb3_sac")
+TARGETS = {"sac": 2.0, "irsac": 1.5}  # issue 4: at least this many times SB3's SAC
+
+
+class TrainBenchRow(BaseModel):
+    agent: str
+    hidden: int
+    steps_per_s: float  # median over rounds
+    rounds: list[float]
+    ratio_vs_sb3: float | None
+    target_ratio: float | None
+
+
+class TrainBenchResult(BaseModel):
+    env: str
+    threads: int
+    steps: int
+    rounds: int
+    batch_size: int
+    load_average_1min_before: float
+    load_average_1min_after: float
+    results: list[TrainBenchRow]
+
+
+def make_bench_env() -> tuple[Any, str]:
+    """The navigation env (PRSA + R1, world ``train``)."""
+    import gymnasium as gym
+
+    import prsa_cli  # noqa: F401  (registers prsa/MaplessNav-v0)
+
+    return gym.make("prsa/MaplessNav-v0"), "prsa/MaplessNav-v0 (world train, prsa, r1)"
+
+
+def _ours(kind: str, hidden: int, threads: int, warmup: int, seed: int) -> Callable[[int], float]:
+    from prsa_cli.agents.config import IRSACConfig, SACConfig, TD3Config
+    from prsa_cli.agents.trainer import Trainer
+
+    common: dict[str, Any] = {
+        "actor_hidden": (hidden, hidden),
+        "critic_hidden": (hidden, hidden),
+        "batch_size": 256,
+        "learning_starts": warmup,
+        "buffer_size": 100_000,
+        "threads": threads,
+    }
+    cfg = {"sac": SACConfig, "irsac": IRSACConfig, "td3": TD3Config}[kind](**common)
+    env, _ = make_bench_env()
+    trainer = Trainer(env, cfg, seed=seed, total_steps=10**9)
+    trainer.run(until=warmup + 5)  # fill the buffer, run the first updates
+
+    def timed(steps: int) -> float:
+        t0 = time.perf_counter()
+        trainer.run(until=trainer.global_step + steps)
+        return steps / (time.perf_counter() - t0)
+
+    return timed
+
+
+def _sb3(hidden: int, warmup: int, seed: int) -> Callable[[int], float]:
+    from stable_baselines3 import SAC
+
+    env, _ = make_bench_env()
+    model = SAC(
+        "MlpPolicy",
+        env,
+        policy_kwargs={"net_arch": [hidden, hidden]},
+        batch_size=256,
+        learning_starts=warmup,
+        buffer_size=100_000,
+        train_freq=1,
+        gradient_steps=1,
+        device="cpu",
+        seed=seed,
+        verbose=0,
+    )
+    model.learn(total_timesteps=warmup + 5)
+
+    def timed(steps: int) -> float:
+        t0 = time.perf_counter()
+        model.learn(total_timesteps=steps, reset_num_timesteps=False)
+        return steps / (time.perf_counter() - t0)
+
+    return timed
+
+
+def sb3_available() -> bool:
+    try:
+        import stable_baselines3  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def bench_train(
+    hidden_sizes: Sequence[int] = (256, 512),
+    steps: int = 200,
+    rounds: int = 3,
+    threads: int | None = None,
+    agents: Sequence[str] = AGENTS,
+    warmup: int = 300,
+    seed: int = 0,
+) -> TrainBenchResult:
+    """Steps/s of each agent at each hidden size (see the module docstring)."""
+    import torch
+
+    unknown = set(agents) - set(AGENTS)
+    if unknown:
+        raise ValueError(f"unknown agents {sorted(unknown)}; choose from {list(AGENTS)}")
+    n_threads = threads or max(1, torch.get_num_threads())
+    torch.set_num_threads(n_threads)
+    load_before = os.getloadavg()[0]
+    _, env_name = make_bench_env()
+    rows: list[TrainBenchRow] = []
+    for hidden in hidden_sizes:
+        runners: dict[str, Callable[[int], float]] = {}
+        for kind in agents:
+            if kind == "sb3_sac":
+                runners[kind] = _sb3(hidden, warmup, seed)
+                torch.set_num_threads(n_threads)  # SB3 may touch the setting
+            else:
+                runners[kind] = _ours(kind, hidden, n_threads, warmup, seed)
+        measured: dict[str, list[float]] = {k: [] for k in runners}
+        names = list(runners)
+        for r in range(rounds):
+            for kind in names[r % len(names) :] + names[: r % len(names)]:
+                measured[kind].append(runners[kind](steps))
+        medians = {k: statistics.median(v) for k, v in measured.items()}
+        sb3 = medians.get("sb3_sac")
+        for kind in names:
+            rows.append(
+                TrainBenchRow(
+                    agent=kind,
+                    hidden=hidden,
+                    steps_per_s=round(medians[kind], 2),
+                    rounds=[round(x, 2) for x in measured[kind]],
+                    ratio_vs_sb3=None if sb3 is None else round(medians[kind] / sb3, 3),
+                    target_ratio=TARGETS.get(kind),
+                )
+            )
+    return TrainBenchResult(
+        env=env_name,
+        threads=n_threads,
+        steps=steps,
+        rounds=rounds,
+        batch_size=256,
+        load_average_1min_before=round(load_before, 2),
+        load_average_1min_after=round(os.getloadavg()[0], 2),
+        results=rows,
+    )
+

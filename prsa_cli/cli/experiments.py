@@ -1,0 +1,339 @@
+"""Top-level experiment commands: train, eval, table, runs, resume, schema and validate.
+
+Only typer is imported here; pydantic specs, torch, mlflow and the simulator are
+imported inside the command that needs them, so ``prsa --help`` stays fast.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import TYPE_CHECKING, Annotated, Any
+
+import typer
+
+from prsa_cli.cli.common import friendly_errors, print_json
+
+if TYPE_CHECKING:
+    from rich.console import Console
+
+    from prsa_cli.experiments.spec import ExperimentSpec
+
+
+def _console() -> Console:
+    """Rich output; when stdout is not a terminal (a pipe, a file, a test) tables are laid out 160 wide."""
+    import sys
+
+    from rich.console import Console
+
+    return Console(width=None if sys.stdout.isatty() else 160)
+
+
+# =========================================================================== train
+@friendly_errors
+def train(
+    spec: Annotated[Path, typer.Argument(help="Experiment spec file (TOML), e.g. experiments.toml.")],
+    exp: Annotated[
+        str | None,
+        typer.Option("--exp", "-e", help="Experiment of the file to run (needed if it has several)."),
+    ] = None,
+    config: Annotated[
+        list[str] | None, typer.Option("--config", "-c", help="Run only this configuration (repeatable).")
+    ] = None,
+    seed: Annotated[
+        list[int] | None,
+        typer.Option("--seed", "-s", help="Seed to run, replacing the spec's seeds (repeatable)."),
+    ] = None,
+    set_: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--set", help="Override a spec value: KEY.PATH=VALUE, VALUE in TOML syntax (repeatable)."
+        ),
+    ] = None,
+    force: Annotated[
+        bool, typer.Option("--force", help="Train again even when a finished run has the same spec hash.")
+    ] = False,
+    dry_run: Annotated[
+        bool, typer.Option("--dry-run", help="Validate and print the runs it would start; write nothing.")
+    ] = False,
+) -> None:
+    """Train every configuration × seed of one experiment, tracked in MLflow.
+
+    The spec is validated completely first: an invalid spec exits with code 2 and
+    creates no run. A finished run with the same spec hash is skipped (see --force).
+    Classical planners (algorithm apf / movebase) are recorded as evaluation-only runs.
+    SIGINT / SIGTERM write a checkpoint and mark the run KILLED; continue it with
+    ``prsa resume --run ID``.
+    """
+    from prsa_cli.experiments.spec import load_experiment
+
+    resolved = load_experiment(spec, exp, overrides=set_ or (), seeds=seed, configurations=config)
+    console = _console()
+    if dry_run:
+        _print_plan(console, resolved)
+        return
+    from prsa_cli.experiments.runner import train_experiment
+
+    results = train_experiment(resolved, force=force, console=console)
+    _print_results(console, results)
+    interrupted = [r for r in results if r.status == "KILLED"]
+    if interrupted:
+        raise typer.Exit(130)
+    if any(r.status == "FAILED" for r in results):
+        raise typer.Exit(1)
+
+
+def _print_plan(console: Console, spec: ExperimentSpec) -> None:
+    from rich.table import Table
+
+    n_conf, n_seeds = len(spec.configurations), len(spec.seeds)
+    table = Table(title=f"experiment {spec.name}: {n_conf} configuration(s) × {n_seeds} seed(s)")
+    for col in ("configuration", "algorithm", "state", "reward", "steps", "evaluation", "config hash"):
+        table.add_column(col)
+    for config in spec.configurations:
+        run = spec.runs()[spec.configurations.index(config) * n_seeds]
+        steps = "eval only" if config.evaluation_only else f"{config.training.total_steps:,}"
+        envs = ",".join(s.label for s in config.evaluation.envs)
+        table.add_row(
+            config.display,
+            config.algorithm.kind,
+            config.observation.kind,
+            config.reward.kind,
+            steps,
+            f"{envs} ×{config.evaluation.episodes}",
+            run.config_hash[:12],
+        )
+    console.print(table)
+    console.print(
+        f"seeds: {', '.join(map(str, spec.seeds))}; MLflow experiment: {spec.tracking_name}", highlight=False
+    )
+
+
+def _print_results(console: Console, results: list[Any]) -> None:
+    from rich.table import Table
+
+    table = Table(title="runs")
+    for col in ("run id", "configuration", "seed", "status", "steps", "last eval SR"):
+        table.add_column(col)
+    for r in results:
+        sr = "" if r.last_sr is None else f"{r.last_sr * 100:.0f}%"
+        table.add_row(r.run_id, r.configuration, str(r.seed), r.status, f"{r.steps:,}", sr)
+    console.print(table)
+
+
+# =========================================================================== eval
+@friendly_errors
+def evaluate(
+    run: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--run", "-r", help="Run id to evaluate: a training run, or a configuration (all its seeds)."
+        ),
+    ] = None,
+    exp: Annotated[
+        str | None,
+        typer.Option("--exp", "-e", help="Evaluate the latest finished runs of this MLflow experiment."),
+    ] = None,
+    envs: Annotated[
+        str,
+        typer.Option(
+            "--envs", help="'all' (the spec's evaluation envs) or a comma list: train,senv1,denv0@0.2."
+        ),
+    ] = "all",
+    map_: Annotated[
+        Path | None,
+        typer.Option("--map", help="Evaluate on this ROS map (YAML) or world (TOML) file instead of --envs."),
+    ] = None,
+    episodes: Annotated[
+        int | None, typer.Option("--episodes", "-n", min=1, help="Tasks per env (default: the spec's).")
+    ] = None,
+    task_seed: Annotated[
+        int | None, typer.Option("--task-seed", min=0, help="Seed of the task lists (default: the spec's).")
+    ] = None,
+) -> None:
+    """Evaluate runs on each env's fixed task list with the deterministic policy.
+
+    Logs an evaluation run under each training run: per-episode records (CSV and
+    JSON), trajectories, summary metrics and tables (CSV, Markdown). Prints a table.
+    """
+    from prsa_cli.errors import InputError
+    from prsa_cli.experiments.evaluation import evaluate_runs
+
+    if not run and not exp:
+        raise InputError("give --run ID (repeatable) or --exp NAME. Fix: see prsa runs for run ids.")
+    console = _console()
+    results = evaluate_runs(
+        run_ids=run or [],
+        experiment=exp,
+        envs=envs,
+        map_file=map_,
+        episodes=episodes,
+        task_seed=task_seed,
+        console=console,
+    )
+    for result in results:
+        console.print(result.table)
+
+
+# =========================================================================== table
+@friendly_errors
+def table(
+    which: Annotated[str, typer.Argument(help="Paper table number (3, 4, 10, 11) or an experiment name.")],
+    spec: Annotated[
+        Path | None,
+        typer.Option(
+            "--spec", help="Spec file giving the table layout (default: ./experiments.toml if present)."
+        ),
+    ] = None,
+    out: Annotated[
+        Path | None,
+        typer.Option("--out", "-o", help="Folder for the .md, .csv and .tex files (default runs/reports)."),
+    ] = None,
+    json_: Annotated[
+        bool, typer.Option("--json", help="Print the table as JSON instead of a rich table.")
+    ] = False,
+) -> None:
+    """Build a table of the paper from the tracked evaluation runs.
+
+    Numbers come only from the per-episode records logged in MLflow, aggregated
+    over seeds as mean ± std and IQM with a bootstrap 95% CI. Writes Markdown, CSV
+    and LaTeX files.
+    """
+    from prsa_cli.experiments.tables import make_table
+
+    result, written = make_table(which, spec_file=spec, out_dir=out)
+    if json_:
+        print_json({**result.as_json(), "files": [str(p) for p in written]})
+        return
+    console = _console()
+    console.print(result.to_rich())
+    for path in written:
+        console.print(f"wrote {path}", highlight=False)
+
+
+# =========================================================================== runs
+@friendly_errors
+def runs(
+    exp: Annotated[
+        str | None, typer.Option("--exp", "-e", help="Only runs of this MLflow experiment.")
+    ] = None,
+    all_: Annotated[
+        bool, typer.Option("--all", "-a", help="Also list configuration (parent) and evaluation runs.")
+    ] = False,
+    json_: Annotated[bool, typer.Option("--json", help="Print JSON instead of a rich table.")] = False,
+) -> None:
+    """List the tracked runs: status, experiment, configuration, seed, spec hash and metrics.
+
+    A RUNNING run whose process is gone (killed, crashed machine) shows as "stale";
+    continue it with ``prsa resume --run ID``.
+    """
+    from prsa_cli.tracking.runs import all_runs, run_row
+    from prsa_cli.tracking.store import Store
+
+    store = Store.open(create=False)
+    rows = [run_row(r) for r in all_runs(store, experiments=[exp] if exp else None)]
+    if not all_:
+        rows = [r for r in rows if r.run_type == "train"]
+    if json_:
+        print_json([r.as_json() for r in rows])
+        return
+    from rich.table import Table
+
+    styles = {
+        "FINISHED": "green",
+        "RUNNING": "cyan",
+        "stale": "bold yellow",
+        "KILLED": "magenta",
+        "FAILED": "red",
+    }
+    view = Table(title=f"runs in {store.uri}")
+    for col in (
+        "run id",
+        "status",
+        "experiment",
+        "configuration",
+        "seed",
+        "type",
+        "step",
+        "spec hash",
+        "metrics",
+    ):
+        view.add_column(col, no_wrap=col in ("run id", "status"))
+    for r in rows:
+        kind = r.run_type + (" (eval-only)" if r.mode == "evaluation-only" else "")
+        step = "" if r.step is None else f"{r.step:,}"
+        view.add_row(
+            r.run_id,
+            f"[{styles.get(r.status, 'white')}]{r.status}[/]",
+            r.experiment,
+            r.configuration,
+            r.seed,
+            kind,
+            step,
+            r.spec_hash[:12],
+            _metrics_text(r.metrics),
+        )
+    _console().print(view)
+
+
+def _metrics_text(metrics: dict[str, float]) -> str:
+    """The few metrics that say how a run is doing: evaluation SR(s), steps/s."""
+    parts = []
+    for key, value in sorted(metrics.items()):
+        if key.endswith("/SR") and key.count("/") <= 2:
+            env = key.removeprefix("eval/").removesuffix("/SR")
+            parts.append(f"SR({env}) {value * 100:.0f}%")
+    if "charts/steps_per_s" in metrics:
+        parts.append(f"{metrics['charts/steps_per_s']:,.0f} steps/s")
+    return ", ".join(parts)
+
+
+# =========================================================================== resume
+@friendly_errors
+def resume(
+    run: Annotated[str, typer.Option("--run", "-r", help="Id of the training run to continue.")],
+) -> None:
+    """Continue a KILLED, FAILED or stale training run from its last checkpoint."""
+    from prsa_cli.experiments.runner import resume_run
+
+    console = _console()
+    result = resume_run(run, console=console)
+    _print_results(console, [result])
+    if result.status == "KILLED":
+        raise typer.Exit(130)
+    if result.status == "FAILED":
+        raise typer.Exit(1)
+
+
+# =========================================================================== schema / validate
+@friendly_errors
+def schema() -> None:
+    """Print the JSON schema of a resolved experiment spec."""
+    from prsa_cli.experiments.spec import spec_json_schema
+
+    print_json(spec_json_schema())
+
+
+@friendly_errors
+def validate(
+    spec: Annotated[Path, typer.Argument(help="Experiment spec file (TOML).")],
+    exp: Annotated[
+        list[str] | None, typer.Option("--exp", "-e", help="Experiment to check (repeatable; default all).")
+    ] = None,
+) -> None:
+    """Validate experiments of a spec file and print what each expands to; writes nothing."""
+    from prsa_cli.experiments.spec import experiment_names, load_experiment
+
+    console = _console()
+    for name in exp or experiment_names(spec):
+        _print_plan(console, load_experiment(spec, name))
+
+
+def register(app: typer.Typer) -> None:
+    """Add the experiment commands at the top level of ``prsa``."""
+    app.command("train")(train)
+    app.command("eval")(evaluate)
+    app.command("table")(table)
+    app.command("runs")(runs)
+    app.command("resume")(resume)
+    app.command("schema")(schema)
+    app.command("validate")(validate)

@@ -1,0 +1,464 @@
+"""Observation strategies: Raw, LN, Rec, IPAPRec and PRSA (paper sections 3.2 and 4.1).
+
+Each strategy is a small class with ``space()`` and ``observe(...)`` (the HighwayEnv
+pattern), built from a pydantic config chosen by its ``kind``. Every observation is
+``[scan features (m), goal (2), obstacle (2, PRSA only by default), velocity (2)]``,
+float32; ``layout`` gives the slice of each block. The normalisations are listed in
+one table in ``docs/env.md``.
+
+Pooling (eqs. 2 and 10) works for any beam count n. With the window k the scan is
+cut into m = ⌈n / k⌉ sectors; alternatively ``sectors`` fixes m directly (to run a
+policy trained with 190 beams on a 730-beam LiDAR, keep ``sectors=38``). Sector s
+covers beams [b_s, b_{s+1}) with b_s = ⌊s·n/m + ½⌋: m sectors of equal angle fov/m as
+closely as the beam grid allows, sizes differing by at most one beam. When k (or m)
+divides n this is exactly the paper's fixed window. ``strict_pooling=True`` refuses
+uneven windows instead.
+
+The hot path preallocates every work buffer and the pooling boundaries at
+construction; one ``observe`` allocates only the returned array. The configs import
+only pydantic and numpy, so experiment specs can compose them cheaply.
+"""
+
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Annotated, Any, ClassVar, Literal, Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, model_validator
+
+from prsa_cli.env.configs import parse_config
+from prsa_cli.errors import input_error
+
+if TYPE_CHECKING:
+    from gymnasium import spaces
+
+FloatArray = NDArray[np.float64]
+ObsArray = NDArray[np.float32]
+
+INV_PI = 1.0 / math.pi
+ETA_PAPER = math.exp(-1.0)  # [-] distance-processing parameter η of eq. (8), section 4.2.1
+
+
+class ScanGeometry(Protocol):
+    """What a strategy needs to know of the LiDAR (``simulator.lidar.LidarConfig`` fits)."""
+
+    @property
+    def n_beams(self) -> int: ...
+    @property
+    def fov_deg(self) -> float: ...
+    @property
+    def range_min(self) -> float: ...
+    @property
+    def range_max(self) -> float: ...
+
+
+class VelocityLimits(Protocol):
+    """What a strategy needs to know of the robot (``simulator.robot.RobotConfig`` fits)."""
+
+    @property
+    def v_min(self) -> float: ...
+    @property
+    def v_max(self) -> float: ...
+    @property
+    def w_max(self) -> float: ...
+
+
+@dataclass(frozen=True)
+class ScanSpec:
+    """A plain :class:`ScanGeometry` for use without the simulator (tests, figures)."""
+
+    n_beams: int = 190
+    fov_deg: float = 190.0  # [deg]
+    range_min: float = 0.15  # [m]
+    range_max: float = 8.0  # [m]
+
+
+@dataclass(frozen=True)
+class RobotLimits:
+    """A plain :class:`VelocityLimits`: the paper's robot, section 4.2.1."""
+
+    v_min: float = 0.0  # [m/s]
+    v_max: float = 0.5  # [m/s]
+    w_max: float = 0.8  # [rad/s]
+
+
+def beam_angles(n_beams: int, fov: float) -> FloatArray:
+    """Beam directions [rad] in the robot frame, index 0 = rightmost: -fov/2 + (i + ½)·fov/n."""
+    return -fov / 2.0 + (np.arange(n_beams, dtype=np.float64) + 0.5) * (fov / n_beams)
+
+
+def prsa_weights(n_beams: int, fov_deg: float) -> FloatArray:
+    """α(θ_i) = sin(β·θ_i) with β = 180/φ_f and θ_i = (i + ½)·φ_f/n in degrees, eq. (9).
+
+    θ_i runs across the field of view from 0 (rightmost) to φ_f, so β·θ_i spans
+    0°..180° and the weight peaks straight ahead.
+    """
+    beta = 180.0 / fov_deg  # eq. (9)
+    theta_deg = (np.arange(n_beams, dtype=np.float64) + 0.5) * (fov_deg / n_beams)
+    weights: FloatArray = np.sin(np.radians(beta * theta_deg))
+    return weights
+
+
+def bearing_weight(bearing: float, fov: float) -> float:
+    """α of eq. (9) for one direction ``bearing`` [rad] in the robot frame (0 = ahead).
+
+    θ = bearing + fov/2 is the angle measured from the right edge of the field of
+    view. Directions outside the field of view (behind the robot) weigh 0.
+    """
+    theta = bearing + 0.5 * fov
+    if theta <= 0.0 or theta >= fov:
+        return 0.0
+    return math.sin(math.pi * theta / fov)  # eq. (9) with β·θ in radians = π·θ/φ_f
+
+
+def pool_starts(n_beams: int, sectors: int) -> NDArray[np.intp]:
+    """Start index of each of ``sectors`` equal-angle windows over ``n_beams`` beams.
+
+    b_s = ⌊s·n/m + ½⌋ in integer arithmetic; window s is [b_s, b_{s+1}).
+    """
+    s = np.arange(sectors, dtype=np.int64)
+    return ((2 * s * n_beams + sectors) // (2 * sectors)).astype(np.intp)
+
+
+# ---------------------------------------------------------------------------- configs
+
+
+class _ObservationConfig(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    goal_distance_max: float = Field(
+        10.0, gt=0.0, description="[m] d_g is divided by this and clipped to 1 (must be > 0)"
+    )
+    obstacle_state: bool = Field(
+        False, description="append the nearest scan return (d_o, φ_o); the paper does so for PRSA only"
+    )
+
+
+class _PooledConfig(_ObservationConfig):
+    k: int = Field(5, ge=1, description="pooling window size in beams, eq. (2)/(10) (must be >= 1)")
+    sectors: int | None = Field(
+        None, ge=1, description="number of pooled values m; default ⌈n_beams / k⌉ (must be >= 1)"
+    )
+    strict_pooling: bool = Field(
+        False,
+        description="refuse beam counts that the window does not divide instead of using uneven windows",
+    )
+
+    @model_validator(mode="after")
+    def _k_or_sectors(self) -> _PooledConfig:
+        if self.sectors is not None and "k" in self.model_fields_set:
+            raise ValueError("set either 'k' (window size) or 'sectors' (output size), not both")
+        return self
+
+
+class RawConfig(_ObservationConfig):
+    """``raw``: all n ranges divided by L_max, plus goal and velocity."""
+
+    kind: Literal["raw"] = "raw"
+
+
+class LNConfig(_PooledConfig):
+    """``ln``: min-pooled ranges (eq. 2) divided by L_max, plus goal and velocity."""
+
+    kind: Literal["ln"] = "ln"
+
+
+class RecConfig(_PooledConfig):
+    """``rec``: min-pooled ranges through 1/(y − j), eq. (3), plus goal and velocity."""
+
+    kind: Literal["rec"] = "rec"
+    j: float = Field(0.0, description="[m] offset of eq. (3); must be < L_min of the LiDAR")
+
+
+class IPAPRecConfig(_PooledConfig):
+    """``ipaprec``: min-pooled ranges in metres; the learnable 1/(y − j) lives in the agent."""
+
+    kind: Literal["ipaprec"] = "ipaprec"
+
+
+class PRSAConfig(_PooledConfig):
+    """``prsa``: max-pooled h_i = sin(β·θ_i)·η^{l_i} (eqs. 8–10), goal, nearest obstacle, velocity."""
+
+    kind: Literal["prsa"] = "prsa"
+    eta: float = Field(ETA_PAPER, gt=0.0, lt=1.0, description="[1/m as a base] η of eq. (8), in (0, 1)")
+    obstacle_state: bool = True
+
+
+ObservationConfig = Annotated[
+    RawConfig | LNConfig | RecConfig | IPAPRecConfig | PRSAConfig, Field(discriminator="kind")
+]
+OBSERVATION_CONFIGS: dict[str, type[BaseModel]] = {
+    "raw": RawConfig,
+    "ln": LNConfig,
+    "rec": RecConfig,
+    "ipaprec": IPAPRecConfig,
+    "prsa": PRSAConfig,
+}
+_ADAPTER: TypeAdapter[ObservationConfig] = TypeAdapter(ObservationConfig)
+
+
+def parse_observation_config(
+    value: str | Mapping[str, Any] | BaseModel, source: str | Path | None = None
+) -> ObservationConfig:
+    """A name, a mapping with ``kind`` or a config model -> validated config (else ``InputError``)."""
+    return parse_config(value, _ADAPTER, OBSERVATION_CONFIGS, "observation", source)
+
+
+# -------------------------------------------------------------------------- strategies
+
+
+class Observation(ABC):
+    """An observation strategy: fixed ``size``, a float32 ``space()`` and ``observe(...)``.
+
+    Attributes:
+        config: the validated config.
+        scan_size: m, the number of scan features at the start of the vector.
+        size: total length of the observation.
+        layout: block name -> slice (``scan``, ``goal``, ``obstacle`` if present, ``velocity``).
+    """
+
+    kind: ClassVar[str]
+
+    def __init__(self, config: ObservationConfig, scan: ScanGeometry, robot: VelocityLimits) -> None:
+        self.config = config
+        self.n_beams = int(scan.n_beams)
+        self.fov = math.radians(scan.fov_deg)  # [rad]
+        self.range_min = float(scan.range_min)  # [m]
+        self.range_max = float(scan.range_max)  # [m]
+        self.scan_size = self._scan_size()
+        m = self.scan_size
+        blocks = [("scan", m), ("goal", 2)]
+        if config.obstacle_state:
+            blocks.append(("obstacle", 2))
+        blocks.append(("velocity", 2))
+        self.layout: dict[str, slice] = {}
+        start = 0
+        for name, width in blocks:
+            self.layout[name] = slice(start, start + width)
+            start += width
+        self.size = start
+
+        self._inv_range_max = 1.0 / self.range_max
+        self._inv_goal_max = 1.0 / config.goal_distance_max
+        self._inv_v_max = 1.0 / robot.v_max
+        self._inv_w_max = 1.0 / robot.w_max
+        self._v_low = robot.v_min / robot.v_max
+        self._beam_angles = beam_angles(self.n_beams, self.fov)
+        self._obstacle = config.obstacle_state
+
+        low = np.empty(self.size, np.float32)
+        high = np.empty(self.size, np.float32)
+        low[:m], high[:m] = self._scan_bounds()
+        g = self.layout["goal"].start
+        low[g : g + 2] = (0.0, -1.0)
+        high[g : g + 2] = (1.0, 1.0)
+        if self._obstacle:
+            o = self.layout["obstacle"].start
+            low[o : o + 2] = (0.0, -1.0)
+            high[o : o + 2] = (1.0, 1.0)
+        low[-2:] = (self._v_low, -1.0)
+        high[-2:] = (1.0, 1.0)
+        self._low, self._high = low, high
+
+    def space(self) -> spaces.Box:
+        """The observation space: a float32 Box with per-element bounds."""
+        from gymnasium import spaces  # here, so that the configs stay import-light for specs
+
+        return spaces.Box(self._low.copy(), self._high.copy(), dtype=np.float32)
+
+    def observe(self, ranges: FloatArray, d_goal: float, phi_goal: float, v: float, w: float) -> ObsArray:
+        """One observation from a scan and the robot's goal and velocity state.
+
+        Args:
+            ranges: (n_beams,) float64 ranges [m] clipped to [L_min, L_max], index 0 = rightmost.
+            d_goal: distance to the goal [m], eq. (11).
+            phi_goal: bearing of the goal [rad] in [-π, π], eq. (12).
+            v: linear velocity [m/s]; w: angular velocity [rad/s].
+
+        Returns:
+            A new float32 array of length ``size`` that lies in ``space()``.
+        """
+        obs = np.empty(self.size, np.float32)
+        m = self.scan_size
+        self._scan_features(ranges, obs[:m])
+        obs[m] = min(d_goal * self._inv_goal_max, 1.0)
+        obs[m + 1] = phi_goal * INV_PI
+        if self._obstacle:
+            i = int(ranges.argmin())  # the nearest return the robot can see
+            obs[m + 2] = ranges[i] * self._inv_range_max
+            obs[m + 3] = self._beam_angles[i] * INV_PI
+        obs[-2] = min(max(v * self._inv_v_max, self._v_low), 1.0)
+        obs[-1] = min(max(w * self._inv_w_max, -1.0), 1.0)
+        return obs
+
+    def _scan_size(self) -> int:
+        return self.n_beams
+
+    @abstractmethod
+    def _scan_bounds(self) -> tuple[float, float]:
+        """(low, high) of the scan features."""
+
+    @abstractmethod
+    def _scan_features(self, ranges: FloatArray, out: ObsArray) -> None:
+        """Write the m scan features into ``out`` (a float32 view)."""
+
+
+class Raw(Observation):
+    """All n ranges divided by L_max."""
+
+    kind = "raw"
+
+    def _scan_bounds(self) -> tuple[float, float]:
+        return 0.0, 1.0
+
+    def _scan_features(self, ranges: FloatArray, out: ObsArray) -> None:
+        np.multiply(ranges, self._inv_range_max, out=out)
+
+
+class _Pooled(Observation):
+    """Shared pooling set-up: the window boundaries are computed once, here."""
+
+    def _scan_size(self) -> int:
+        cfg = self.config
+        assert isinstance(cfg, _PooledConfig)
+        n = self.n_beams
+        if cfg.sectors is not None:
+            m, field, what = cfg.sectors, "observation.sectors", f"sectors={cfg.sectors}"
+        else:
+            m, field, what = -(-n // cfg.k), "observation.k", f"k={cfg.k}"
+        if m > n or (cfg.sectors is None and cfg.k > n):
+            raise input_error(
+                None,
+                field,
+                f"{what} needs more beams than the LiDAR has ({n})",
+                f"use a value between 1 and {n}",
+            )
+        uneven = n % m != 0 if cfg.sectors is not None else n % cfg.k != 0
+        if cfg.strict_pooling and uneven:
+            divisors = [d for d in range(1, n + 1) if n % d == 0]
+            raise input_error(
+                None,
+                field,
+                f"{what} does not divide the beam count {n} and strict pooling was asked for",
+                f"use one of {divisors} or set strict_pooling to false (uneven windows, see docs/env.md)",
+            )
+        self._starts = pool_starts(n, m)
+        self._pooled = np.empty(m, np.float64)
+        return m
+
+    @property
+    def windows(self) -> list[tuple[int, int]]:
+        """Beam index range [start, stop) of each sector, right to left."""
+        stops = [*self._starts[1:].tolist(), self.n_beams]
+        return list(zip(self._starts.tolist(), stops, strict=True))
+
+    def _min_pool(self, ranges: FloatArray) -> FloatArray:
+        np.minimum.reduceat(ranges, self._starts, out=self._pooled)  # eq. (2)
+        return self._pooled
+
+
+class LN(_Pooled):
+    """Min-pooled ranges divided by L_max, eq. (2) then LN(y) = y / L_max."""
+
+    kind = "ln"
+
+    def _scan_bounds(self) -> tuple[float, float]:
+        return 0.0, 1.0
+
+    def _scan_features(self, ranges: FloatArray, out: ObsArray) -> None:
+        np.multiply(self._min_pool(ranges), self._inv_range_max, out=out)
+
+
+class Rec(_Pooled):
+    """Min-pooled ranges through Rec(y) = 1/(y − j), eq. (3)."""
+
+    kind = "rec"
+
+    def __init__(self, config: ObservationConfig, scan: ScanGeometry, robot: VelocityLimits) -> None:
+        assert isinstance(config, RecConfig)
+        if not config.j < scan.range_min:
+            raise input_error(
+                None,
+                "observation.j",
+                f"j={config.j} must be < L_min={scan.range_min} m (eq. 3 divides by y − j)",
+                f"use a value below {scan.range_min}, e.g. 0.0",
+            )
+        self._j = config.j
+        super().__init__(config, scan, robot)
+
+    def _scan_bounds(self) -> tuple[float, float]:
+        return 0.0, 1.0 / (self.range_min - self._j)
+
+    def _scan_features(self, ranges: FloatArray, out: ObsArray) -> None:
+        pooled = self._min_pool(ranges)
+        np.subtract(pooled, self._j, out=pooled)
+        np.divide(1.0, pooled, out=out)  # eq. (3)
+
+
+class IPAPRec(_Pooled):
+    """Min-pooled ranges y [m], eq. (2); the agent's IPAPRec layer applies 1/(y − j_learned)."""
+
+    kind = "ipaprec"
+
+    def _scan_bounds(self) -> tuple[float, float]:
+        return 0.0, self.range_max
+
+    def _scan_features(self, ranges: FloatArray, out: ObsArray) -> None:
+        out[:] = self._min_pool(ranges)
+
+
+class PRSA(_Pooled):
+    """Potential risk state augmentation: z_s = max_{i ∈ s} sin(β·θ_i)·η^{l_i}, eqs. (8)–(10).
+
+    l_i is the raw range in metres, so with η = e^{-1} an obstacle 1 m straight
+    ahead gives sin(90°)·e^{-1} ≈ 0.368 and the same obstacle at the edge of the field
+    of view gives ≈ 0.
+    """
+
+    kind = "prsa"
+
+    def __init__(self, config: ObservationConfig, scan: ScanGeometry, robot: VelocityLimits) -> None:
+        assert isinstance(config, PRSAConfig)
+        super().__init__(config, scan, robot)
+        self._eta = config.eta
+        self._log_eta = math.log(config.eta)
+        self._weights = prsa_weights(self.n_beams, scan.fov_deg)
+        self._h = np.empty(self.n_beams, np.float64)
+
+    def _scan_bounds(self) -> tuple[float, float]:
+        return 0.0, 1.0
+
+    def _scan_features(self, ranges: FloatArray, out: ObsArray) -> None:
+        h = self._h
+        np.multiply(ranges, self._log_eta, out=h)
+        np.exp(h, out=h)  # η^{l_i}
+        np.multiply(h, self._weights, out=h)  # eq. (8)
+        np.maximum.reduceat(h, self._starts, out=self._pooled)  # eq. (10)
+        out[:] = self._pooled
+
+    def threat(self, ranges: FloatArray) -> FloatArray:
+        """h_i of eq. (8) for every beam (a copy; for figures and tests)."""
+        return np.asarray(self._weights * np.power(self._eta, ranges), dtype=np.float64)
+
+
+_STRATEGIES: dict[str, type[Observation]] = {cls.kind: cls for cls in (Raw, LN, Rec, IPAPRec, PRSA)}
+
+
+def make_observation(
+    config: str | Mapping[str, Any] | BaseModel,
+    lidar: ScanGeometry | None = None,
+    robot: VelocityLimits | None = None,
+) -> Observation:
+    """Build the observation strategy for ``config`` (a name, a mapping or a config).
+
+    Raises ``InputError`` naming the field and the allowed range for an unknown name,
+    an out-of-range parameter, or a parameter that does not fit this LiDAR.
+    """
+    cfg = parse_observation_config(config)
+    return _STRATEGIES[cfg.kind](cfg, lidar or ScanSpec(), robot or RobotLimits())

@@ -1,0 +1,321 @@
+"""Figures 7-11 of the paper, drawn only from tracked runs (``prsa figure N --out FILE``).
+
+* Fig. 7: R_Ae (eq. 24) and the total navigation risk per training episode, averaged
+  over windows of ``report.window`` (12) consecutive episodes, mean ± std over seeds;
+  from the metric histories ``train/R_Ae`` and ``train/total_risk``.
+* Fig. 8: trajectories of the evaluation episodes (artifact ``trajectories/<env>.json``),
+  one panel per (env, configuration); crosses mark collisions, triangles "lost".
+* Fig. 9: success rate of the periodic evaluations during training
+  (``eval/<env>/SR``), one panel per env, mean ± std over seeds.
+* Figs. 10 and 11: bars of SR and CR (10) and MNR and MNS (11) per scenario and
+  method, mean ± std over seeds, recomputed from the per-episode records.
+
+Which MLflow experiment holds the runs comes from ``./experiments.toml`` (fig7 →
+table3, fig8/fig9 → table4, fig11 → fig10), as for ``prsa table``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from prsa_cli.errors import NotFoundError
+from prsa_cli.experiments.tables import (
+    METRICS,
+    Layout,
+    collect_eval_sets,
+    latest_train_runs,
+    resolve_layout,
+    table_from_store,
+)
+from prsa_cli.tracking import runs as tags
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from mlflow.entities import Run
+
+    from prsa_cli.simulator.geometry import WorldSpec
+    from prsa_cli.tracking.store import Store
+
+
+def _plt() -> Any:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _open(which: str) -> tuple[Store, Layout]:
+    from prsa_cli.tracking.store import Store
+
+    return Store.open(create=False), resolve_layout(which)
+
+
+def _by_config(runs: Sequence[Run]) -> list[tuple[str, list[Run]]]:
+    """Training runs grouped by configuration label, in the spec's order."""
+    groups: dict[tuple[int, str], list[Run]] = {}
+    for run in runs:
+        t = run.data.tags
+        key = (int(t.get("prsa.config_index", "0") or 0), t.get("prsa.label", t.get(tags.CONFIGURATION, "")))
+        groups.setdefault(key, []).append(run)
+    return [
+        (label, sorted(rs, key=lambda r: int(r.data.tags.get(tags.SEED, "0"))))
+        for (_, label), rs in sorted(groups.items())
+    ]
+
+
+def _history(store: Store, run: Run, key: str) -> tuple[np.ndarray, np.ndarray]:
+    points = sorted(
+        store.client.get_metric_history(run.info.run_id, key), key=lambda p: (p.step, p.timestamp)
+    )
+    dedup: dict[int, float] = {}
+    for p in points:  # a resumed run may log a step twice: the later value wins
+        dedup[int(p.step)] = float(p.value)
+    steps = np.array(sorted(dedup), dtype=np.float64)
+    return steps, np.array([dedup[int(s)] for s in steps], dtype=np.float64)
+
+
+def _mean_std(series: Sequence[tuple[np.ndarray, np.ndarray]]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Align seeds on their common length; x = the mean of the seeds' x."""
+    series = [s for s in series if s[0].size]
+    if not series:
+        return np.array([]), np.array([]), np.array([])
+    n = min(s[0].size for s in series)
+    xs = np.stack([s[0][:n] for s in series])
+    ys = np.stack([s[1][:n] for s in series])
+    std = ys.std(axis=0, ddof=1) if len(series) > 1 else np.zeros(n)
+    return xs.mean(axis=0), ys.mean(axis=0), std
+
+
+def _save(fig: Any, out: Path) -> Path:
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=130, bbox_inches="tight")
+    _plt().close(fig)
+    return out
+
+
+def _need(runs: Sequence[Run], layout: Layout) -> None:
+    if not runs:
+        raise NotFoundError(
+            f"no finished training runs in MLflow experiment '{layout.tracking}' for {layout.name}. "
+            f"Fix: prsa train experiments.toml --exp {layout.name}"
+        )
+
+
+# =========================================================================== Fig. 7
+def draw_figure7(out: Path, which: str = "7") -> Path:
+    """Average extrinsic reward and total navigation risk during training (windows of 12 episodes)."""
+    store, layout = _open(which)
+    runs = latest_train_runs(store, layout.tracking)
+    _need(runs, layout)
+    window = layout.report.window if layout.report else 12
+    plt = _plt()
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    for key, ax, ylabel in (
+        ("train/R_Ae", axes[0], "R_Ae (eq. 24)"),
+        ("train/total_risk", axes[1], "total navigation risk Σ R_I"),
+    ):
+        for label, group in _by_config(runs):
+            series = []
+            for run in group:
+                steps, values = _history(store, run, key)
+                k = values.size // window
+                if k == 0:
+                    continue
+                series.append(
+                    (
+                        steps[: k * window].reshape(k, window)[:, -1],
+                        values[: k * window].reshape(k, window).mean(axis=1),
+                    )
+                )
+            x, y, s = _mean_std(series)
+            if x.size:
+                ax.plot(x, y, label=label)
+                ax.fill_between(x, y - s, y + s, alpha=0.2)
+        ax.set_xlabel("env steps")
+        ax.set_ylabel(ylabel)
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=8)
+    fig.suptitle(
+        f"{layout.title}\n(mean ± std over seeds; each point averages {window} episodes)", fontsize=9
+    )
+    return _save(fig, out)
+
+
+# =========================================================================== Fig. 8
+def draw_world(ax: Axes, world: WorldSpec) -> None:
+    """Static obstacles and walls of ``world`` as matplotlib patches."""
+    from matplotlib.patches import Circle as CirclePatch
+    from matplotlib.patches import Polygon as PolygonPatch
+
+    from prsa_cli.simulator.geometry import Circle, Segment, shape_vertices
+
+    for shape in world.static_shapes():
+        if isinstance(shape, Circle):
+            ax.add_patch(CirclePatch(shape.center, shape.radius, color="0.45"))
+        elif isinstance(shape, Segment):
+            ax.plot([shape.a[0], shape.b[0]], [shape.a[1], shape.b[1]], color="0.1", lw=1.5)
+        else:
+            ax.add_patch(PolygonPatch(list(shape_vertices(shape)), closed=True, color="0.45"))
+    for obstacle in world.dynamic:
+        c = obstacle.shape.center
+        ax.plot([c[0]], [c[1]], marker="s", color="tab:orange", ms=5)
+    x0, y0, x1, y1 = world.bounds
+    ax.set_xlim(x0 - 0.3, x1 + 0.3)
+    ax.set_ylim(y0 - 0.3, y1 + 0.3)
+    ax.set_aspect("equal")
+
+
+def draw_trajectories(
+    ax: Axes, world: WorldSpec, episodes: Sequence[dict[str, Any]], max_episodes: int
+) -> None:
+    draw_world(ax, world)
+    colors = {"success": "tab:blue", "collision": "tab:red", "lost": "tab:purple"}
+    for ep in [e for e in episodes if e.get("repeat", 0) == 0][:max_episodes]:
+        xy = np.asarray(ep["xy"], dtype=np.float64)
+        if xy.size == 0:
+            continue
+        ax.plot(xy[:, 0], xy[:, 1], color=colors.get(ep["outcome"], "k"), lw=0.8, alpha=0.8)
+        ax.plot([ep["goal"][0]], [ep["goal"][1]], marker="*", color="tab:green", ms=6)
+        if ep["outcome"] == "collision":
+            ax.plot([xy[-1, 0]], [xy[-1, 1]], marker="x", color="tab:red", ms=7, mew=2)
+        elif ep["outcome"] == "lost":
+            ax.plot([xy[-1, 0]], [xy[-1, 1]], marker="^", color="tab:purple", ms=6)
+
+
+def draw_figure8(out: Path, which: str = "8", max_episodes: int = 10) -> Path:
+    """Trajectories per (env, configuration), from the latest evaluation of the lowest seed."""
+    from prsa_cli.simulator.catalog import load_world
+
+    store, layout = _open(which)
+    sets, _ = collect_eval_sets(store, layout.tracking)
+    if not sets:
+        raise NotFoundError(
+            f"no evaluated runs in MLflow experiment '{layout.tracking}'. Fix: prsa eval --exp "
+            f"{layout.tracking}"
+        )
+    envs = list(dict.fromkeys(s.env for s in sets))
+    configs = list(dict.fromkeys(s.label for s in sets))
+    plt = _plt()
+    fig, axes = plt.subplots(
+        len(envs), len(configs), figsize=(3.2 * len(configs), 3.2 * len(envs)), squeeze=False
+    )
+    eval_runs: dict[str, Run] = {}
+    for i, env in enumerate(envs):
+        for j, label in enumerate(configs):
+            ax = axes[i][j]
+            mine = sorted((s for s in sets if s.env == env and s.label == label), key=lambda s: s.seed)
+            if not mine:
+                ax.axis("off")
+                continue
+            chosen = mine[0]
+            run = eval_runs.get(chosen.eval_run) or store.client.get_run(chosen.eval_run)
+            eval_runs[chosen.eval_run] = run
+            path = store.fetch_artifact(run, f"trajectories/{_safe(env)}.json")
+            if path is None:
+                ax.axis("off")
+                continue
+            data = json.loads(path.read_text())
+            draw_trajectories(ax, load_world(data["world"]), data["episodes"], max_episodes)
+            ax.set_title(f"{label} — {env} (seed {chosen.seed})", fontsize=8)
+            ax.tick_params(labelsize=6)
+    fig.suptitle(
+        f"{layout.title}\nblue: success, x: collision, ▲: lost; first {max_episodes} tasks", fontsize=9
+    )
+    return _save(fig, out)
+
+
+def _safe(name: str) -> str:
+    return "".join(ch if ch.isalnum() or ch in "-_.@" else "_" for ch in name)
+
+
+# =========================================================================== Fig. 9
+def draw_figure9(out: Path, which: str = "9") -> Path:
+    """Success rate of the periodic evaluations during training, per env, mean ± std over seeds."""
+    store, layout = _open(which)
+    runs = latest_train_runs(store, layout.tracking)
+    _need(runs, layout)
+    envs: list[str] = []
+    for run in runs:
+        for key in run.data.metrics:
+            if key.startswith("eval/") and key.endswith("/SR"):
+                env = key[len("eval/") : -len("/SR")]
+                if env not in envs:
+                    envs.append(env)
+    if not envs:
+        raise NotFoundError(f"the runs of '{layout.tracking}' logged no periodic evaluation (eval/<env>/SR).")
+    order = ["train", "senv0", "senv1", "senv2", "senv3"]
+    envs.sort(key=lambda e: (order.index(e) if e in order else len(order), e))
+    plt = _plt()
+    fig, axes = plt.subplots(1, len(envs), figsize=(3.6 * len(envs), 3.4), squeeze=False, sharey=True)
+    for ax, env in zip(axes[0], envs, strict=True):
+        for label, group in _by_config(runs):
+            x, y, s = _mean_std([_history(store, r, f"eval/{env}/SR") for r in group])
+            if x.size:
+                ax.plot(x, 100 * y, label=label)
+                ax.fill_between(x, 100 * (y - s), 100 * (y + s), alpha=0.2)
+        ax.set_title(env)
+        ax.set_xlabel("env steps")
+        ax.set_ylim(-5, 105)
+        ax.grid(alpha=0.3)
+    axes[0][0].set_ylabel("success rate (%)")
+    axes[0][0].legend(fontsize=8)
+    fig.suptitle(f"{layout.title}\n(mean ± std over seeds)", fontsize=9)
+    return _save(fig, out)
+
+
+# =========================================================================== Figs. 10 and 11
+def _bars(out: Path, which: str, default_metrics: Sequence[str]) -> Path:
+    store, layout = _open(which)
+    metrics = list(layout.report.metrics) if layout.report else list(default_metrics)
+    table = table_from_store(store, layout, metrics=metrics)
+    envs = list(dict.fromkeys(r.env for r in table.rows))
+    configs = list(dict.fromkeys(r.configuration for r in table.rows))
+    plt = _plt()
+    fig, axes = plt.subplots(1, len(metrics), figsize=(5.5 * len(metrics), 3.8), squeeze=False)
+    width = 0.8 / max(len(configs), 1)
+    for ax, metric in zip(axes[0], metrics, strict=True):
+        for j, label in enumerate(configs):
+            means, stds = [], []
+            for env in envs:
+                row = next((r for r in table.rows if r.configuration == label and r.env == env), None)
+                cell = row.cells[metric] if row else None
+                means.append(cell.mean if cell and math.isfinite(cell.mean) else np.nan)
+                stds.append(cell.std if cell and math.isfinite(cell.std) else 0.0)
+            xs = np.arange(len(envs)) + (j - (len(configs) - 1) / 2) * width
+            ax.bar(xs, means, width, yerr=stds, capsize=2, label=label)
+        unit = METRICS[metric].unit
+        ax.set_ylabel(f"{metric} ({unit})" if unit else metric)
+        ax.set_xticks(np.arange(len(envs)), envs)
+        ax.grid(axis="y", alpha=0.3)
+    axes[0][0].legend(fontsize=7)
+    fig.suptitle(f"{layout.title}\n(mean ± std over seeds, from the per-episode records)", fontsize=9)
+    return _save(fig, out)
+
+
+def draw_figure10(out: Path, which: str = "10") -> Path:
+    """SR and CR per scenario (S, D1, D2) and method."""
+    return _bars(out, which, ("SR", "CR"))
+
+
+def draw_figure11(out: Path, which: str = "11") -> Path:
+    """MNR and MNS per scenario (S, D1, D2) and method."""
+    return _bars(out, which, ("MNR", "MNS"))
+
+
+def draw_eval_trajectories(
+    out: Path, world: WorldSpec, episodes: Sequence[dict[str, Any]], title: str
+) -> Path:
+    """One evaluation's trajectories (logged by ``prsa eval`` as ``figures/<env>.png``)."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(5, 5))
+    draw_trajectories(ax, world, episodes, max_episodes=len(episodes))
+    ax.set_title(title, fontsize=8)
+    return _save(fig, out)

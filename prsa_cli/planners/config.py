@@ -1,0 +1,225 @@
+"""Validated parameters of the classical planners (APF and the MoveBase-style stack).
+
+Import-light on purpose (pydantic only), so the experiment spec can put
+``algorithm = "apf"`` or ``algorithm = "movebase"`` in its discriminated union
+without pulling in numba. Every number carries its unit; ranges reject the
+nonsense (negative gains, ``sim_time <= 0``, a sample count < 1) before any
+episode starts. :func:`parse_planner_config` turns a pydantic ``ValidationError``
+into :class:`prsa_cli.errors.InputError` (exit code 2).
+
+Defaults start from the ROS 1 defaults of ``costmap_2d``, ``global_planner`` /
+``navfn``, ``dwa_local_planner`` and ``move_base`` and are adapted to this robot
+(v <= 0.5 m/s, |w| <= 0.8 rad/s, D_coll = 0.35 m, 10 Hz); ``docs/planners.md``
+lists each one beside its ROS value and says why it moved.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from prsa_cli.errors import InputError, input_error
+
+_FROZEN = ConfigDict(extra="forbid", frozen=True)
+
+
+class APFConfig(BaseModel):
+    """Mapless artificial potential field (Khatib 1986) on the LiDAR scan.
+
+    The "force" is a desired velocity in the robot frame, so it is measured in [m/s].
+    """
+
+    model_config = _FROZEN
+
+    kind: Literal["apf"] = "apf"
+    k_att: float = Field(
+        0.6, gt=0.0, description="attractive gain [1/s]: F_att = k_att * d_g (quadratic zone)"
+    )
+    d_att: float = Field(
+        1.0,
+        gt=0.0,
+        description="[m] goal distance beyond which the attraction is conic (|F_att| = k_att * d_att)",
+    )
+    k_rep: float = Field(
+        0.03,
+        ge=0.0,
+        description="repulsive gain [m^4/(s rad)]: F = k_rep (1/rho - 1/rho0) / rho^2 per rad of scan",
+    )
+    rho0: float = Field(
+        1.0, gt=0.0, description="[m] influence distance of an obstacle (clearance, not range)"
+    )
+    rho_min: float = Field(
+        0.02, gt=0.0, description="[m] smallest clearance used in the Khatib term (no 1/0)"
+    )
+    k_w: float = Field(1.5, gt=0.0, description="heading gain [1/s]: w = k_w * angle(F)")
+    heading_slowdown: bool = Field(
+        True, description="scale v by cos(angle(F)); v = 0 when F points backwards"
+    )
+
+
+class CostmapConfig(BaseModel):
+    """``costmap_2d`` parameters shared by the global and the local costmap."""
+
+    model_config = _FROZEN
+
+    resolution: float = Field(0.05, gt=0.0, le=0.5, description="[m/cell]")
+    footprint_padding: float = Field(
+        0.1,
+        ge=0.0,
+        description="[m] added to the robot radius: inscribed 0.4 m = D_coll + one cell (quantization)",
+    )
+    inflation_radius: float = Field(0.8, gt=0.0, description="[m] distance up to which costs are inflated")
+    cost_scaling_factor: float = Field(
+        5.0, gt=0.0, description="[1/m] cost = 252 exp(-factor (d - inscribed)) inside the inflation radius"
+    )
+    obstacle_range: float = Field(2.5, gt=0.0, description="[m] LiDAR returns up to this range are marked")
+    raytrace_range: float = Field(
+        3.0, gt=0.0, description="[m] free space is cleared along beams up to this range"
+    )
+    local_size: float = Field(4.0, gt=0.0, description="[m] side of the rolling-window local costmap")
+    map_padding: float = Field(1.0, ge=0.0, description="[m] free margin added around the world bounds")
+
+
+class GlobalPlannerConfig(BaseModel):
+    """NavFn / ``global_planner``-like grid search."""
+
+    model_config = _FROZEN
+
+    algorithm: Literal["dijkstra", "astar"] = "dijkstra"
+    neutral_cost: float = Field(
+        50.0, gt=0.0, description="cost of one free cell step [-] (global_planner default)"
+    )
+    cost_factor: float = Field(3.0, ge=0.0, description="weight of the costmap value in the step cost [-]")
+    lethal_cost: int = Field(253, ge=1, le=255, description="cells with cost >= this are impassable [-]")
+    planner_frequency: float = Field(
+        1.0, ge=0.0, description="[Hz] replanning rate; 0 plans once per goal and on failures (ROS default)"
+    )
+
+
+class DWAConfig(BaseModel):
+    """``dwa_local_planner`` parameters (the names are the ROS ones)."""
+
+    model_config = _FROZEN
+
+    max_vel_x: float = Field(0.5, gt=0.0, description="[m/s]")
+    min_vel_x: float = Field(0.0, ge=0.0, description="[m/s] (this robot cannot reverse)")
+    max_vel_theta: float = Field(0.8, gt=0.0, description="[rad/s]")
+    min_trans_vel: float = Field(
+        0.05, ge=0.0, description="[m/s] with |w| < min_rot_vel, slower samples are dropped"
+    )
+    min_rot_vel: float = Field(0.2, ge=0.0, description="[rad/s] see min_trans_vel")
+    acc_lim_x: float = Field(
+        2.5, gt=0.0, description="[m/s^2] sets the dynamic window with the control period"
+    )
+    acc_lim_theta: float = Field(3.2, gt=0.0, description="[rad/s^2]")
+    vx_samples: int = Field(20, ge=1, description="[-] linear-velocity samples in the window")
+    vth_samples: int = Field(40, ge=1, description="[-] angular-velocity samples in the window")
+    sim_time: float = Field(1.7, gt=0.0, le=10.0, description="[s] forward-simulation horizon")
+    sim_granularity: float = Field(0.025, gt=0.0, description="[m] step between trajectory points")
+    angular_sim_granularity: float = Field(0.1, gt=0.0, description="[rad] step between trajectory points")
+    path_distance_bias: float = Field(
+        32.0, ge=0.0, description="[1/m] weight of the distance to the global path"
+    )
+    goal_distance_bias: float = Field(
+        24.0, ge=0.0, description="[1/m] weight of the distance to the local goal"
+    )
+    occdist_scale: float = Field(
+        0.02, ge=0.0, description="[-] weight of the max costmap value on the trajectory"
+    )
+    forward_point_distance: float = Field(
+        0.325, ge=0.0, description="[m] nose point for the alignment critics"
+    )
+    oscillation_reset_dist: float = Field(
+        0.05, ge=0.0, description="[m] travel that resets oscillation flags"
+    )
+    oscillation_reset_angle: float = Field(
+        0.2, ge=0.0, description="[rad] rotation that resets oscillation flags"
+    )
+    prune_distance: float = Field(1.0, gt=0.0, description="[m] plan points passed farther behind are pruned")
+
+
+RecoveryBehavior = Literal["conservative_reset", "rotate", "aggressive_reset"]
+
+
+class RecoveryConfig(BaseModel):
+    """``move_base`` recovery: the behaviours are tried in order; after the last one, it gives up."""
+
+    model_config = _FROZEN
+
+    behaviors: tuple[RecoveryBehavior, ...] = ("conservative_reset", "rotate", "aggressive_reset", "rotate")
+    conservative_reset_dist: float = Field(
+        3.0, gt=0.0, description="[m] marks outside this square are forgotten"
+    )
+    aggressive_reset_factor: float = Field(
+        4.0, gt=0.0, description="[-] aggressive reset square = factor * inscribed radius (ROS: 4)"
+    )
+    planner_patience: float = Field(
+        5.0, ge=0.0, description="[s] planning may fail this long before recovery"
+    )
+    controller_patience: float = Field(15.0, ge=0.0, description="[s] DWA may fail this long before recovery")
+    oscillation_timeout: float = Field(
+        10.0, ge=0.0, description="[s] no progress this long triggers recovery; 0 off"
+    )
+    oscillation_distance: float = Field(0.2, gt=0.0, description="[m] travel that counts as progress")
+    rotate_speed: float = Field(
+        0.8, gt=0.0, description="[rad/s] in-place rotation speed of the rotate recovery"
+    )
+
+
+class MoveBaseConfig(BaseModel):
+    """The MoveBase-style stack: global planner on the inflated map, DWA, recoveries."""
+
+    model_config = _FROZEN
+
+    kind: Literal["movebase"] = "movebase"
+    costmap: CostmapConfig = CostmapConfig()
+    global_planner: GlobalPlannerConfig = GlobalPlannerConfig()
+    dwa: DWAConfig = DWAConfig()
+    recovery: RecoveryConfig = RecoveryConfig()
+
+    @model_validator(mode="after")
+    def _consistent(self) -> MoveBaseConfig:
+        if self.dwa.min_vel_x > self.dwa.max_vel_x:
+            raise ValueError("dwa.min_vel_x must not exceed dwa.max_vel_x")
+        if self.costmap.raytrace_range < self.costmap.obstacle_range:
+            raise ValueError(
+                "costmap.raytrace_range must be >= costmap.obstacle_range (stale marks would stay)"
+            )
+        if self.costmap.inflation_radius < self.costmap.resolution:
+            raise ValueError("costmap.inflation_radius must be at least one cell (costmap.resolution)")
+        return self
+
+
+PlannerConfig = APFConfig | MoveBaseConfig
+
+
+def parse_planner_config(data: dict[str, Any], source: str | Path | None = None) -> PlannerConfig:
+    """Validate a planner table (``{"kind": "apf", ...}``); bad input raises :class:`InputError` (exit 2)."""
+    kind = data.get("kind")
+    model: type[APFConfig] | type[MoveBaseConfig]
+    if kind == "apf":
+        model = APFConfig
+    elif kind == "movebase":
+        model = MoveBaseConfig
+    else:
+        raise input_error(
+            source, "kind", f"unknown planner {kind!r}", "use kind = 'apf' or kind = 'movebase'"
+        )
+    try:
+        return model.model_validate(data)
+    except ValidationError as exc:
+        raise _validation_to_input_error(exc, source) from None
+
+
+def _validation_to_input_error(exc: ValidationError, source: str | Path | None) -> InputError:
+    first = exc.errors()[0]
+    field = ".".join(str(part) for part in first["loc"]) or None
+    given = (
+        f" (given: {first['input']!r})" if "input" in first and not isinstance(first["input"], dict) else ""
+    )
+    more = f"; and {len(exc.errors()) - 1} more problem(s)" if len(exc.errors()) > 1 else ""
+    return input_error(
+        source, field, f"{first['msg']}{given}{more}", "see docs/planners.md for the allowed ranges"
+    )

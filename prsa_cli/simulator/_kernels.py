@@ -1,0 +1,454 @@
+"""numba kernels of the simulator's hot path: dynamic obstacles, LiDAR scan, nearest obstacle.
+
+One call of :func:`step_kernel` moves the dynamic obstacles to time ``t``, casts all
+beams against static and dynamic geometry and measures the exact signed distance
+from the robot centre to the nearest obstacle surface. Culling keeps it cheap:
+
+* range culling: a shape (or a polygon's bounding circle) farther than ``range_max``
+  casts no beams, and is skipped entirely once it is also farther than the nearest
+  obstacle found so far;
+* angular culling: a segment or circle only tests the beams inside the angular
+  interval it subtends as seen from the robot.
+
+Semantics follow pymunk's ``segment_query_first`` (the oracle in the tests): polygon
+edges are one-sided (a ray only hits an edge whose outer side it starts on), walls of
+type ``Segment`` are two-sided, circles are hit on entry, and a ray that starts inside
+a polygon or circle hits at distance 0.
+
+``info`` layout written by the kernels: see the ``INFO_*`` indices.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from collections.abc import Callable
+from typing import Any, TypeVar
+
+import numpy as np
+
+from prsa_cli.simulator.scene import (
+    INFO_BEARING,
+    INFO_D,
+    INFO_D_STATIC,
+    INFO_INSIDE,
+    INFO_QX,
+    INFO_QY,
+)
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+TWO_PI = 2.0 * math.pi
+# slack of the angular beam window [beam spacings]: the window only selects candidate
+# beams, the exact ray test decides, so a wider window is always correct
+_WIN_EPS = 1e-4
+
+
+def _jit(fn: F) -> F:
+    """``numba.njit(cache=True)``; without a writable cache directory, compile in memory."""
+    import numba
+
+    try:
+        return numba.njit(cache=True, nogil=True)(fn)  # type: ignore[no-any-return]
+    except RuntimeError as exc:  # "cannot cache function ...: no locator available"
+        warnings.warn(f"numba cache unavailable ({exc}); compiling in memory", RuntimeWarning, stacklevel=2)
+        return numba.njit(cache=False, nogil=True)(fn)  # type: ignore[no-any-return]
+
+
+@_jit
+def _closest(px: float, py: float, ax: float, ay: float, bx: float, by: float) -> tuple[float, float, float]:
+    ex = bx - ax
+    ey = by - ay
+    l2 = ex * ex + ey * ey
+    u = 0.0
+    if l2 > 0.0:
+        u = ((px - ax) * ex + (py - ay) * ey) / l2
+        if u < 0.0:
+            u = 0.0
+        elif u > 1.0:
+            u = 1.0
+    qx = ax + u * ex
+    qy = ay + u * ey
+    dx = px - qx
+    dy = py - qy
+    return math.sqrt(dx * dx + dy * dy), qx, qy
+
+
+@_jit
+def _window(lo: float, width: float, a0: float, da: float, n: int) -> tuple[int, int, int, int]:
+    """Beam index ranges [i0, i1] and [j0, j1] whose angles fall in [lo, lo + width] (mod 2 pi)."""
+    rel = (lo - a0) % TWO_PI
+    i0 = math.ceil(rel / da - _WIN_EPS)
+    i1 = math.floor((rel + width) / da + _WIN_EPS)
+    if i0 < 0:
+        i0 = 0
+    if i1 > n - 1:
+        i1 = n - 1
+    rel2 = rel - TWO_PI
+    j0 = math.ceil(rel2 / da - _WIN_EPS)
+    j1 = math.floor((rel2 + width) / da + _WIN_EPS)
+    if j0 < 0:
+        j0 = 0
+    if j1 > n - 1:
+        j1 = n - 1
+    return i0, i1, j0, j1
+
+
+@_jit
+def _cast_seg_range(
+    px: float, py: float, ax: float, ay: float, bx: float, by: float,
+    cb: np.ndarray, sb: np.ndarray, i0: int, i1: int, ranges: np.ndarray,
+) -> None:  # fmt: skip
+    ex = bx - ax
+    ey = by - ay
+    wx = ax - px
+    wy = ay - py
+    for i in range(i0, i1 + 1):
+        dx = cb[i]
+        dy = sb[i]
+        den = dx * ey - dy * ex
+        if den == 0.0:
+            continue
+        t = (wx * ey - wy * ex) / den
+        if t < 0.0 or t >= ranges[i]:
+            continue
+        s = (wx * dy - wy * dx) / den
+        if s < 0.0 or s > 1.0:
+            continue
+        ranges[i] = t
+
+
+@_jit
+def _cast_seg(
+    px: float, py: float, th: float, ax: float, ay: float, bx: float, by: float, dist: float,
+    cb: np.ndarray, sb: np.ndarray, a0: float, da: float, ranges: np.ndarray,
+) -> None:  # fmt: skip
+    n = ranges.shape[0]
+    if dist < 1e-12:
+        _cast_seg_range(px, py, ax, ay, bx, by, cb, sb, 0, n - 1, ranges)
+        return
+    pa = math.atan2(ay - py, ax - px) - th
+    pb = math.atan2(by - py, bx - px) - th
+    span = (pb - pa + math.pi) % TWO_PI - math.pi
+    if span >= 0.0:
+        lo = pa
+        width = span
+    else:
+        lo = pb
+        width = -span
+    if width > math.pi - 1e-9:  # robot (nearly) on the segment's line: no reliable window
+        _cast_seg_range(px, py, ax, ay, bx, by, cb, sb, 0, n - 1, ranges)
+        return
+    i0, i1, j0, j1 = _window(lo, width, a0, da, n)
+    if i0 <= i1:
+        _cast_seg_range(px, py, ax, ay, bx, by, cb, sb, i0, i1, ranges)
+    if j0 <= j1:
+        _cast_seg_range(px, py, ax, ay, bx, by, cb, sb, j0, j1, ranges)
+
+
+@_jit
+def _cast_circle(
+    px: float, py: float, th: float, cx: float, cy: float, r: float, dc: float,
+    cb: np.ndarray, sb: np.ndarray, a0: float, da: float, ranges: np.ndarray,
+) -> None:  # fmt: skip
+    """Entry hits of the beams on a circle; the robot centre is outside it (dc > r)."""
+    n = ranges.shape[0]
+    ox = cx - px
+    oy = cy - py
+    c = ox * ox + oy * oy - r * r
+    half = math.asin(min(1.0, r / dc))
+    lo = math.atan2(oy, ox) - th - half
+    i0, i1, j0, j1 = _window(lo, 2.0 * half, a0, da, n)
+    for k in range(2):
+        lo_i = i0 if k == 0 else j0
+        hi_i = i1 if k == 0 else j1
+        for i in range(lo_i, hi_i + 1):
+            b = ox * cb[i] + oy * sb[i]
+            if b <= 0.0:
+                continue
+            disc = b * b - c
+            if disc < 0.0:
+                continue
+            t = b - math.sqrt(disc)
+            if 0.0 <= t < ranges[i]:
+                ranges[i] = t
+
+
+@_jit
+def _polygon(
+    px: float, py: float, th: float, pe: np.ndarray, lo: int, hi: int, ox: float, oy: float,
+    bcx: float, bcy: float, bcr: float, best: float, range_max: float,
+    cb: np.ndarray, sb: np.ndarray, a0: float, da: float, ranges: np.ndarray,
+) -> tuple[float, float, float, bool]:  # fmt: skip
+    """Scan one convex polygon (edges ``pe[lo:hi]`` shifted by (ox, oy)).
+
+    Returns its signed distance (negative inside), the nearest point, and whether the
+    robot centre is inside; returns ``(inf, 0, 0, False)`` when the polygon is culled.
+    """
+    dcx = bcx - px
+    dcy = bcy - py
+    dc = math.sqrt(dcx * dcx + dcy * dcy)
+    lower = dc - bcr
+    scan = lower < range_max
+    if not scan and lower >= best:
+        return math.inf, 0.0, 0.0, False
+    could_be_inside = dc <= bcr
+    inside = could_be_inside
+    dmin = math.inf
+    qx_best = 0.0
+    qy_best = 0.0
+    for j in range(lo, hi):
+        ax = pe[j, 0] + ox
+        ay = pe[j, 1] + oy
+        bx = pe[j, 2] + ox
+        by = pe[j, 3] + oy
+        d, qx, qy = _closest(px, py, ax, ay, bx, by)
+        if d < dmin:
+            dmin = d
+            qx_best = qx
+            qy_best = qy
+        cross = (bx - ax) * (py - ay) - (by - ay) * (px - ax)
+        if cross > 0.0:
+            continue  # robot on the inner side of this edge: one-sided, no hit
+        inside = False
+        if scan and d < range_max:
+            _cast_seg(px, py, th, ax, ay, bx, by, d, cb, sb, a0, da, ranges)
+    if inside:
+        return -dmin, qx_best, qy_best, True
+    return dmin, qx_best, qy_best, False
+
+
+@_jit
+def _place_dynamic(
+    t: float, speed: np.ndarray, path_pts: np.ndarray, path_cum: np.ndarray, path_off: np.ndarray,
+    path_len: np.ndarray, s0: np.ndarray, pos: np.ndarray, vel: np.ndarray,
+) -> None:  # fmt: skip
+    """Closed-form ping-pong positions [m] and velocities [m/s] at time ``t`` [s]."""
+    for k in range(path_len.shape[0]):
+        lo = path_off[k]
+        hi = path_off[k + 1]
+        length = path_len[k]
+        v = speed[k]
+        vel[k, 0] = 0.0
+        vel[k, 1] = 0.0
+        if hi - lo == 1 or length <= 0.0:
+            pos[k, 0] = path_pts[lo, 0]
+            pos[k, 1] = path_pts[lo, 1]
+            continue
+        q = (s0[k] + v * t) % (2.0 * length)
+        sign = 1.0
+        s = q
+        if q > length:
+            s = 2.0 * length - q
+            sign = -1.0
+        j = lo
+        while j < hi - 2 and path_cum[j + 1] < s:
+            j += 1
+        seg_len = path_cum[j + 1] - path_cum[j]
+        f = 0.0
+        if seg_len > 0.0:
+            f = (s - path_cum[j]) / seg_len
+        dx = path_pts[j + 1, 0] - path_pts[j, 0]
+        dy = path_pts[j + 1, 1] - path_pts[j, 1]
+        pos[k, 0] = path_pts[j, 0] + f * dx
+        pos[k, 1] = path_pts[j, 1] + f * dy
+        if v > 0.0 and seg_len > 0.0:
+            vel[k, 0] = sign * v * dx / seg_len
+            vel[k, 1] = sign * v * dy / seg_len
+
+
+@_jit
+def scan_kernel(
+    px: float, py: float, th: float, ux: np.ndarray, uy: np.ndarray, a0: float, da: float,
+    range_min: float, range_max: float,
+    seg: np.ndarray, pe: np.ndarray, poff: np.ndarray, pbc: np.ndarray, circ: np.ndarray,
+    dpe: np.ndarray, dpoff: np.ndarray, dpbr: np.ndarray, dpowner: np.ndarray,
+    dcirc: np.ndarray, dcowner: np.ndarray, pos: np.ndarray,
+    ranges: np.ndarray, info: np.ndarray,
+) -> None:  # fmt: skip
+    """Scan and nearest obstacle at pose (px, py, th), dynamic obstacles at ``pos``.
+
+    ``ux, uy``: beam directions in the robot frame; ``a0``: angle of beam 0 [rad];
+    ``da``: beam spacing [rad]. Writes ``ranges`` (clipped to [range_min, range_max])
+    and ``info``.
+    """
+    n = ranges.shape[0]
+    c = math.cos(th)
+    s = math.sin(th)
+    cb = np.empty(n)
+    sb = np.empty(n)
+    for i in range(n):
+        cb[i] = c * ux[i] - s * uy[i]
+        sb[i] = s * ux[i] + c * uy[i]
+        ranges[i] = range_max
+    best = math.inf
+    bqx = px
+    bqy = py
+    inside_any = False
+    # two-sided segments (walls)
+    for k in range(seg.shape[0]):
+        ax = seg[k, 0]
+        ay = seg[k, 1]
+        bx = seg[k, 2]
+        by = seg[k, 3]
+        d, qx, qy = _closest(px, py, ax, ay, bx, by)
+        if d < best:
+            best = d
+            bqx = qx
+            bqy = qy
+        if d < range_max:
+            _cast_seg(px, py, th, ax, ay, bx, by, d, cb, sb, a0, da, ranges)
+    # static polygons
+    for q in range(pbc.shape[0]):
+        d, qx, qy, inside = _polygon(
+            px, py, th, pe, poff[q], poff[q + 1], 0.0, 0.0, pbc[q, 0], pbc[q, 1], pbc[q, 2],
+            best, range_max, cb, sb, a0, da, ranges,
+        )  # fmt: skip
+        inside_any = inside_any or inside
+        if d < best:
+            best = d
+            bqx = qx
+            bqy = qy
+    # static circles
+    for k in range(circ.shape[0]):
+        cx = circ[k, 0]
+        cy = circ[k, 1]
+        r = circ[k, 2]
+        dx = cx - px
+        dy = cy - py
+        dc = math.sqrt(dx * dx + dy * dy)
+        d = dc - r
+        if d < best:
+            best = d
+            if dc > 0.0:
+                bqx = cx - dx / dc * r
+                bqy = cy - dy / dc * r
+            else:
+                bqx = cx + r
+                bqy = cy
+        if d <= 0.0:
+            inside_any = True
+        elif d < range_max:
+            _cast_circle(px, py, th, cx, cy, r, dc, cb, sb, a0, da, ranges)
+    info[INFO_D_STATIC] = best
+    # dynamic polygons
+    for q in range(dpbr.shape[0]):
+        o = dpowner[q]
+        ox = pos[o, 0]
+        oy = pos[o, 1]
+        d, qx, qy, inside = _polygon(
+            px, py, th, dpe, dpoff[q], dpoff[q + 1], ox, oy, ox, oy, dpbr[q],
+            best, range_max, cb, sb, a0, da, ranges,
+        )  # fmt: skip
+        inside_any = inside_any or inside
+        if d < best:
+            best = d
+            bqx = qx
+            bqy = qy
+    # dynamic circles
+    for k in range(dcirc.shape[0]):
+        o = dcowner[k]
+        cx = pos[o, 0] + dcirc[k, 0]
+        cy = pos[o, 1] + dcirc[k, 1]
+        r = dcirc[k, 2]
+        dx = cx - px
+        dy = cy - py
+        dc = math.sqrt(dx * dx + dy * dy)
+        d = dc - r
+        if d < best:
+            best = d
+            if dc > 0.0:
+                bqx = cx - dx / dc * r
+                bqy = cy - dy / dc * r
+            else:
+                bqx = cx + r
+                bqy = cy
+        if d <= 0.0:
+            inside_any = True
+        elif d < range_max:
+            _cast_circle(px, py, th, cx, cy, r, dc, cb, sb, a0, da, ranges)
+    if inside_any:  # pymunk: a query that starts inside a shape hits it at distance 0
+        for i in range(n):
+            ranges[i] = 0.0
+    for i in range(n):
+        if ranges[i] < range_min:
+            ranges[i] = range_min
+    info[INFO_D] = best
+    if best < math.inf:
+        b = math.atan2(bqy - py, bqx - px) - th
+        info[INFO_BEARING] = (b + math.pi) % TWO_PI - math.pi
+    else:
+        info[INFO_BEARING] = 0.0
+    info[INFO_QX] = bqx
+    info[INFO_QY] = bqy
+    info[INFO_INSIDE] = 1.0 if inside_any else 0.0
+
+
+@_jit
+def step_kernel(
+    px: float, py: float, th: float, t: float, ux: np.ndarray, uy: np.ndarray, a0: float, da: float,
+    range_min: float, range_max: float,
+    seg: np.ndarray, pe: np.ndarray, poff: np.ndarray, pbc: np.ndarray, circ: np.ndarray,
+    dpe: np.ndarray, dpoff: np.ndarray, dpbr: np.ndarray, dpowner: np.ndarray,
+    dcirc: np.ndarray, dcowner: np.ndarray,
+    speed: np.ndarray, path_pts: np.ndarray, path_cum: np.ndarray, path_off: np.ndarray,
+    path_len: np.ndarray, s0: np.ndarray,
+    pos: np.ndarray, vel: np.ndarray, ranges: np.ndarray, info: np.ndarray,
+) -> None:  # fmt: skip
+    """Move dynamic obstacles to time ``t`` (into ``pos``, ``vel``), then :func:`scan_kernel`."""
+    _place_dynamic(t, speed, path_pts, path_cum, path_off, path_len, s0, pos, vel)
+    scan_kernel(
+        px, py, th, ux, uy, a0, da, range_min, range_max, seg, pe, poff, pbc, circ,
+        dpe, dpoff, dpbr, dpowner, dcirc, dcowner, pos, ranges, info,
+    )  # fmt: skip
+
+
+@_jit
+def nearest_static_kernel(
+    px: float, py: float, seg: np.ndarray, pe: np.ndarray, poff: np.ndarray, pbc: np.ndarray, circ: np.ndarray,
+) -> float:
+    """Signed distance [m] from (px, py) to the nearest static surface (negative inside)."""
+    best = math.inf
+    for k in range(seg.shape[0]):
+        d, _, _ = _closest(px, py, seg[k, 0], seg[k, 1], seg[k, 2], seg[k, 3])
+        if d < best:
+            best = d
+    for q in range(pbc.shape[0]):
+        dx = pbc[q, 0] - px
+        dy = pbc[q, 1] - py
+        dc = math.sqrt(dx * dx + dy * dy)
+        if dc - pbc[q, 2] >= best:
+            continue
+        inside = dc <= pbc[q, 2]
+        dmin = math.inf
+        for j in range(poff[q], poff[q + 1]):
+            ax = pe[j, 0]
+            ay = pe[j, 1]
+            bx = pe[j, 2]
+            by = pe[j, 3]
+            d, _, _ = _closest(px, py, ax, ay, bx, by)
+            if d < dmin:
+                dmin = d
+            if (bx - ax) * (py - ay) - (by - ay) * (px - ax) <= 0.0:
+                inside = False
+        if inside:
+            dmin = -dmin
+        if dmin < best:
+            best = dmin
+    for k in range(circ.shape[0]):
+        dx = circ[k, 0] - px
+        dy = circ[k, 1] - py
+        d = math.sqrt(dx * dx + dy * dy) - circ[k, 2]
+        if d < best:
+            best = d
+    return best
+
+
+@_jit
+def nearest_static_many(
+    xy: np.ndarray, seg: np.ndarray, pe: np.ndarray, poff: np.ndarray, pbc: np.ndarray, circ: np.ndarray,
+    out: np.ndarray,
+) -> None:  # fmt: skip
+    """:func:`nearest_static_kernel` for every row of ``xy`` (N, 2)."""
+    for i in range(xy.shape[0]):
+        out[i] = nearest_static_kernel(xy[i, 0], xy[i, 1], seg, pe, poff, pbc, circ)

@@ -1,0 +1,457 @@
+"""The simulator: one robot with a LiDAR in a world of static and dynamic obstacles.
+
+Per :meth:`Simulator.step` (the hot path, one compiled kernel call in the common case):
+
+1. the command is clipped to the robot's limits (:func:`~prsa_cli.simulator.robot.limit_command`);
+2. the pose advances by the exact unicycle solution over ``dt``;
+3. dynamic obstacles move to ``time + dt`` (closed-form ping-pong paths);
+4. the LiDAR scan, the exact nearest-obstacle distance and bearing, and the collision
+   flag are computed.
+
+The robot passes through nothing static: a motion that would make the footprint
+(``RobotConfig.radius``) penetrate a wall or static obstacle stops at contact
+(``blocked``). Contact is deeper than the paper's collision distance
+``D_COLL`` = 0.35 m > 0.3 m, so ``collided`` is already true there; ending the episode
+is the env's job. Dynamic obstacles are kinematic: they ignore the robot and may run
+into it, which ``collided`` reports.
+
+pymunk is the reference world, not the integrator: :attr:`Simulator.space` is a fresh
+``pymunk.Space`` per :meth:`~Simulator.reset`, built and synchronised lazily on first
+access after a reset or step, so the hot path never pays for it.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from collections.abc import Callable, Sequence
+from typing import Any, Literal
+
+import numpy as np
+import pymunk
+from numpy.typing import NDArray
+
+from prsa_cli.simulator import physics
+from prsa_cli.simulator.dynamics import compute_paths
+from prsa_cli.simulator.geometry import Pose, Vec2, WorldSpec, wrap_angle
+from prsa_cli.simulator.lidar import LidarConfig, apply_noise, beam_angles, place_dynamic_numpy, scan_numpy
+from prsa_cli.simulator.robot import RobotConfig, integrate_unicycle, limit_command
+from prsa_cli.simulator.scene import (
+    INFO_BEARING,
+    INFO_D,
+    INFO_D_STATIC,
+    INFO_SIZE,
+    DynamicArrays,
+    StaticArrays,
+    compile_dynamic,
+    compile_static,
+)
+
+D_COLL = 0.35  # [m] collision distance of the paper (section 5.2, eq. (25))
+
+Backend = Literal["numba", "numpy"]
+F64 = NDArray[np.float64]
+
+__all__ = ["D_COLL", "Simulator", "static_arrays"]
+
+_BISECT_ITERS = 24  # contact search to 2^-24 of a step (< 1e-8 m at 0.05 m per step)
+
+
+def static_arrays(world: WorldSpec) -> StaticArrays:
+    """The world's static geometry as kernel arrays (cached on the world)."""
+    cached = world._cache.get("static_arrays")
+    if cached is None:
+        cached = compile_static(world.static_shapes())
+        world._cache["static_arrays"] = cached
+    assert isinstance(cached, StaticArrays)
+    return cached
+
+
+def _load_kernels() -> Any | None:
+    try:
+        from prsa_cli.simulator import _kernels
+    except ImportError as exc:  # numba missing or broken: the numpy scanner still works
+        warnings.warn(f"numba kernels unavailable ({exc}); using the numpy scanner", RuntimeWarning, stacklevel=3)
+        return None
+    return _kernels
+
+
+class Simulator:
+    """Differential-drive robot, LiDAR and (dynamic) obstacles; see the module docstring.
+
+    Args:
+        world: the world to simulate.
+        robot: footprint and velocity limits (default :class:`RobotConfig`).
+        lidar: the range finder (default :class:`LidarConfig`, the paper's 190 beams).
+        dt: control period [s].
+        dynamic_speed: if given, the speed [m/s] of every dynamic obstacle, overriding
+            the world file (``denv0`` scenarios: S = 0, D1 = 0.2, D2 = 0.4).
+        backend: ``"numba"`` (compiled kernel, default) or ``"numpy"`` (vectorised).
+    """
+
+    def __init__(
+        self,
+        world: WorldSpec,
+        robot: RobotConfig | None = None,
+        lidar: LidarConfig | None = None,
+        dt: float = 0.1,
+        dynamic_speed: float | None = None,
+        *,
+        backend: Backend = "numba",
+    ) -> None:
+        if not (math.isfinite(dt) and dt > 0.0):
+            raise ValueError(f"dt must be a positive number of seconds, got {dt}")
+        if dynamic_speed is not None and not (math.isfinite(dynamic_speed) and dynamic_speed >= 0.0):
+            raise ValueError(f"dynamic_speed must be >= 0 m/s, got {dynamic_speed}")
+        if backend not in ("numba", "numpy"):
+            raise ValueError(f"backend must be 'numba' or 'numpy', got {backend!r}")
+        self.world = world
+        self.robot = robot if robot is not None else RobotConfig()
+        self.lidar = lidar if lidar is not None else LidarConfig()
+        self.dt = float(dt)
+        self.dynamic_speed = dynamic_speed
+
+        self._static = static_arrays(world)
+        self._dyn: DynamicArrays = compile_dynamic(world.dynamic, compute_paths(world))
+        speeds = [o.speed if dynamic_speed is None else dynamic_speed for o in world.dynamic]
+        self._speed = np.array(speeds, dtype=np.float64)
+
+        self._angles = beam_angles(self.lidar)
+        self._ux = np.cos(self._angles)
+        self._uy = np.sin(self._angles)
+        self._a0 = float(self._angles[0])
+        self._da = self.lidar.spacing
+        self._noisy = self.lidar.noise_std > 0.0 or self.lidar.dropout > 0.0
+
+        self._kernels = _load_kernels() if backend == "numba" else None
+        self.backend: Backend = "numba" if self._kernels is not None else "numpy"
+
+        n_dyn = self._dyn.count
+        self._pos = np.zeros((n_dyn, 2))
+        self._vel = np.zeros((n_dyn, 2))
+        self._dpe_world = np.zeros_like(self._dyn.pe)
+        self._info = np.zeros(INFO_SIZE)
+        self._ranges = np.full(self.lidar.n_beams, self.lidar.range_max)
+        self._pose = Pose(0.0, 0.0, 0.0)
+        self._v = 0.0
+        self._w = 0.0
+        self._time = 0.0
+        self._blocked = False
+        self._rng: np.random.Generator | None = None
+        self._trajectory: list[tuple[float, float]] = []
+        self._space: pymunk.Space | None = None
+        self._bodies: list[pymunk.Body] = []
+        self._robot_body: pymunk.Body | None = None
+        self._space_synced_at: tuple[float, Pose] | None = None
+        self._scan: Callable[[Pose, float, F64, F64], None] = (
+            self._scan_numba if self._kernels is not None else self._scan_numpy
+        )
+
+    # ------------------------------------------------------------------ state
+
+    @property
+    def pose(self) -> Pose:
+        """Robot pose (x [m], y [m], theta [rad])."""
+        return self._pose
+
+    @property
+    def v(self) -> float:
+        """Linear velocity [m/s] applied in the last step (after limits)."""
+        return self._v
+
+    @property
+    def w(self) -> float:
+        """Angular velocity [rad/s] applied in the last step (after limits)."""
+        return self._w
+
+    @property
+    def time(self) -> float:
+        """Simulated time since reset [s]."""
+        return self._time
+
+    @property
+    def ranges(self) -> F64:
+        """Last scan (n_beams,) [m], index 0 rightmost, clipped to [range_min, range_max].
+
+        A fresh array every step: holding on to it is safe.
+        """
+        return self._ranges
+
+    @property
+    def nearest_distance(self) -> float:
+        """Exact signed distance [m] from the robot centre to the nearest obstacle surface.
+
+        All directions, static and dynamic obstacles, noise-free. Negative when the
+        centre is inside an obstacle (pymunk's ``point_query_nearest`` convention);
+        ``inf`` in a world with no obstacles and no walls.
+        """
+        return float(self._info[INFO_D])
+
+    @property
+    def nearest_bearing(self) -> float:
+        """Bearing [rad] of the nearest obstacle point in the robot frame, in [-pi, pi)."""
+        return float(self._info[INFO_BEARING])
+
+    @property
+    def nearest_static_distance(self) -> float:
+        """Like :attr:`nearest_distance`, static obstacles and walls only [m]."""
+        return float(self._info[INFO_D_STATIC])
+
+    @property
+    def collided(self) -> bool:
+        """True when the nearest obstacle is within ``D_COLL`` of the robot centre."""
+        return bool(self._info[INFO_D] <= D_COLL)
+
+    @property
+    def blocked(self) -> bool:
+        """True when the last step stopped at contact with a static obstacle."""
+        return self._blocked
+
+    @property
+    def dynamic_positions(self) -> F64:
+        """Current centres (n_dynamic, 2) [m] of the dynamic obstacles (a copy)."""
+        return self._pos.copy()
+
+    @property
+    def dynamic_velocities(self) -> F64:
+        """Current velocities (n_dynamic, 2) [m/s] of the dynamic obstacles (a copy)."""
+        return self._vel.copy()
+
+    @property
+    def beam_angles(self) -> F64:
+        """Beam angles [rad] in the robot frame (a copy)."""
+        return self._angles.copy()
+
+    @property
+    def trajectory(self) -> F64:
+        """Robot positions (T, 2) [m] since reset, the reset pose first."""
+        return np.array(self._trajectory, dtype=np.float64).reshape(-1, 2)
+
+    @property
+    def space(self) -> pymunk.Space:
+        """The pymunk space of this episode, synchronised to the current state.
+
+        Built fresh after every reset (on first access) and synchronised lazily:
+        kinematic bodies of the dynamic obstacles and the robot are moved to their
+        current positions and velocities, and their shapes are reindexed. Query it
+        with :data:`prsa_cli.simulator.physics.OBSTACLE_FILTER` to see what the
+        LiDAR sees (the robot's own footprint is category ``ROBOT``).
+        """
+        if self._space is None:
+            space = physics.static_space(self.world.static_shapes())
+            self._bodies = physics.add_dynamic_bodies(space, self.world.dynamic)
+            self._robot_body = physics.add_robot_body(space, self.robot.radius, (self._pose.x, self._pose.y))
+            self._space = space
+            self._space_synced_at = None
+        key = (self._time, self._pose)
+        if self._space_synced_at != key:
+            for k, body in enumerate(self._bodies):
+                body.position = (float(self._pos[k, 0]), float(self._pos[k, 1]))
+                body.velocity = (float(self._vel[k, 0]), float(self._vel[k, 1]))
+                self._space.reindex_shapes_for_body(body)
+            rb = self._robot_body
+            assert rb is not None
+            x, y, th = self._pose
+            rb.position = (x, y)
+            rb.angle = th
+            rb.velocity = (self._v * math.cos(th), self._v * math.sin(th))
+            rb.angular_velocity = self._w
+            self._space.reindex_shapes_for_body(rb)
+            self._space_synced_at = key
+        return self._space
+
+    # ------------------------------------------------------------------ dynamics
+
+    def reset(self, pose: Pose | Sequence[float], rng: np.random.Generator) -> None:
+        """Start an episode at ``pose`` at time 0; ``rng`` drives all sensor noise.
+
+        The pymunk space of the previous episode is dropped; a fresh one is built
+        on the next access of :attr:`space`.
+        """
+        if not isinstance(rng, np.random.Generator):
+            raise TypeError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
+        x, y, th = (float(c) for c in pose)
+        if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(th)):
+            raise ValueError(f"pose must be finite, got {tuple(pose)}")
+        self._rng = rng
+        self._pose = Pose(x, y, wrap_angle(th))
+        self._v = 0.0
+        self._w = 0.0
+        self._time = 0.0
+        self._blocked = False
+        self._trajectory = [(x, y)]
+        self._space = None
+        self._bodies = []
+        self._robot_body = None
+        self._space_synced_at = None
+        self._observe()
+
+    def step(self, v_cmd: float, w_cmd: float) -> None:
+        """Advance by ``dt``: command (v [m/s], w [rad/s]) -> kinematics, obstacles, scan, collision."""
+        if self._rng is None:
+            raise RuntimeError("call reset(pose, rng) before step()")
+        v, w = limit_command(float(v_cmd), float(w_cmd), self._v, self._w, self.robot, self.dt)
+        start = self._pose
+        new = integrate_unicycle(start, v, w, self.dt)
+        self._time += self.dt
+        self._blocked = False
+        step_len = abs(v) * self.dt
+        radius = self.robot.radius
+        self._pose = new
+        ranges = np.empty(self.lidar.n_beams)
+        self._scan(new, self._time, ranges, self._info)
+        if self._info[INFO_D_STATIC] < radius or step_len > 0.5 * radius:
+            frac = self._contact_fraction(start, v, w, step_len)
+            if frac < 1.0:
+                self._pose = integrate_unicycle(start, v, w, self.dt * frac)
+                self._blocked = True
+                v, w = 0.0, 0.0
+                self._scan(self._pose, self._time, ranges, self._info)
+        if self._noisy:
+            apply_noise(ranges, self.lidar, self._rng)
+        self._ranges = ranges
+        self._v = v
+        self._w = w
+        self._trajectory.append((self._pose.x, self._pose.y))
+
+    def _observe(self) -> None:
+        ranges = np.empty(self.lidar.n_beams)
+        self._scan(self._pose, self._time, ranges, self._info)
+        if self._noisy:
+            assert self._rng is not None
+            apply_noise(ranges, self.lidar, self._rng)
+        self._ranges = ranges
+
+    def _scan_numba(self, pose: Pose, t: float, ranges: F64, info: F64) -> None:
+        s, d = self._static, self._dyn
+        assert self._kernels is not None
+        self._kernels.step_kernel(
+            pose[0], pose[1], pose[2], t, self._ux, self._uy, self._a0, self._da,
+            self.lidar.range_min, self.lidar.range_max,
+            s.seg, s.pe, s.poff, s.pbc, s.circ,
+            d.pe, d.poff, d.pbr, d.powner, d.circ, d.cowner,
+            self._speed, d.path_pts, d.path_cum, d.path_off, d.path_len, d.s0,
+            self._pos, self._vel, ranges, info,
+        )  # fmt: skip
+
+    def _scan_numpy(self, pose: Pose, t: float, ranges: F64, info: F64) -> None:
+        from prsa_cli.simulator.dynamics import positions_at
+
+        pos, vel = positions_at(self._dyn, self._speed, t)
+        self._pos[:] = pos
+        self._vel[:] = vel
+        pe, pbc, circ = place_dynamic_numpy(self._dyn, pos)
+        r, inf = scan_numpy(pose, self.lidar, self._static, pe, self._dyn.poff, pbc, circ, self._angles)
+        ranges[:] = r
+        info[:] = inf
+
+    def _static_distance(self, x: float, y: float) -> float:
+        if self._kernels is not None:
+            s = self._static
+            return float(self._kernels.nearest_static_kernel(x, y, s.seg, s.pe, s.poff, s.pbc, s.circ))
+        from prsa_cli.simulator.lidar import _group
+
+        s = self._static
+        return _group(x, y, math.inf, s.seg, s.pe, s.poff, s.circ)[0]
+
+    def _contact_fraction(self, start: Pose, v: float, w: float, step_len: float) -> float:
+        """Largest fraction of this step's motion that keeps the footprint out of static obstacles."""
+        radius = self.robot.radius
+
+        def dist(f: float) -> float:
+            p = integrate_unicycle(start, v, w, self.dt * f)
+            return self._static_distance(p.x, p.y)
+
+        d0 = dist(0.0)
+        n_sub = max(1, math.ceil(step_len / (0.5 * radius)))
+        lo = 0.0
+        d_lo = d0
+        for i in range(1, n_sub + 1):
+            f = i / n_sub
+            d = dist(f)
+            if d < radius and d < d_lo:
+                if d_lo < radius:  # already in contact at the last safe point: do not go deeper
+                    return lo
+                hi = f
+                for _ in range(_BISECT_ITERS):
+                    mid = 0.5 * (lo + hi)
+                    if dist(mid) >= radius:
+                        lo = mid
+                    else:
+                        hi = mid
+                return lo
+            lo, d_lo = f, d
+        return 1.0
+
+    # ------------------------------------------------------------------ helpers
+
+    def teleport(self, pose: Pose | Sequence[float], time: float) -> None:
+        """Jump to ``pose`` at simulated ``time`` [s] and observe there (tests, benchmarks, replays).
+
+        Velocities are set to zero and the trajectory restarts; the random stream is
+        the one given to :meth:`reset`, which must have been called.
+        """
+        if self._rng is None:
+            raise RuntimeError("call reset(pose, rng) before teleport()")
+        x, y, th = (float(c) for c in pose)
+        if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(th) and math.isfinite(time)):
+            raise ValueError(f"pose and time must be finite, got {tuple(pose)}, {time}")
+        self._pose = Pose(x, y, wrap_angle(th))
+        self._time = float(time)
+        self._v = 0.0
+        self._w = 0.0
+        self._blocked = False
+        self._trajectory = [(x, y)]
+        self._observe()
+
+    def scan_into(self, pose: Pose, t: float, ranges: F64, info: F64) -> None:
+        """Low-level noise-free scan at ``pose`` with obstacles at time ``t`` into preallocated arrays.
+
+        ``ranges``: (n_beams,) float64; ``info``: (``scene.INFO_SIZE``,) float64 (see
+        :mod:`prsa_cli.simulator.scene`). This is the call :meth:`step` makes; it
+        also moves :attr:`dynamic_positions` to time ``t``.
+        """
+        self._scan(pose, t, ranges, info)
+
+    def scan_at(self, pose: Pose | Sequence[float]) -> tuple[F64, float, float]:
+        """Noise-free scan, nearest distance [m] and bearing [rad] at ``pose``, obstacles at the current time.
+
+        Does not change the simulator's state.
+        """
+        info = np.zeros(INFO_SIZE)
+        ranges = np.empty(self.lidar.n_beams)
+        pos, vel = self._pos.copy(), self._vel.copy()
+        x, y, th = (float(c) for c in pose)
+        self._scan(Pose(x, y, th), self._time, ranges, info)
+        self._pos[:], self._vel[:] = pos, vel
+        return ranges, float(info[INFO_D]), float(info[INFO_BEARING])
+
+    def dynamic_positions_at(self, t: float) -> F64:
+        """Centres (n_dynamic, 2) [m] of the dynamic obstacles at time ``t`` [s]."""
+        from prsa_cli.simulator.dynamics import positions_at
+
+        return positions_at(self._dyn, self._speed, t)[0]
+
+    def render(
+        self,
+        goal: Vec2 | None = None,
+        *,
+        trajectory: bool = True,
+        beams: bool = True,
+        px_per_m: float | None = None,
+    ) -> NDArray[np.uint8]:
+        """Top-down RGB image (H, W, 3) of the current state; see :func:`prsa_cli.simulator.render.render`."""
+        from prsa_cli.simulator.render import render
+
+        return render(
+            self.world,
+            pose=self._pose,
+            ranges=self._ranges if beams else None,
+            beam_angles=self._angles,
+            range_max=self.lidar.range_max,
+            robot_radius=self.robot.radius,
+            dynamic_positions=self._pos,
+            goal=goal,
+            trajectory=self.trajectory if trajectory else None,
+            px_per_m=px_per_m,
+        )

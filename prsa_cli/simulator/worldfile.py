@@ -1,0 +1,354 @@
+"""World files (TOML): schema, validation and loading. The format is documented in docs/simulator.md.
+
+Validation happens in two layers, and either ends in one :class:`InputError` that
+names the file, the field path (``obstacles[2].center[0]``), the problem and the fix:
+
+1. the pydantic schema: types, required fields, unknown fields, finite numbers
+   (TOML's ``nan``/``inf`` are rejected), positive sizes, known obstacle types;
+2. geometry: convex polygons, regions and dynamic paths inside the bounds, dynamic
+   obstacles that do not start inside static ones, fixed tasks whose start and goal
+   are in free space and connected.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from prsa_cli.errors import InputError, input_error
+from prsa_cli.simulator.geometry import (
+    Box,
+    Circle,
+    DynamicObstacle,
+    Polygon,
+    Pose,
+    Region,
+    Segment,
+    StaticShape,
+    Task,
+    WorldSpec,
+    wrap_angle,
+)
+
+Point = tuple[float, float]
+Positive = Annotated[float, Field(gt=0.0)]
+Rect = tuple[float, float, float, float]
+
+OBSTACLE_TYPES = ("segment", "box", "polygon", "circle")
+DYNAMIC_TYPES = ("box", "circle")
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+
+class SegmentModel(_Strict):
+    type: Literal["segment"]
+    a: Point
+    b: Point
+
+
+class BoxModel(_Strict):
+    type: Literal["box"]
+    center: Point
+    size: tuple[Positive, Positive]
+    angle_deg: float = 0.0
+
+
+class PolygonModel(_Strict):
+    type: Literal["polygon"]
+    vertices: list[Point] = Field(min_length=3)
+
+
+class CircleModel(_Strict):
+    type: Literal["circle"]
+    center: Point
+    radius: Positive
+
+
+ObstacleModel = Annotated[SegmentModel | BoxModel | PolygonModel | CircleModel, Field(discriminator="type")]
+
+
+class _Motion(_Strict):
+    speed: float = Field(ge=0.0)
+    direction: Point | None = None
+    direction_deg: float | None = None
+    waypoints: list[Point] | None = Field(None, min_length=1)
+
+    @model_validator(mode="after")
+    def _one_motion(self) -> _Motion:
+        given = [k for k in ("direction", "direction_deg", "waypoints") if getattr(self, k) is not None]
+        if len(given) != 1:
+            raise ValueError(
+                "give exactly one of 'direction', 'direction_deg' and 'waypoints'"
+                + (f" (got {', '.join(given)})" if given else "")
+            )
+        return self
+
+
+class DynamicBoxModel(_Motion):
+    type: Literal["box"]
+    center: Point
+    size: tuple[Positive, Positive]
+    angle_deg: float = 0.0
+
+
+class DynamicCircleModel(_Motion):
+    type: Literal["circle"]
+    center: Point
+    radius: Positive
+
+
+DynamicModel = Annotated[DynamicBoxModel | DynamicCircleModel, Field(discriminator="type")]
+
+
+class TaskModel(_Strict):
+    start: Point
+    heading_deg: float = 0.0
+    goal: Point
+
+
+class WorldFile(_Strict):
+    """Top level of a world file."""
+
+    name: str | None = None
+    description: str = ""
+    bounds: Rect | None = None
+    size: tuple[Positive, Positive] | None = None
+    walls: bool = True
+    map: str | None = None
+    unknown_is_free: bool = False
+    spawn_regions: list[Rect] = Field(default_factory=list)
+    goal_regions: list[Rect] = Field(default_factory=list)
+    obstacles: list[ObstacleModel] = Field(default_factory=list)
+    dynamic: list[DynamicModel] = Field(default_factory=list)
+    tasks: list[TaskModel] = Field(default_factory=list)
+
+    @model_validator(mode="after")
+    def _extent(self) -> WorldFile:
+        if self.bounds is not None and self.size is not None:
+            raise ValueError("give 'bounds' or 'size', not both")
+        if self.bounds is None and self.size is None and self.map is None:
+            raise ValueError("the world needs an extent: give 'bounds' = [xmin, ymin, xmax, ymax] or 'size' = [w, h]")
+        if self.bounds is not None:
+            x0, y0, x1, y1 = self.bounds
+            if not (x0 < x1 and y0 < y1):
+                raise ValueError(f"'bounds' needs xmin < xmax and ymin < ymax, got {list(self.bounds)}")
+        return self
+
+
+_FIELDS: dict[str, tuple[str, ...]] = {
+    "": tuple(WorldFile.model_fields),
+    "segment": tuple(SegmentModel.model_fields),
+    "box": tuple(BoxModel.model_fields),
+    "polygon": tuple(PolygonModel.model_fields),
+    "circle": tuple(CircleModel.model_fields),
+    "dynamic box": tuple(DynamicBoxModel.model_fields),
+    "dynamic circle": tuple(DynamicCircleModel.model_fields),
+    "tasks": tuple(TaskModel.model_fields),
+}
+
+
+def _loc_path(loc: tuple[int | str, ...], tags: set[str]) -> tuple[str, str]:
+    """('obstacles', 2, 'box', 'center', 0) -> ('obstacles[2].center[0]', 'box')."""
+    out = ""
+    tag = ""
+    prev_int = False
+    for part in loc:
+        if isinstance(part, int):
+            out += f"[{part}]"
+            prev_int = True
+            continue
+        if prev_int and part in tags:
+            tag = part
+            prev_int = False
+            continue
+        out += f".{part}" if out else part
+        prev_int = False
+    return out, tag
+
+
+def validation_error(
+    source: str | Path, exc: ValidationError, allowed: dict[str, tuple[str, ...]] | None = None, doc: str = ""
+) -> InputError:
+    """One readable :class:`InputError` for a pydantic ``ValidationError`` on file ``source``."""
+    allowed = allowed if allowed is not None else _FIELDS
+    errors = exc.errors(include_url=False)
+    err = errors[0]
+    field, tag = _loc_path(tuple(err["loc"]), {"segment", "box", "polygon", "circle"})
+    kind = err["type"]
+    value = err.get("input")
+    fix = doc or "see the world file format in docs/simulator.md"
+    if kind == "union_tag_invalid":
+        field = f"{field}.type" if field else "type"
+        kinds = DYNAMIC_TYPES if field.startswith("dynamic") else OBSTACLE_TYPES
+        tag_value = err.get("ctx", {}).get("tag", value)
+        problem = f"unknown obstacle type '{tag_value}'"
+        fix = f"use one of: {', '.join(kinds)}"
+    elif kind == "union_tag_not_found":
+        field = f"{field}.type" if field else "type"
+        kinds = DYNAMIC_TYPES if field.startswith("dynamic") else OBSTACLE_TYPES
+        problem = "the obstacle has no 'type'"
+        fix = f"add type = one of: {', '.join(kinds)}"
+    elif kind == "finite_number":
+        problem = f"must be a finite number, got {value!r}"
+        fix = "replace NaN/inf with a finite value (coordinates are in metres)"
+    elif kind == "extra_forbidden":
+        name = field.rsplit(".", 1)[-1]
+        group = tag or ""
+        if field.startswith("dynamic") and tag:
+            group = f"dynamic {tag}"
+        elif field.startswith("tasks"):
+            group = "tasks"
+        known = allowed.get(group, allowed.get("", ()))
+        problem = f"unknown field '{name}'"
+        fix = f"remove it or fix its spelling; allowed here: {', '.join(known)}"
+    elif kind == "missing":
+        problem = "this required field is missing"
+    elif kind in ("greater_than", "greater_than_equal", "less_than", "less_than_equal"):
+        problem = f"{err['msg'].lower()}, got {value!r}"
+    elif kind == "value_error":
+        problem = str(err.get("ctx", {}).get("error", err["msg"]))
+    else:
+        problem = f"{err['msg']}" + (f", got {value!r}" if value is not None and not isinstance(value, dict) else "")
+    more = len(errors) - 1
+    if more:
+        problem += f" (and {more} more problem{'s' if more > 1 else ''})"
+    return input_error(source, field or None, problem, fix)
+
+
+def read_toml(path: Path) -> dict[str, Any]:
+    """Parse a TOML file; every failure is an :class:`InputError` naming the file."""
+    try:
+        raw = path.read_bytes()
+    except FileNotFoundError:
+        raise input_error(path, None, "no such world file", "check the path") from None
+    except OSError as exc:
+        raise input_error(path, None, f"cannot read the file ({exc})", "pass a readable TOML world file") from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError:
+        raise input_error(path, None, "the file is not UTF-8 text", "save the world file as UTF-8 TOML") from None
+    if not text.strip() or all(not ln.strip() or ln.lstrip().startswith("#") for ln in text.splitlines()):
+        raise input_error(
+            path, None, "the world file is empty",
+            "describe the world: at least bounds = [xmin, ymin, xmax, ymax] (see docs/simulator.md)",
+        )  # fmt: skip
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise input_error(path, None, f"invalid TOML ({exc})", "fix the TOML syntax at that line") from None
+
+
+def load_world_file(path: str | Path) -> WorldSpec:
+    """Load and fully validate a TOML world file."""
+    path = Path(path)
+    doc = read_toml(path)
+    try:
+        spec = WorldFile.model_validate(doc)
+    except ValidationError as exc:
+        raise validation_error(path, exc) from None
+    return build_world(spec, path)
+
+
+def _shape(source: Path, field: str, model: SegmentModel | BoxModel | PolygonModel | CircleModel) -> StaticShape:
+    try:
+        if isinstance(model, SegmentModel):
+            return Segment(model.a, model.b)
+        if isinstance(model, BoxModel):
+            return Box(model.center, model.size, math.radians(model.angle_deg))
+        if isinstance(model, PolygonModel):
+            return Polygon(tuple(model.vertices))
+        return Circle(model.center, model.radius)
+    except ValueError as exc:
+        raise input_error(source, field, str(exc), "fix the obstacle's geometry") from None
+
+
+def _region(source: Path, field: str, rect: Rect, bounds: Rect) -> Region:
+    try:
+        region = Region(*rect)
+    except ValueError as exc:
+        raise input_error(source, field, str(exc), "write [xmin, ymin, xmax, ymax]") from None
+    x0, y0, x1, y1 = bounds
+    if region.xmin < x0 or region.ymin < y0 or region.xmax > x1 or region.ymax > y1:
+        raise input_error(
+            source, field, f"the region {list(rect)} extends outside the world bounds {list(bounds)}",
+            "shrink the region to lie within 'bounds'",
+        )  # fmt: skip
+    return region
+
+
+def build_world(spec: WorldFile, path: Path) -> WorldSpec:
+    """Turn a schema-valid world file into a :class:`WorldSpec`, checking its geometry."""
+    from prsa_cli.simulator.dynamics import PathError, compute_paths
+
+    base: WorldSpec | None = None
+    if spec.map is not None:
+        from prsa_cli.simulator.rosmap import load_ros_map
+
+        map_path = Path(spec.map) if Path(spec.map).is_absolute() else path.parent / spec.map
+        if not map_path.is_file():
+            raise input_error(path, "map", f"the map '{spec.map}' does not exist (looked for {map_path})",
+                              "fix the path; it is relative to the world file")  # fmt: skip
+        base = load_ros_map(map_path, unknown_is_free=spec.unknown_is_free)
+    if spec.bounds is not None:
+        bounds = spec.bounds
+    elif spec.size is not None:
+        w, h = spec.size
+        bounds = (-0.5 * w, -0.5 * h, 0.5 * w, 0.5 * h)
+    else:
+        assert base is not None
+        bounds = base.bounds
+
+    obstacles: list[StaticShape] = list(base.obstacles) if base is not None else []
+    obstacles += [_shape(path, f"obstacles[{i}]", m) for i, m in enumerate(spec.obstacles)]
+    dynamic: list[DynamicObstacle] = []
+    for i, d in enumerate(spec.dynamic):
+        shape: Box | Circle
+        try:
+            if isinstance(d, DynamicBoxModel):
+                shape = Box(d.center, d.size, math.radians(d.angle_deg))
+            else:
+                shape = Circle(d.center, d.radius)
+            direction = d.direction
+            if d.direction_deg is not None:
+                a = math.radians(d.direction_deg)
+                direction = (math.cos(a), math.sin(a))
+            waypoints = tuple(d.waypoints) if d.waypoints is not None else None
+            dynamic.append(DynamicObstacle(shape, d.speed, direction, waypoints))
+        except ValueError as exc:
+            raise input_error(path, f"dynamic[{i}]", str(exc), "fix the dynamic obstacle") from None
+    spawn = tuple(_region(path, f"spawn_regions[{i}]", r, bounds) for i, r in enumerate(spec.spawn_regions))
+    goal = tuple(_region(path, f"goal_regions[{i}]", r, bounds) for i, r in enumerate(spec.goal_regions))
+    tasks = tuple(
+        Task(Pose(t.start[0], t.start[1], wrap_angle(math.radians(t.heading_deg))), t.goal) for t in spec.tasks
+    )
+    walls = spec.walls
+    world = WorldSpec(
+        name=spec.name or path.stem,
+        bounds=bounds,
+        walls=walls,
+        obstacles=tuple(obstacles),
+        dynamic=tuple(dynamic),
+        spawn_regions=spawn,
+        goal_regions=goal,
+        source=str(path),
+        tasks=tasks,
+        description=spec.description or (base.description if base is not None else ""),
+    )
+    try:
+        compute_paths(world)
+    except PathError as exc:
+        raise input_error(
+            path, f"dynamic[{exc.index}].{exc.field}", str(exc),
+            "move the obstacle or its waypoints into free space inside the bounds",
+        ) from None  # fmt: skip
+    if tasks:
+        from prsa_cli.simulator.tasks import check_fixed_tasks
+
+        check_fixed_tasks(world)
+    return world

@@ -1,0 +1,171 @@
+"""The MLflow run layout of prsa, run lookup, and liveness ("stale" runs).
+
+Layout: one MLflow experiment per paper experiment; in it, a parent run per
+configuration (``prsa.run_type = config``), a child run per seed
+(``prsa.run_type = train``), and under a child, one run per ``prsa eval``
+(``prsa.run_type = eval``).
+
+A RUNNING run whose process is gone is "stale": on the same host the recorded pid
+(and its start time) is checked directly; elsewhere the heartbeat tag, refreshed by
+the logging thread every few seconds, must be younger than ``PRSA_STALE_AFTER_S``
+(default 90 s).
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+from prsa_cli.errors import NotFoundError
+from prsa_cli.tracking.logger import HEARTBEAT_TAG
+from prsa_cli.tracking.provenance import hostname, process_alive
+
+if TYPE_CHECKING:
+    from mlflow.entities import Run
+
+    from prsa_cli.tracking.store import Store
+
+# tag keys
+RUN_TYPE = "prsa.run_type"  # config | train | eval
+EXPERIMENT = "prsa.experiment"
+CONFIGURATION = "prsa.configuration"
+SEED = "prsa.seed"
+SPEC_HASH = "prsa.spec_hash"
+CONFIG_HASH = "prsa.config_hash"
+ALGORITHM = "prsa.algorithm"
+MODE = "prsa.mode"  # trained | evaluation-only
+SOURCE_RUN = "prsa.source_run"  # eval run -> the train run it evaluated
+ENVS = "prsa.envs"  # eval run: comma-separated env labels
+HOST = "prsa.host"
+PID = "prsa.pid"
+PID_START = "prsa.pid_start"
+STEP = "prsa.step"
+CHECKPOINT = "prsa.checkpoint"  # local path of the latest checkpoint
+PARENT = "mlflow.parentRunId"
+RUN_NAME = "mlflow.runName"
+
+STALE_AFTER_ENV = "PRSA_STALE_AFTER_S"
+
+
+def stale_after_s() -> float:
+    try:
+        return float(os.environ.get(STALE_AFTER_ENV, "90"))
+    except ValueError:
+        return 90.0
+
+
+def display_status(run: Run, now: float | None = None) -> str:
+    """MLflow's status, except that a RUNNING run with no live process reads ``stale``."""
+    status = str(run.info.status)
+    if status != "RUNNING":
+        return status
+    tags = run.data.tags
+    if tags.get(HOST) == hostname() and tags.get(PID, "").isdigit():
+        return "RUNNING" if process_alive(int(tags[PID]), tags.get(PID_START)) else "stale"
+    beat = tags.get(HEARTBEAT_TAG)
+    try:
+        last = float(beat) if beat else run.info.start_time / 1000.0
+    except ValueError:
+        last = run.info.start_time / 1000.0
+    return "stale" if (now or time.time()) - last > stale_after_s() else "RUNNING"
+
+
+def get_run(store: Store, run_id: str) -> Run:
+    """The run with id ``run_id`` (a unique prefix of at least 6 characters also works)."""
+    run_id = run_id.strip()
+    try:
+        return store.client.get_run(run_id)
+    except Exception:  # MlflowException(RESOURCE_DOES_NOT_EXIST) or a malformed id
+        pass
+    if len(run_id) >= 6:
+        matches = [r for r in all_runs(store) if r.info.run_id.startswith(run_id)]
+        if len(matches) == 1:
+            return matches[0]
+        if len(matches) > 1:
+            raise NotFoundError(
+                f"run id prefix '{run_id}' matches {len(matches)} runs. Fix: give more characters "
+                "(see prsa runs)."
+            )
+    raise NotFoundError(
+        f"no run with id '{run_id}' in the tracking store {store.uri}. Fix: list the runs with "
+        "prsa runs, and check MLFLOW_TRACKING_URI / PRSA_RUNS_DIR."
+    )
+
+
+def all_runs(store: Store, run_type: str | None = None, experiments: list[str] | None = None) -> list[Run]:
+    """Every prsa run (of the named experiments, if given), newest first."""
+    exps = store.prsa_experiments()
+    if experiments is not None:
+        exps = [e for e in exps if e.name in experiments]
+    if not exps:
+        return []
+    filt = f"tags.`{RUN_TYPE}` = '{run_type}'" if run_type else ""
+    runs: list[Run] = []
+    token: str | None = None
+    while True:
+        page = store.client.search_runs(
+            [e.experiment_id for e in exps],
+            filter_string=filt,
+            max_results=1000,
+            order_by=["attributes.start_time DESC"],
+            page_token=token,
+        )
+        runs.extend(page)
+        token = page.token
+        if not token:
+            return runs
+
+
+@dataclass(frozen=True)
+class RunRow:
+    """One row of ``prsa runs``."""
+
+    run_id: str
+    status: str
+    experiment: str
+    configuration: str
+    seed: str
+    run_type: str
+    mode: str
+    spec_hash: str
+    step: int | None
+    started: float
+    metrics: dict[str, float]
+    parent: str | None
+
+    def as_json(self) -> dict[str, Any]:
+        return {
+            "run_id": self.run_id,
+            "status": self.status,
+            "experiment": self.experiment,
+            "configuration": self.configuration,
+            "seed": self.seed,
+            "run_type": self.run_type,
+            "mode": self.mode,
+            "spec_hash": self.spec_hash,
+            "step": self.step,
+            "started": self.started,
+            "parent": self.parent,
+            "metrics": self.metrics,
+        }
+
+
+def run_row(run: Run, now: float | None = None) -> RunRow:
+    tags = run.data.tags
+    step = tags.get(STEP)
+    return RunRow(
+        run_id=run.info.run_id,
+        status=display_status(run, now),
+        experiment=tags.get(EXPERIMENT, ""),
+        configuration=tags.get(CONFIGURATION, ""),
+        seed=tags.get(SEED, ""),
+        run_type=tags.get(RUN_TYPE, ""),
+        mode=tags.get(MODE, ""),
+        spec_hash=tags.get(SPEC_HASH, tags.get(CONFIG_HASH, "")),
+        step=int(step) if step and step.isdigit() else None,
+        started=run.info.start_time / 1000.0,
+        metrics=dict(run.data.metrics),
+        parent=tags.get(PARENT),
+    )

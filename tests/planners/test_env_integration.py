@@ -1,0 +1,99 @@
+"""The planners through the real env and the Policy contract.
+
+* senv0 (empty room): both planners reach the goal on every evaluation task.
+* A U-shaped trap built as a WorldSpec: APF ends "lost" inside the U, MoveBase goes round.
+* A goal inside an obstacle: MoveBase gives up at once with a clear reason, no exception.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from prsa_cli.planners import make_planner
+from prsa_cli.planners.config import APFConfig, MoveBaseConfig
+
+nav_env = pytest.importorskip("prsa_cli.env.nav_env")
+geometry = pytest.importorskip("prsa_cli.simulator.geometry")
+tasks_mod = pytest.importorskip("prsa_cli.simulator.tasks")
+MaplessNavEnv = nav_env.MaplessNavEnv
+Box, Pose, Task, WorldSpec, Region = (
+    geometry.Box, geometry.Pose, geometry.Task, geometry.WorldSpec, geometry.Region
+)  # fmt: skip
+
+
+def run_episode(env, policy, task) -> tuple[str, dict]:
+    obs, info = env.reset(options={"task": task})
+    policy.reset(env)
+    while True:
+        action = policy.act(obs, env)
+        assert action.shape == (2,) and action.dtype == np.float32
+        assert np.all(np.abs(action) <= 1.0)
+        obs, _, terminated, truncated, info = env.step(action)
+        if terminated or truncated:
+            return info["outcome"], info
+        if getattr(policy, "gave_up", False):
+            return "no_path", info
+
+
+def u_trap_world() -> WorldSpec:
+    # 10 x 10 m room; a U (0.2 m walls) open towards the start at x = 4, the goal behind its bottom
+    u = (
+        Box((5.5, 3.1), (3.0, 0.2)),
+        Box((5.5, 6.9), (3.0, 0.2)),
+        Box((6.9, 5.0), (0.2, 4.0)),
+    )
+    return WorldSpec(name="u_trap", bounds=(0.0, 0.0, 10.0, 10.0), walls=True, obstacles=u)
+
+
+@pytest.fixture(scope="module")
+def senv0_tasks():
+    env = MaplessNavEnv("senv0", max_episode_steps=500)
+    return env, tasks_mod.evaluation_tasks(env.world)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("kind", ["apf", "movebase"])
+def test_both_planners_reach_every_goal_in_senv0(senv0_tasks, kind):
+    env, tasks = senv0_tasks
+    policy = make_planner(APFConfig() if kind == "apf" else MoveBaseConfig())
+    outcomes = [run_episode(env, policy, task)[0] for task in tasks]
+    failed = [(k, o) for k, o in enumerate(outcomes) if o != "success"]
+    assert not failed, f"{kind}: {len(failed)} of {len(tasks)} tasks failed: {failed[:10]}"
+
+
+def test_u_trap_leaves_apf_lost_while_movebase_escapes():
+    env = MaplessNavEnv(u_trap_world(), max_episode_steps=600)
+    task = Task(Pose(2.0, 5.0, 0.0), (8.5, 5.0))
+    outcome, info = run_episode(env, make_planner(APFConfig()), task)
+    assert outcome == "lost"
+    x, y, _ = env.unwrapped.sim.pose
+    assert 4.0 < x < 6.8 and 3.2 < y < 6.8, "APF should be stuck inside the U"
+    outcome, info = run_episode(env, make_planner(MoveBaseConfig()), task)
+    assert outcome == "success", info
+
+
+def test_goal_inside_an_obstacle_is_a_clear_no_path_through_the_env():
+    world = WorldSpec(
+        name="box", bounds=(0.0, 0.0, 8.0, 8.0), walls=True, obstacles=(Box((6.0, 6.0), (1.0, 1.0)),)
+    )
+    env = MaplessNavEnv(world, max_episode_steps=100)
+    policy = make_planner(MoveBaseConfig())
+    outcome, info = run_episode(env, policy, Task(Pose(1.0, 1.0, 0.0), (6.0, 6.0)))
+    assert outcome == "no_path" and info["steps"] == 1
+    assert policy.give_up_reason is not None and "inside an obstacle" in policy.give_up_reason
+    # the stop it commands after giving up is a valid action: v = 0, w = 0
+    np.testing.assert_allclose(policy.act(np.zeros(44, dtype=np.float32), env), [-1.0, 0.0])
+
+
+def test_policies_reset_per_episode_and_reuse_the_static_costmap():
+    env = MaplessNavEnv("senv0", max_episode_steps=30)
+    policy = make_planner(MoveBaseConfig())
+    tasks = tasks_mod.evaluation_tasks(env.world, n=2)
+    run_episode(env, policy, tasks[0])
+    stack = policy.stack
+    run_episode(env, policy, tasks[1])
+    assert policy.stack is stack and stack.goal == pytest.approx(tasks[1].goal)
+    assert math.isfinite(stack.time)
