@@ -261,11 +261,13 @@ class PrioritizedReplayBuffer(ReplayBuffer):
 
 def rng_state(rng: np.random.Generator) -> dict[str, Any]:
     """``bit_generator.state`` of a generator: a dict of str and (big) ints."""
-    state: dict[str, Any] = rng.bit_generator.state
+    state: dict[str, Any] = dict(rng.bit_generator.state)
     return state
 
 
 def set_rng_state(rng: np.random.Generator, state: dict[str, Any]) -> None:
     if state.get("bit_generator") != type(rng.bit_generator).__name__:
-        raise ValueError(f"rng state is for {state.get('bit_generator')}, not {type(rng.bit_generator).__name__}")
+        raise ValueError(
+            f"rng state is for {state.get('bit_generator')}, not {type(rng.bit_generator).__name__}"
+        )
     rng.bit_generator.state = state

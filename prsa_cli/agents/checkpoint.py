@@ -101,7 +101,7 @@ def save_checkpoint(directory: str | Path, step: int, payload: dict[str, Any], k
             torch.save(body, f)
             f.flush()
             os.fsync(f.fileno())
-        os.replace(tmp, final)
+        tmp.replace(final)  # atomic rename (os.replace) on POSIX
     finally:
         with contextlib.suppress(FileNotFoundError):
             tmp.unlink()
@@ -140,7 +140,9 @@ def load_checkpoint(path: str | Path, *, spec_hash: str | None = None, force: bo
     """
     p = Path(path)
     if not p.is_file():
-        raise CheckpointError(f"{p}: no such checkpoint file. Fix: pass an existing ckpt_*.pt file or run folder.")
+        raise CheckpointError(
+            f"{p}: no such checkpoint file. Fix: pass an existing ckpt_*.pt file or run folder."
+        )
     try:
         with warnings.catch_warnings():  # torch warns about foreign pickle protocols; we refuse them anyway
             warnings.simplefilter("ignore", UserWarning)

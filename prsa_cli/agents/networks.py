@@ -15,9 +15,10 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from itertools import pairwise
 
 import torch
-import torch.nn.functional as F
+import torch.nn.functional as F  # noqa: N812 (the usual alias)
 from torch import Tensor, nn
 
 LOG_STD_MIN = -20.0  # clamp of the actor's log-std (Haarnoja et al. 2018, softlearning)
@@ -218,7 +219,7 @@ class EnsembleCritic(nn.Module):
         self.encoder = encoder
         in_dim = (obs_dim if encoder is None else encoder.out_dim) + act_dim
         widths = [in_dim, *hidden, 1]
-        self.layers = nn.ModuleList(EnsembleLinear(n, a, b) for a, b in zip(widths[:-1], widths[1:], strict=True))
+        self.layers = nn.ModuleList(EnsembleLinear(n, a, b) for a, b in pairwise(widths))
 
     def forward(self, obs: Tensor, act: Tensor, frozen: bool = False) -> Tensor:
         n, B = self.n, obs.shape[0]

@@ -14,6 +14,7 @@ standard loop, as in CleanRL's ``sac_continuous_action.py``):
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from typing import Any
 
 import numpy as np
@@ -68,8 +69,12 @@ class SAC:
             "ipaprec_alpha_init": c.ipaprec_alpha_init,
             "lidar_slice": c.lidar_slice,
         }
-        self.actor = SquashedGaussianActor(obs_dim, act_dim, c.actor_hidden, make_encoder(1, obs_dim, **encoder_kw))
-        self.critic = EnsembleCritic(obs_dim, act_dim, c.critic_hidden, make_encoder(2, obs_dim, **encoder_kw))
+        self.actor = SquashedGaussianActor(
+            obs_dim, act_dim, c.actor_hidden, make_encoder(1, obs_dim, **encoder_kw)
+        )
+        self.critic = EnsembleCritic(
+            obs_dim, act_dim, c.critic_hidden, make_encoder(2, obs_dim, **encoder_kw)
+        )
         self.critic_target = EnsembleCritic(
             obs_dim, act_dim, c.critic_hidden, make_encoder(2, obs_dim, **encoder_kw)
         )
@@ -81,7 +86,7 @@ class SAC:
         self.critic_opt = adam([(self.critic.parameters(), c.lr_critic)])
         # actor and temperature share one optimizer (two groups, one fused step): their
         # losses touch disjoint parameters, so this equals two separate Adam steps.
-        actor_groups = [(self.actor.parameters(), c.lr_actor)]
+        actor_groups: list[tuple[Iterable[nn.Parameter], float]] = [(self.actor.parameters(), c.lr_actor)]
         if c.autotune_alpha:
             actor_groups.append(([self.log_alpha], c.lr_alpha))
         self.actor_opt = adam(actor_groups)
@@ -90,7 +95,12 @@ class SAC:
         self.icm_opt: torch.optim.Adam | None = None
         if isinstance(c, IRSACConfig):
             self.icm = ICM(
-                obs_dim, act_dim, c.icm_feature_hidden, c.icm_feature_dim, c.icm_inverse_hidden, c.icm_forward_hidden
+                obs_dim,
+                act_dim,
+                c.icm_feature_hidden,
+                c.icm_feature_dim,
+                c.icm_inverse_hidden,
+                c.icm_forward_hidden,
             )
             self.icm_opt = adam([(self.icm.parameters(), c.lr_icm)])
 
@@ -142,7 +152,9 @@ class SAC:
         with torch.no_grad():
             next_action, next_log_prob = self.actor(batch.next_obs, self._noise(B))
             q_next = self.critic_target(batch.next_obs, next_action)
-            target = sac_critic_target(reward, batch.terminated, batch.discounts, q_next, next_log_prob, alpha)
+            target = sac_critic_target(
+                reward, batch.terminated, batch.discounts, q_next, next_log_prob, alpha
+            )
 
         q = self.critic(batch.obs, batch.actions)
         loss_q = sac_critic_loss(q, target)
@@ -180,7 +192,11 @@ class SAC:
 
     @property
     def modules(self) -> dict[str, nn.Module]:
-        mods: dict[str, nn.Module] = {"actor": self.actor, "critic": self.critic, "critic_target": self.critic_target}
+        mods: dict[str, nn.Module] = {
+            "actor": self.actor,
+            "critic": self.critic,
+            "critic_target": self.critic_target,
+        }
         if self.icm is not None:
             mods["icm"] = self.icm
         return mods

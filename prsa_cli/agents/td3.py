@@ -65,13 +65,16 @@ class TD3:
         action = self.actor(obs_tensor(obs))[0].numpy()
         if not deterministic and self.config.exploration_noise > 0:
             action = action + self.noise_rng.normal(0.0, self.config.exploration_noise, self.act_dim)
-        return np.clip(action, -1.0, 1.0).astype(np.float32)
+        out: NDArray[np.float32] = np.clip(action, -1.0, 1.0).astype(np.float32)
+        return out
 
     def update(self, batch: ReplayBatch, update_index: int) -> dict[str, Tensor]:
         c = self.config
         with torch.no_grad():
             eps = torch.randn(batch.actions.shape, generator=self.generator)
-            next_action = td3_smoothed_action(self.actor_target(batch.next_obs), eps, c.target_noise, c.target_noise_clip)
+            next_action = td3_smoothed_action(
+                self.actor_target(batch.next_obs), eps, c.target_noise, c.target_noise_clip
+            )
             q_next = self.critic_target(batch.next_obs, next_action)
             target = td3_target(batch.rewards, batch.terminated, batch.discounts, q_next)
 
@@ -80,7 +83,7 @@ class TD3:
         loss_q = 0.5 * (batch.weights * td.pow(2)).mean(dim=1).sum()
         check_finite("losses/qf", loss_q, update_index)
         self.critic_opt.zero_grad(set_to_none=True)
-        loss_q.backward()  # type: ignore[no-untyped-call]
+        loss_q.backward()
         self.critic_opt.step()
         metrics: dict[str, Tensor] = {"losses/qf": loss_q.detach(), "charts/q_mean": q.detach().mean()}
         if c.prioritized:
@@ -92,7 +95,7 @@ class TD3:
             loss_pi = -q_pi[0].mean()
             check_finite("losses/actor", loss_pi, update_index)
             self.actor_opt.zero_grad(set_to_none=True)
-            loss_pi.backward()  # type: ignore[no-untyped-call]
+            loss_pi.backward()
             self.actor_opt.step()
             polyak_update(self.critic_target, self.critic, c.tau)
             polyak_update(self.actor_target, self.actor, c.tau)

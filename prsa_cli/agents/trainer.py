@@ -43,7 +43,7 @@ from torch import Tensor
 from prsa_cli.agents import checkpoint as ckpt
 from prsa_cli.agents.base import Agent
 from prsa_cli.agents.buffer import PrioritizedReplayBuffer, ReplayBuffer, rng_state, set_rng_state
-from prsa_cli.agents.config import AgentConfig, AnyAgentConfig, IRSACConfig, SACConfig, TD3Config
+from prsa_cli.agents.config import AgentConfig, AnyAgentConfig, TD3Config
 from prsa_cli.errors import CheckpointError, InputError, TrainingError
 
 EnvSource = gym.Env[Any, Any] | Callable[[], gym.Env[Any, Any]]
@@ -146,9 +146,13 @@ def _check_spaces(env: gym.Env[Any, Any]) -> tuple[gym.spaces.Box, gym.spaces.Bo
             "Fix: flatten the observation (gymnasium.wrappers.FlattenObservation)."
         )
     if not isinstance(act_space, gym.spaces.Box) or len(act_space.shape) != 1:
-        raise InputError(f"env {name}: action_space is {act_space}; the agents need a 1-D Box (continuous control).")
+        raise InputError(
+            f"env {name}: action_space is {act_space}; the agents need a 1-D Box (continuous control)."
+        )
     if not (np.all(np.isfinite(act_space.low)) and np.all(np.isfinite(act_space.high))):
-        raise InputError(f"env {name}: action_space {act_space} has infinite bounds; the agents need finite ones.")
+        raise InputError(
+            f"env {name}: action_space {act_space} has infinite bounds; the agents need finite ones."
+        )
     return obs_space, act_space
 
 
@@ -169,7 +173,9 @@ class ActionScaler:
     def to_env(self, action: NDArray[Any]) -> NDArray[Any]:
         if self.identity:
             return np.asarray(action, dtype=self.dtype)
-        return (self.low + (np.asarray(action, np.float64) + 1.0) * 0.5 * (self.high - self.low)).astype(self.dtype)
+        return (self.low + (np.asarray(action, np.float64) + 1.0) * 0.5 * (self.high - self.low)).astype(
+            self.dtype
+        )
 
 
 class AgentPolicy:
@@ -193,7 +199,9 @@ def load_policy(path: str | Path, env: gym.Env[Any, Any]) -> AgentPolicy:
     obs_space, act_space = _check_spaces(env)
     dims = (int(obs_space.shape[0]), int(act_space.shape[0]))
     if tuple(payload["dims"]) != dims:
-        raise CheckpointError(f"{path}: checkpoint is for (obs, act) dims {tuple(payload['dims'])}, env has {dims}.")
+        raise CheckpointError(
+            f"{path}: checkpoint is for (obs, act) dims {tuple(payload['dims'])}, env has {dims}."
+        )
     agent = build_agent(config, *dims, seed=0)
     agent.load_state_dict(payload["agent"])
     return AgentPolicy(agent, act_space)
@@ -300,12 +308,20 @@ class Trainer:
         n_step = config.n_step if isinstance(config, TD3Config) else 1
         if isinstance(config, TD3Config) and config.prioritized:
             self.buffer: ReplayBuffer = PrioritizedReplayBuffer(
-                self.obs_dim, self.act_dim, config.buffer_size, s_buffer, n_step, config.gamma,
-                config.per_alpha, config.per_eps,
-            )  # fmt: skip
+                self.obs_dim,
+                self.act_dim,
+                config.buffer_size,
+                s_buffer,
+                n_step,
+                config.gamma,
+                config.per_alpha,
+                config.per_eps,
+            )
             self.buffer.beta = config.per_beta
         else:
-            self.buffer = ReplayBuffer(self.obs_dim, self.act_dim, config.buffer_size, s_buffer, n_step, config.gamma)
+            self.buffer = ReplayBuffer(
+                self.obs_dim, self.act_dim, config.buffer_size, s_buffer, n_step, config.gamma
+            )
         self.rng = np.random.default_rng(s_trainer)  # warm-up actions
         self.env_seed = s_env
 
@@ -345,7 +361,9 @@ class Trainer:
                 status = "interrupted"
                 break
             self._env_step()
-        if self.checkpoint_dir is not None and (status == "interrupted" or self.global_step >= self.total_steps):
+        if self.checkpoint_dir is not None and (
+            status == "interrupted" or self.global_step >= self.total_steps
+        ):
             self.save_checkpoint()
         elapsed = max(time.perf_counter() - t0, 1e-9)
         return TrainResult(
@@ -428,7 +446,9 @@ class Trainer:
         ep = self._episode
         self.n_episodes += 1
         self.episode_log.append((self.global_step, ep.ret, ep.length))
-        stats = EpisodeStats(self.n_episodes, self.global_step, ep.ret, ep.length, terminated, truncated, info)
+        stats = EpisodeStats(
+            self.n_episodes, self.global_step, ep.ret, ep.length, terminated, truncated, info
+        )
         for cb in self.callbacks:
             cb.on_episode_end(stats)
         self._obs = None
@@ -448,10 +468,13 @@ class Trainer:
             src = self._eval_source
             self._eval_env = src() if callable(src) and not isinstance(src, gym.Env) else src
         env = self._eval_env
-        returns, lengths, infos = [], [], []
+        returns: list[float] = []
+        lengths: list[int] = []
+        infos: list[Mapping[str, Any]] = []
         for i in range(self.eval_episodes if episodes is None else episodes):
             obs, _ = env.reset(seed=self.eval_seed + i)
-            done, ret, n, info = False, 0.0, 0, {}
+            done, ret, n = False, 0.0, 0
+            info: Mapping[str, Any] = {}
             while not done:
                 action = self.agent.act(np.asarray(obs, np.float32), deterministic=True)
                 obs, r, term, trunc, info = env.step(self.scaler.to_env(action))
@@ -502,7 +525,9 @@ class Trainer:
         """Write a checkpoint now (exact iff at an episode boundary)."""
         if self.checkpoint_dir is None:
             raise InputError("save_checkpoint() needs a checkpoint_dir")
-        path = ckpt.save_checkpoint(self.checkpoint_dir, self.global_step, self.checkpoint_payload(), self.keep_last_k)
+        path = ckpt.save_checkpoint(
+            self.checkpoint_dir, self.global_step, self.checkpoint_payload(), self.keep_last_k
+        )
         self.last_checkpoint = path
         if self.checkpoint_every:
             while self._next_checkpoint <= self.global_step:

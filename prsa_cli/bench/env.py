@@ -1,10 +1,13 @@
 """``prsa bench env``: steps per second of ``MaplessNavEnv.step``.
 
-Each case runs seeded uniform random actions in one process. Only ``env.step`` is
-timed (resets are not); the same commands are then replayed through the bare
-``Simulator.step`` (episodes cut at a collision or T_max, so nearly the same
-states) so the env's own overhead (action mapping, observation, reward, risk, info)
-can be read off as the difference in microseconds per step.
+Each case runs seeded uniform random actions in one process, ``repeats`` times, and
+keeps the run with the least CPU time (on a shared machine the slower runs measure
+the neighbours).
+Wall-clock and process CPU time are both reported; with other load on the machine
+the CPU-time rate is the steadier figure. Only ``env.step`` is timed, not resets.
+The same commands are then replayed through the bare ``Simulator.step`` (episodes
+cut at a collision or T_max, so nearly the same states): the difference is the env's
+own overhead (action mapping, observation, reward, risk, info) per step.
 """
 
 from __future__ import annotations
@@ -14,6 +17,9 @@ from dataclasses import dataclass
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict
+
+from prsa_cli.env.kinematics import action_to_velocity
+from prsa_cli.env.nav_env import MaplessNavEnv
 
 WARMUP_STEPS = 300  # compiles the numba kernels and warms the caches before timing
 
@@ -33,91 +39,112 @@ CASES: tuple[EnvBenchCase, ...] = (
 
 
 class EnvBenchResult(BaseModel):
-    """Throughput of one (world, observation, reward) case."""
+    """Throughput of one (world, observation, reward) case; the best of ``repeats`` runs."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
 
     world: str
     observation: str
     reward: str
-    steps: int
-    episodes: int
-    step_per_s: float  # env.step calls per second
-    us_per_step: float  # [µs] per env.step
-    sim_step_per_s: float  # Simulator.step calls per second on the same commands
-    env_overhead_us: float  # [µs] per step spent outside Simulator.step
+    steps: int  # per repeat
+    repeats: int
+    episodes: int  # per repeat
+    step_per_s: float  # env.step calls per wall-clock second
+    cpu_step_per_s: float  # env.step calls per second of this process's CPU time
+    sim_step_per_s: float  # Simulator.step calls per wall-clock second, same commands
+    sim_cpu_step_per_s: float  # Simulator.step calls per second of CPU time
+    env_overhead_us: float  # [µs] CPU time per step spent outside Simulator.step
 
 
-def _time_env(case: EnvBenchCase, actions: np.ndarray, seed: int) -> tuple[float, int]:
-    from prsa_cli.env.nav_env import MaplessNavEnv
+class _Clock:
+    """Wall-clock and process-CPU seconds of the timed blocks only."""
 
-    env = MaplessNavEnv(case.world, case.observation, case.reward, seed=seed)
+    def __init__(self) -> None:
+        self.wall = 0.0
+        self.cpu = 0.0
+
+    def __enter__(self) -> _Clock:
+        self._w0 = time.perf_counter()
+        self._c0 = time.process_time()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.wall += time.perf_counter() - self._w0
+        self.cpu += time.process_time() - self._c0
+
+
+def _time_env(env: MaplessNavEnv, actions: np.ndarray) -> tuple[_Clock, int]:
     step = env.step
-    for warm in range(2):
-        n = len(actions) if warm else min(WARMUP_STEPS, len(actions))
-        elapsed = 0.0
-        episodes = 0
-        i = 0
-        while i < n:
-            env.reset()
-            episodes += 1
-            t0 = time.perf_counter()
+    clock = _Clock()
+    episodes = 0
+    i, n = 0, len(actions)
+    while i < n:
+        env.reset()
+        episodes += 1
+        with clock:
             while i < n:
                 _, _, terminated, truncated, _ = step(actions[i])
                 i += 1
                 if terminated or truncated:
                     break
-            elapsed += time.perf_counter() - t0
-    env.close()
-    return elapsed, episodes
+    return clock, episodes
 
 
-def _time_sim(case: EnvBenchCase, actions: np.ndarray, seed: int) -> float:
-    from prsa_cli.env.kinematics import action_to_velocity
-    from prsa_cli.env.nav_env import MaplessNavEnv
-
-    env = MaplessNavEnv(case.world, case.observation, case.reward, seed=seed)
+def _time_sim(env: MaplessNavEnv, actions: np.ndarray) -> _Clock:
     sim, robot = env.sim, env.robot
     commands = [
-        action_to_velocity(float(a[0]), float(a[1]), robot.v_min, robot.v_max, robot.w_max) for a in actions
+        action_to_velocity(a_v, a_w, robot.v_min, robot.v_max, robot.w_max) for a_v, a_w in actions.tolist()
     ]
-    elapsed = 0.0
-    i = 0
-    n = len(commands)
+    clock = _Clock()
+    i, n = 0, len(commands)
     while i < n:
         env.reset()
-        t0 = time.perf_counter()
         k = 0
-        while i < n:
-            sim.step(*commands[i])
-            i += 1
-            k += 1
-            if sim.collided or k >= env.max_episode_steps:
-                break
-        elapsed += time.perf_counter() - t0
-    return elapsed
+        with clock:
+            while i < n:
+                sim.step(*commands[i])
+                i += 1
+                k += 1
+                if sim.collided or k >= env.max_episode_steps:
+                    break
+    return clock
+
+
+def bench_case(case: EnvBenchCase, steps: int, repeats: int = 3, seed: int = 0) -> EnvBenchResult:
+    """Time ``steps`` env steps of ``case``, ``repeats`` times; keep the fastest run."""
+    env = MaplessNavEnv(case.world, case.observation, case.reward, seed=seed)
+    rng = np.random.default_rng(seed)
+    _time_env(env, rng.uniform(-1.0, 1.0, size=(WARMUP_STEPS, 2)).astype(np.float32))  # compile, warm up
+    best: tuple[_Clock, int] | None = None
+    best_sim: _Clock | None = None
+    for _ in range(repeats):
+        actions = rng.uniform(-1.0, 1.0, size=(steps, 2)).astype(np.float32)
+        run = _time_env(env, actions)
+        sim = _time_sim(env, actions)
+        if best is None or run[0].cpu < best[0].cpu:
+            best = run
+        if best_sim is None or sim.cpu < best_sim.cpu:
+            best_sim = sim
+    assert best is not None and best_sim is not None
+    clock, episodes = best
+    env.close()
+    return EnvBenchResult(
+        world=case.world,
+        observation=case.observation,
+        reward=case.reward,
+        steps=steps,
+        repeats=repeats,
+        episodes=episodes,
+        step_per_s=steps / clock.wall,
+        cpu_step_per_s=steps / clock.cpu,
+        sim_step_per_s=steps / best_sim.wall,
+        sim_cpu_step_per_s=steps / best_sim.cpu,
+        env_overhead_us=1e6 * (clock.cpu - best_sim.cpu) / steps,
+    )
 
 
 def bench_env(
-    steps: int = 20_000, seed: int = 0, cases: tuple[EnvBenchCase, ...] = CASES
+    steps: int = 20_000, repeats: int = 3, seed: int = 0, cases: tuple[EnvBenchCase, ...] = CASES
 ) -> list[EnvBenchResult]:
-    """Time ``steps`` env steps of each case; see the module docstring."""
-    results = []
-    for case in cases:
-        actions = np.random.default_rng(seed).uniform(-1.0, 1.0, size=(steps, 2)).astype(np.float32)
-        env_s, episodes = _time_env(case, actions, seed)
-        sim_s = _time_sim(case, actions, seed)
-        results.append(
-            EnvBenchResult(
-                world=case.world,
-                observation=case.observation,
-                reward=case.reward,
-                steps=steps,
-                episodes=episodes,
-                step_per_s=steps / env_s,
-                us_per_step=1e6 * env_s / steps,
-                sim_step_per_s=steps / sim_s,
-                env_overhead_us=1e6 * (env_s - sim_s) / steps,
-            )
-        )
-    return results
+    """Time every case; see the module docstring."""
+    return [bench_case(case, steps, repeats, seed) for case in cases]

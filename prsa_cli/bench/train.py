@@ -169,4 +169,3 @@ def bench_train(
         load_average_1min_after=round(os.getloadavg()[0], 2),
         results=rows,
     )
-

@@ -21,9 +21,8 @@ def register(bench_app: typer.Typer) -> None:
 @friendly_errors
 def bench_env_command(
     steps: Annotated[int, typer.Option("--steps", "-n", min=100, help="Timed env steps per case.")] = 20_000,
-    seed: Annotated[
-        int, typer.Option("--seed", help="Seed of the worlds' tasks and the random actions.")
-    ] = 0,
+    repeats: Annotated[int, typer.Option("--repeats", min=1, help="Runs per case; the fastest is kept.")] = 3,
+    seed: Annotated[int, typer.Option("--seed", help="Seed of the tasks and the random actions.")] = 0,
     as_json: Annotated[
         bool, typer.Option("--json", help="Print JSON (with step_per_s) instead of a table.")
     ] = False,
@@ -33,12 +32,13 @@ def bench_env_command(
 
     from prsa_cli.bench.env import bench_env
 
-    results = bench_env(steps=steps, seed=seed)
+    results = bench_env(steps=steps, repeats=repeats, seed=seed)
     if as_json:
         print_json(
             {
                 "benchmark": "env",
                 "steps": steps,
+                "repeats": repeats,
                 "seed": seed,
                 "cpu_count": os.cpu_count(),
                 "load_average_1min": os.getloadavg()[0],
@@ -49,33 +49,24 @@ def bench_env_command(
     from rich.console import Console
     from rich.table import Table
 
-    table = Table(title=f"prsa bench env: {steps} random-action steps per case, one process")
-    for column in (
-        "world",
-        "observation",
-        "reward",
-        "episodes",
-        "env.step/s",
-        "µs/step",
-        "sim.step/s",
-        "env µs/step",
-    ):
-        table.add_column(column, justify="right" if column[0] in "e µs" and column != "world" else "left")
+    table = Table(title=f"prsa bench env: {steps} random-action steps per case, best of {repeats}")
+    table.add_column("world/obs/reward")
+    for column in ("episodes", "step/s", "CPU step/s", "sim CPU step/s", "env CPU µs"):
+        table.add_column(column, justify="right")
     for r in results:
         table.add_row(
-            r.world,
-            r.observation,
-            r.reward,
+            f"{r.world}/{r.observation}/{r.reward}",
             str(r.episodes),
             f"{r.step_per_s:,.0f}",
-            f"{r.us_per_step:.1f}",
-            f"{r.sim_step_per_s:,.0f}",
+            f"{r.cpu_step_per_s:,.0f}",
+            f"{r.sim_cpu_step_per_s:,.0f}",
             f"{r.env_overhead_us:.1f}",
         )
     console = Console()
     console.print(table)
     console.print(
-        f"load average (1 min): {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores; target >= 15,000 step/s "
-        "for prsa + r1 in senv2",
+        f"step/s: env.step per wall-clock second; CPU: per second of this process's CPU time; env CPU µs: "
+        f"per step outside Simulator.step. Load average (1 min) {os.getloadavg()[0]:.2f} on "
+        f"{os.cpu_count()} cores. Target: >= 15,000 step/s for senv2/prsa/r1.",
         highlight=False,
     )

@@ -25,24 +25,35 @@ def _int_list(text: str, option: str) -> list[int]:
     except ValueError:
         values = []
     if not values or any(v <= 0 for v in values):
-        raise input_error(None, option, f"'{text}' is not a comma-separated list of positive integers",
-                          "pass e.g. --hidden 256,512")  # fmt: skip
+        raise input_error(
+            None,
+            option,
+            f"'{text}' is not a comma-separated list of positive integers",
+            "pass e.g. --hidden 256,512",
+        )
     return values
 
 
 @friendly_errors
 def bench_train_command(
-    hidden: Annotated[str, typer.Option("--hidden", help="Hidden widths to compare (two layers each), e.g. 256,512.")]
-    = "256,512",
-    steps: Annotated[int, typer.Option("--steps", "-n", min=10, help="Timed env steps (+1 update each) per round.")]
-    = 200,
-    rounds: Annotated[int, typer.Option("--rounds", min=1, help="Alternating timed rounds per agent (median).")] = 3,
-    threads: Annotated[int, typer.Option("--threads", min=0, help="torch threads for all agents (0: torch default).")]
-    = 0,
-    agents: Annotated[str, typer.Option("--agents", help="Comma-separated subset of sac,irsac,td3,sb3_sac.")]
-    = "sac,irsac,td3,sb3_sac",
-    as_json: Annotated[bool, typer.Option("--json", help="Print JSON (steps_per_s, ratio_vs_sb3) instead of a table.")]
-    = False,
+    hidden: Annotated[
+        str, typer.Option("--hidden", help="Hidden widths to compare (two layers each), e.g. 256,512.")
+    ] = "256,512",
+    steps: Annotated[
+        int, typer.Option("--steps", "-n", min=10, help="Timed env steps (+1 update each) per round.")
+    ] = 200,
+    rounds: Annotated[
+        int, typer.Option("--rounds", min=1, help="Alternating timed rounds per agent (median).")
+    ] = 3,
+    threads: Annotated[
+        int, typer.Option("--threads", min=0, help="torch threads for all agents (0: torch default).")
+    ] = 0,
+    agents: Annotated[
+        str, typer.Option("--agents", help="Comma-separated subset of sac,irsac,td3,sb3_sac.")
+    ] = "sac,irsac,td3,sb3_sac",
+    as_json: Annotated[
+        bool, typer.Option("--json", help="Print JSON (steps_per_s, ratio_vs_sb3) instead of a table.")
+    ] = False,
 ) -> None:
     """Env step + one gradient update per step, batch 256, on prsa/MaplessNav-v0 (PRSA, R1)."""
     from prsa_cli.bench.train import AGENTS, bench_train, sb3_available
@@ -53,8 +64,11 @@ def bench_train_command(
     if bad or not chosen:
         raise input_error(None, "--agents", f"unknown agent(s) {bad}", f"choose from {','.join(AGENTS)}")
     if "sb3_sac" in chosen and not sb3_available():
-        typer.echo("note: stable-baselines3 is not installed (pip install 'prsa[bench]'); "
-                   "measuring without the SB3 peer.", err=True)  # fmt: skip
+        typer.echo(
+            "note: stable-baselines3 is not installed (pip install 'prsa[bench]'); "
+            "measuring without the SB3 peer.",
+            err=True,
+        )
         chosen.remove("sb3_sac")
     result = bench_train(sizes, steps=steps, rounds=rounds, threads=threads or None, agents=chosen)
     if as_json:
@@ -63,19 +77,32 @@ def bench_train_command(
     from rich.console import Console
     from rich.table import Table
 
-    table = Table(title=(f"prsa bench train: {result.env}, batch {result.batch_size}, 1 update/step, "
-                         f"{result.rounds}×{result.steps} steps, {result.threads} thread(s)"))  # fmt: skip
+    table = Table(
+        title=(
+            f"prsa bench train: {result.env}, batch {result.batch_size}, 1 update/step, "
+            f"{result.rounds}×{result.steps} steps, {result.threads} thread(s)"
+        )
+    )
     for column in ("hidden", "agent", "steps/s (median)", "rounds", "× SB3 SAC", "target"):
         table.add_column(column, justify="right" if column != "agent" else "left")
     for row in result.results:
         ratio = "" if row.ratio_vs_sb3 is None else f"{row.ratio_vs_sb3:.2f}"
         target = ""
         if row.target_ratio is not None and row.ratio_vs_sb3 is not None:
-            target = f"≥ {row.target_ratio:.1f} " + ("[green]met[/]" if row.ratio_vs_sb3 >= row.target_ratio
-                                                      else "[red]missed[/]")  # fmt: skip
-        table.add_row(f"{row.hidden}×2", row.agent, f"{row.steps_per_s:.1f}",
-                      " ".join(f"{x:.1f}" for x in row.rounds), ratio, target)  # fmt: skip
+            target = f"≥ {row.target_ratio:.1f} " + (
+                "[green]met[/]" if row.ratio_vs_sb3 >= row.target_ratio else "[red]missed[/]"
+            )
+        table.add_row(
+            f"{row.hidden}×2",
+            row.agent,
+            f"{row.steps_per_s:.1f}",
+            " ".join(f"{x:.1f}" for x in row.rounds),
+            ratio,
+            target,
+        )
     console = Console()
     console.print(table)
-    console.print(f"load average (1 min) before/after: {result.load_average_1min_before:.2f} / "
-                  f"{result.load_average_1min_after:.2f} on {__import__('os').cpu_count()} cores")  # fmt: skip
+    console.print(
+        f"load average (1 min) before/after: {result.load_average_1min_before:.2f} / "
+        f"{result.load_average_1min_after:.2f} on {__import__('os').cpu_count()} cores"
+    )

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, Literal, SupportsFloat
+from typing import Any, Literal, SupportsFloat, cast
 
 import gymnasium as gym
 import numpy as np
@@ -219,7 +219,7 @@ class MaplessNavEnv(gym.Env[ObsType, ActType]):
         self.risk_distance = float(risk_distance)
         self.dt = float(dt)
 
-        self.observation_space = self.obs_strategy.space()
+        self.observation_space = cast("spaces.Space[ObsType]", self.obs_strategy.space())
         self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
 
         self._init_seed = seed
@@ -294,7 +294,7 @@ class MaplessNavEnv(gym.Env[ObsType, ActType]):
         x, y, theta = sim.pose
         self._path += math.hypot(x - x0, y - y0)
         self._steps += 1
-        d_goal, phi_goal = goal_state(x, y, theta, *self._goal)
+        d_goal, phi_goal = goal_state(x, y, theta, self._goal[0], self._goal[1])
         d_min = sim.nearest_distance
         bearing = sim.nearest_bearing
         collided = sim.collided
@@ -325,7 +325,7 @@ class MaplessNavEnv(gym.Env[ObsType, ActType]):
             info["episode_record"] = self.episode_record(outcome)
         return obs, reward, terminated, truncated, info
 
-    def render(self) -> NDArray[np.uint8] | None:  # type: ignore[override]
+    def render(self) -> NDArray[np.uint8] | None:
         """Top-down RGB image (H, W, 3) of the world, robot, beams, goal and path."""
         if self.render_mode is None:
             gym.logger.warn("render() called without render_mode; make the env with render_mode='rgb_array'")
@@ -334,9 +334,9 @@ class MaplessNavEnv(gym.Env[ObsType, ActType]):
 
     # ------------------------------------------------------------------- helpers
 
-    def episode_record(self, outcome: Literal["success", "collision", "lost"]) -> EpisodeRecord:
-        """The record of the current episode, ended with ``outcome``."""
-        assert self.task is not None
+    def episode_record(self, outcome: Outcome) -> EpisodeRecord:
+        """The record of the current episode, ended with ``outcome`` (not ``"running"``)."""
+        assert self.task is not None and outcome != "running"
         start = self.task.start
         return EpisodeRecord(
             world=self.world.name,
@@ -356,6 +356,20 @@ class MaplessNavEnv(gym.Env[ObsType, ActType]):
         )
 
     def _parse_action(self, action: Any) -> tuple[float, float]:
+        if type(action) is np.ndarray and action.shape == (2,) and action.dtype.kind == "f":
+            a_v, a_w = action.tolist()  # the common case, fast
+        else:
+            a_v, a_w = self._parse_other_action(action)
+        if not (math.isfinite(a_v) and math.isfinite(a_w)):
+            raise InvalidActionError(
+                f"action: must be finite, got ({a_v}, {a_w}); the step was not applied. "
+                "Fix: check the policy output for NaN (e.g. a diverged network)"
+            )
+        # documented: actions outside the box are clipped, not rejected
+        return min(max(a_v, -1.0), 1.0), min(max(a_w, -1.0), 1.0)
+
+    @staticmethod
+    def _parse_other_action(action: Any) -> tuple[float, float]:
         try:
             a = np.asarray(action, dtype=np.float64)
         except (TypeError, ValueError):
@@ -368,15 +382,7 @@ class MaplessNavEnv(gym.Env[ObsType, ActType]):
                 f"action: expected shape (2,) (a_v, a_w), got shape {a.shape}. "
                 "Fix: pass a float array of shape (2,)"
             )
-        a_v = float(a[0])
-        a_w = float(a[1])
-        if not (math.isfinite(a_v) and math.isfinite(a_w)):
-            raise InvalidActionError(
-                f"action: must be finite, got ({a_v}, {a_w}); the step was not applied. "
-                "Fix: check the policy output for NaN (e.g. a diverged network)"
-            )
-        # documented: actions outside the box are clipped, not rejected
-        return min(max(a_v, -1.0), 1.0), min(max(a_w, -1.0), 1.0)
+        return float(a[0]), float(a[1])
 
     def _info(
         self,

@@ -21,7 +21,9 @@ only pydantic and numpy, so experiment specs can compose them cheaply.
 
 from __future__ import annotations
 
+import functools
 import math
+import warnings
 from abc import ABC, abstractmethod
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -42,6 +44,13 @@ FloatArray = NDArray[np.float64]
 ObsArray = NDArray[np.float32]
 
 INV_PI = 1.0 / math.pi
+
+# Modes of the compiled observation (prsa_cli.env._kernels.observe_kernel), with its ``a``:
+MAX_THREAT = 0  # z_s = max_i α_i·exp(a·l_i), a = ln η: PRSA, eqs. (8)-(10)
+MIN_SCALED = 1  # z_s = a·min_i l_i: LN (a = 1/L_max), IPAPRec (a = 1), Raw (1-beam windows), eq. (2)
+MIN_RECIPROCAL = 2  # z_s = 1/(min_i l_i − a), a = j: Rec, eqs. (2)-(3)
+# ... and the layout of its ``params``
+P_INV_GOAL, P_INV_RANGE, P_INV_V, P_V_LOW, P_INV_W = range(5)
 ETA_PAPER = math.exp(-1.0)  # [-] distance-processing parameter η of eq. (8), section 4.2.1
 
 
@@ -213,6 +222,19 @@ def parse_observation_config(
 # -------------------------------------------------------------------------- strategies
 
 
+Backend = Literal["numba", "numpy"]
+
+
+@functools.cache
+def _load_kernels() -> Any | None:
+    try:
+        from prsa_cli.env import _kernels
+    except ImportError as exc:  # numba missing or broken: the numpy path computes the same
+        warnings.warn(f"numba kernels unavailable ({exc}); using numpy", RuntimeWarning, stacklevel=3)
+        return None
+    return _kernels
+
+
 class Observation(ABC):
     """An observation strategy: fixed ``size``, a float32 ``space()`` and ``observe(...)``.
 
@@ -221,11 +243,14 @@ class Observation(ABC):
         scan_size: m, the number of scan features at the start of the vector.
         size: total length of the observation.
         layout: block name -> slice (``scan``, ``goal``, ``obstacle`` if present, ``velocity``).
+        backend: ``"numba"`` (compiled pooling) or ``"numpy"`` (the reference).
     """
 
     kind: ClassVar[str]
 
-    def __init__(self, config: ObservationConfig, scan: ScanGeometry, robot: VelocityLimits) -> None:
+    def __init__(
+        self, config: ObservationConfig, scan: ScanGeometry, robot: VelocityLimits, backend: Backend = "numba"
+    ) -> None:
         self.config = config
         self.n_beams = int(scan.n_beams)
         self.fov = math.radians(scan.fov_deg)  # [rad]
@@ -266,6 +291,15 @@ class Observation(ABC):
         high[-2:] = (1.0, 1.0)
         self._low, self._high = low, high
 
+        self._kernels = _load_kernels() if backend == "numba" else None
+        self.backend: Backend = "numba" if self._kernels is not None else "numpy"
+        # what the compiled path needs besides the scan, in the P_* order
+        self._params = np.array(
+            [self._inv_goal_max, self._inv_range_max, self._inv_v_max, self._v_low, self._inv_w_max]
+        )
+        self._weights = np.ones(self.n_beams)
+        self._mode, self._a = self._kernel_mode()
+
     def space(self) -> spaces.Box:
         """The observation space: a float32 Box with per-element bounds."""
         from gymnasium import spaces  # here, so that the configs stay import-light for specs
@@ -285,20 +319,31 @@ class Observation(ABC):
             A new float32 array of length ``size`` that lies in ``space()``.
         """
         obs = np.empty(self.size, np.float32)
+        if self._kernels is not None:
+            self._kernels.observe_kernel(
+                self._mode, ranges, self._weights, self._a, self._starts, self._beam_angles, self._params,
+                self._obstacle, float(d_goal), float(phi_goal), float(v), float(w), obs,
+            )  # fmt: skip
+            return obs
         m = self.scan_size
         self._scan_features(ranges, obs[:m])
-        obs[m] = min(d_goal * self._inv_goal_max, 1.0)
-        obs[m + 1] = phi_goal * INV_PI
         if self._obstacle:
             i = int(ranges.argmin())  # the nearest return the robot can see
             obs[m + 2] = ranges[i] * self._inv_range_max
             obs[m + 3] = self._beam_angles[i] * INV_PI
+        obs[m] = min(d_goal * self._inv_goal_max, 1.0)
+        obs[m + 1] = phi_goal * INV_PI
         obs[-2] = min(max(v * self._inv_v_max, self._v_low), 1.0)
         obs[-1] = min(max(w * self._inv_w_max, -1.0), 1.0)
         return obs
 
     def _scan_size(self) -> int:
+        self._starts: NDArray[np.intp] = np.arange(self.n_beams, dtype=np.intp)  # 1-beam windows
         return self.n_beams
+
+    def _kernel_mode(self) -> tuple[int, float]:
+        """(mode, a) of :func:`prsa_cli.env._kernels.observe_kernel` for this strategy."""
+        return MIN_SCALED, self._inv_range_max  # over 1-beam windows (Raw) or pooled (LN): y / L_max
 
     @abstractmethod
     def _scan_bounds(self) -> tuple[float, float]:
@@ -306,7 +351,7 @@ class Observation(ABC):
 
     @abstractmethod
     def _scan_features(self, ranges: FloatArray, out: ObsArray) -> None:
-        """Write the m scan features into ``out`` (a float32 view)."""
+        """numpy reference: write the m scan features into ``out`` (a float32 view)."""
 
 
 class Raw(Observation):
@@ -380,7 +425,9 @@ class Rec(_Pooled):
 
     kind = "rec"
 
-    def __init__(self, config: ObservationConfig, scan: ScanGeometry, robot: VelocityLimits) -> None:
+    def __init__(
+        self, config: ObservationConfig, scan: ScanGeometry, robot: VelocityLimits, backend: Backend = "numba"
+    ) -> None:
         assert isinstance(config, RecConfig)
         if not config.j < scan.range_min:
             raise input_error(
@@ -390,7 +437,7 @@ class Rec(_Pooled):
                 f"use a value below {scan.range_min}, e.g. 0.0",
             )
         self._j = config.j
-        super().__init__(config, scan, robot)
+        super().__init__(config, scan, robot, backend)
 
     def _scan_bounds(self) -> tuple[float, float]:
         return 0.0, 1.0 / (self.range_min - self._j)
@@ -399,6 +446,9 @@ class Rec(_Pooled):
         pooled = self._min_pool(ranges)
         np.subtract(pooled, self._j, out=pooled)
         np.divide(1.0, pooled, out=out)  # eq. (3)
+
+    def _kernel_mode(self) -> tuple[int, float]:
+        return MIN_RECIPROCAL, self._j
 
 
 class IPAPRec(_Pooled):
@@ -412,6 +462,9 @@ class IPAPRec(_Pooled):
     def _scan_features(self, ranges: FloatArray, out: ObsArray) -> None:
         out[:] = self._min_pool(ranges)
 
+    def _kernel_mode(self) -> tuple[int, float]:
+        return MIN_SCALED, 1.0  # in metres
+
 
 class PRSA(_Pooled):
     """Potential risk state augmentation: z_s = max_{i ∈ s} sin(β·θ_i)·η^{l_i}, eqs. (8)–(10).
@@ -423,11 +476,13 @@ class PRSA(_Pooled):
 
     kind = "prsa"
 
-    def __init__(self, config: ObservationConfig, scan: ScanGeometry, robot: VelocityLimits) -> None:
+    def __init__(
+        self, config: ObservationConfig, scan: ScanGeometry, robot: VelocityLimits, backend: Backend = "numba"
+    ) -> None:
         assert isinstance(config, PRSAConfig)
-        super().__init__(config, scan, robot)
         self._eta = config.eta
         self._log_eta = math.log(config.eta)
+        super().__init__(config, scan, robot, backend)
         self._weights = prsa_weights(self.n_beams, scan.fov_deg)
         self._h = np.empty(self.n_beams, np.float64)
 
@@ -442,6 +497,9 @@ class PRSA(_Pooled):
         np.maximum.reduceat(h, self._starts, out=self._pooled)  # eq. (10)
         out[:] = self._pooled
 
+    def _kernel_mode(self) -> tuple[int, float]:
+        return MAX_THREAT, self._log_eta
+
     def threat(self, ranges: FloatArray) -> FloatArray:
         """h_i of eq. (8) for every beam (a copy; for figures and tests)."""
         return np.asarray(self._weights * np.power(self._eta, ranges), dtype=np.float64)
@@ -454,6 +512,7 @@ def make_observation(
     config: str | Mapping[str, Any] | BaseModel,
     lidar: ScanGeometry | None = None,
     robot: VelocityLimits | None = None,
+    backend: Backend = "numba",
 ) -> Observation:
     """Build the observation strategy for ``config`` (a name, a mapping or a config).
 
@@ -461,4 +520,4 @@ def make_observation(
     an out-of-range parameter, or a parameter that does not fit this LiDAR.
     """
     cfg = parse_observation_config(config)
-    return _STRATEGIES[cfg.kind](cfg, lidar or ScanSpec(), robot or RobotLimits())
+    return _STRATEGIES[cfg.kind](cfg, lidar or ScanSpec(), robot or RobotLimits(), backend)

@@ -154,9 +154,9 @@ def nearest_threat(d_o: float, phi_o: float, eta: float, fov: float) -> float:
 class Reward(ABC):
     """A reward strategy: ``reward(x) -> (total, components)``.
 
-    ``components`` has the keys ``success``, ``collision``, then ``terms`` (which sum
-    to the total), then ``diagnostics`` (reported, not summed). On a terminal step
-    every key but the terminal one is 0.
+    ``components`` has the keys ``terms`` (which sum to the total), then
+    ``diagnostics`` (reported, not summed), then ``success`` and ``collision``. On a
+    terminal step every key but the terminal one is 0.
     """
 
     kind: ClassVar[str]
@@ -166,7 +166,7 @@ class Reward(ABC):
     def __init__(self, config: RewardConfig, scan: ScanGeometry) -> None:
         self.config = config
         self.fov = math.radians(scan.fov_deg)  # [rad] for eq. (9)
-        self.components: tuple[str, ...] = ("success", "collision", *self.terms, *self.diagnostics)
+        self.components: tuple[str, ...] = (*self.terms, *self.diagnostics, "success", "collision")
 
     def __call__(self, x: RewardInput) -> tuple[float, dict[str, float]]:
         """Total reward (a Python float) and its named components for one step, eq. (14)."""
@@ -174,8 +174,9 @@ class Reward(ABC):
             return self._terminal("success", self.config.r_success)
         if x.outcome == "collision":
             return self._terminal("collision", self.config.r_collision)
-        parts = {"success": 0.0, "collision": 0.0}
-        parts.update(self._dense(x))
+        parts = self._dense(x)
+        parts["success"] = 0.0
+        parts["collision"] = 0.0
         total = 0.0
         for name in self.terms:
             total += parts[name]

@@ -59,12 +59,14 @@ def _raw_threat(name: str, strategy: Observation, ranges: Array) -> Array:
 def threat(name: str, strategy: Observation, ranges: Array) -> Array:
     """Threat in [0, 1] that ``strategy`` assigns to each beam of ``ranges`` [m] (see module doc)."""
     peak = _raw_threat(name, strategy, np.full(N_BEAMS, D_COLL)).max()
-    return np.clip(_raw_threat(name, strategy, np.maximum(ranges, D_COLL)) / peak, 0.0, 1.0)
+    values: Array = np.clip(_raw_threat(name, strategy, np.maximum(ranges, D_COLL)) / peak, 0.0, 1.0)
+    return values
 
 
 def threat_map(name: str, strategy: Observation, radii: Array) -> Array:
     """(len(radii), 8) threat of an obstacle at each distance in each beam's wedge."""
-    return np.stack([threat(name, strategy, np.full(N_BEAMS, r)) for r in radii])
+    values: Array = np.stack([threat(name, strategy, np.full(N_BEAMS, r)) for r in radii])
+    return values
 
 
 def cast(angles: Array, range_max: float = SCAN.range_max) -> Array:
@@ -85,7 +87,8 @@ def cast(angles: Array, range_max: float = SCAN.range_max) -> Array:
             s = (ax * uy - ay * ux) / den  # position along the wall
             if t > 0.0 and 0.0 <= s <= 1.0:
                 out[i] = min(out[i], t)
-    return np.clip(out, SCAN.range_min, range_max)
+    clipped: Array = np.clip(out, SCAN.range_min, range_max)
+    return clipped
 
 
 def _to_plot(x: Array | float, y: Array | float) -> tuple[Any, Any]:
@@ -98,6 +101,7 @@ def draw_figure2(out: Path) -> Path:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
     from matplotlib.patches import Circle, Polygon, Wedge
+    from matplotlib.projections.polar import PolarAxes
 
     out = Path(out)
     if out.suffix.lower() != ".png":
@@ -115,20 +119,21 @@ def draw_figure2(out: Path) -> Path:
     mesh = None
     polar_axes = []
     for col, (name, strategy) in enumerate(strategies.items()):
-        ax = fig.add_subplot(grid[0, 2 * col : 2 * col + 2], projection="polar")
+        polar = fig.add_subplot(grid[0, 2 * col : 2 * col + 2], projection="polar")
+        assert isinstance(polar, PolarAxes)
         values = threat_map(name, strategy, centres)
-        mesh = ax.pcolormesh(edges, radii, values, cmap="Greys", vmin=0.0, vmax=1.0, shading="flat")
-        polar_axes.append(ax)
-        ax.set_theta_zero_location("N")  # ahead is up; positive bearings (left) to the left
-        ax.set_thetamin(-FOV_DEG / 2)
-        ax.set_thetamax(FOV_DEG / 2)
-        ax.set_rlim(0.0, PLOT_RADIUS)
-        ax.fill_between(np.linspace(-fov / 2, fov / 2, 50), 0.0, 0.3, color="tab:blue")  # the robot
-        ax.set_rticks([1, 2, 3, 4])
-        ax.set_xticks(np.radians([-90, -45, 0, 45, 90]))
-        ax.tick_params(labelsize=8)
+        mesh = polar.pcolormesh(edges, radii, values, cmap="Greys", vmin=0.0, vmax=1.0, shading="flat")
+        polar_axes.append(polar)
+        polar.set_theta_zero_location("N")  # ahead is up; positive bearings (left) to the left
+        polar.set_thetamin(-FOV_DEG / 2)
+        polar.set_thetamax(FOV_DEG / 2)
+        polar.set_rlim(0.0, PLOT_RADIUS)
+        polar.fill_between(np.linspace(-fov / 2, fov / 2, 50), 0.0, 0.3, color="tab:blue")  # the robot
+        polar.set_rticks([1, 2, 3, 4])
+        polar.set_xticks(np.radians([-90, -45, 0, 45, 90]))
+        polar.tick_params(labelsize=8)
         letter = "abc"[col]
-        ax.set_title(f"({letter}) {name}", fontsize=11)
+        polar.set_title(f"({letter}) {name}", fontsize=11)
     assert mesh is not None
     fig.colorbar(mesh, ax=polar_axes, location="right", shrink=0.45, label="relative threat (dark = high)")
 

@@ -49,7 +49,7 @@ from prsa_cli.experiments.spec import ExperimentSpec, ReportSpec, RunSpec, flatt
 from prsa_cli.tracking import runs as tags
 from prsa_cli.tracking.logger import HEARTBEAT_TAG, RunLogger
 from prsa_cli.tracking.provenance import git_state, hostname, package_versions, process_start_ticks
-from prsa_cli.tracking.store import Store, local_dir
+from prsa_cli.tracking.store import Store, local_dir, store_lock
 
 if TYPE_CHECKING:
     from mlflow.entities import Run
@@ -87,36 +87,42 @@ def prepare(store: Store, spec: ExperimentSpec) -> Plan:
     """
     exp_id = store.ensure_experiment(spec.tracking_name)
     parents: dict[str, str] = {}
-    for index, config in enumerate(spec.configurations):
-        run_spec = RunSpec(experiment=spec.tracking_name, seed=spec.seeds[0], configuration=config)
-        h = run_spec.config_hash
-        found = store.client.search_runs(
-            [exp_id],
-            filter_string=f"tags.`{tags.RUN_TYPE}` = 'config' and tags.`{tags.CONFIG_HASH}` = '{h}'",
-            max_results=1,
-        )
-        if found:
-            parents[config.name] = found[0].info.run_id
-            continue
-        run = store.client.create_run(
-            exp_id,
-            run_name=config.name,
-            tags={
-                tags.RUN_TYPE: "config",
-                tags.EXPERIMENT: spec.tracking_name,
-                tags.CONFIGURATION: config.name,
-                tags.CONFIG_HASH: h,
-                tags.ALGORITHM: config.algorithm.kind,
-                "prsa.label": config.display,
-                "prsa.config_index": str(index),
-                "prsa.report": spec.report.model_dump_json(),
-                "mlflow.note.content": spec.description,
-            },
-        )
-        _log_params(store, run.info.run_id, {"configuration": config.model_dump(mode="json")})
-        store.client.set_terminated(run.info.run_id, "FINISHED")
-        parents[config.name] = run.info.run_id
+    with store_lock(store.uri):  # two trainings starting at once must not both create a parent
+        for index, config in enumerate(spec.configurations):
+            parents[config.name] = _parent_run(store, exp_id, spec, index)
     return Plan(exp_id, parents)
+
+
+def _parent_run(store: Store, exp_id: str, spec: ExperimentSpec, index: int) -> str:
+    """The parent run of configuration ``index``: found by its configuration hash, else created."""
+    config = spec.configurations[index]
+    run_spec = RunSpec(experiment=spec.tracking_name, seed=spec.seeds[0], configuration=config)
+    h = run_spec.config_hash
+    found = store.client.search_runs(
+        [exp_id],
+        filter_string=f"tags.`{tags.RUN_TYPE}` = 'config' and tags.`{tags.CONFIG_HASH}` = '{h}'",
+        max_results=1,
+    )
+    if found:
+        return str(found[0].info.run_id)
+    run = store.client.create_run(
+        exp_id,
+        run_name=config.name,
+        tags={
+            tags.RUN_TYPE: "config",
+            tags.EXPERIMENT: spec.tracking_name,
+            tags.CONFIGURATION: config.name,
+            tags.CONFIG_HASH: h,
+            tags.ALGORITHM: config.algorithm.kind,
+            "prsa.label": config.display,
+            "prsa.config_index": str(index),
+            "prsa.report": spec.report.model_dump_json(),
+            "mlflow.note.content": spec.description,
+        },
+    )
+    _log_params(store, run.info.run_id, {"configuration": config.model_dump(mode="json")})
+    store.client.set_terminated(run.info.run_id, "FINISHED")
+    return str(run.info.run_id)
 
 
 def _log_params(store: Store, run_id: str, doc: Mapping[str, Any]) -> None:
@@ -301,6 +307,7 @@ def resume_run(run_id: str, *, checkpoint: Path | None = None, console: Console 
         )
     if not Path(path).is_file():
         raise CheckpointError(f"checkpoint {path} does not exist.")
+    ckpt.load_checkpoint(path, spec_hash=run_spec.spec_hash)  # refuse a bad file before touching the run
     from mlflow.entities import RunTag
 
     resumes = int(run.data.tags.get("prsa.resumes", "0") or 0) + 1

@@ -9,12 +9,16 @@ y to the left) and are desired velocities, so they are measured in [m/s].
 
       F_att = k_att * min(d_g, d_att) * u_goal
 
-* Repulsion, the Khatib form, from every beam whose obstacle is within the
-  influence distance ``rho0``; ``rho`` is the clearance (range minus robot
-  radius), and each beam weighs by its angular width ``dalpha`` so the gain does
-  not depend on the number of beams::
+* Repulsion, the Khatib form: each obstacle pushes from its closest point. The
+  scan is split into obstacles (:func:`scan_obstacles`: runs of neighbouring
+  returns whose ranges differ by less than ``cluster_gap``), and each obstacle
+  whose clearance ``rho`` (closest range minus robot radius) is below the
+  influence distance ``rho0`` contributes::
 
-      F_rep = sum_i k_rep * (1/rho_i - 1/rho0) / rho_i^2 * dalpha * (-u_i)
+      F_rep = sum_obstacles k_rep * (1/rho - 1/rho0) / rho^2 * (-u_closest)
+
+  One force per obstacle, not per beam, so a wall does not outweigh a thin post
+  and the gain does not depend on the number of beams (190 or the S1's 730).
 
 * Velocity from the total force F: turn towards it, ``w = k_w * angle(F)``, and
   drive at ``v = |F| cos(angle(F))`` (0 when F points backwards), both clipped to
@@ -40,23 +44,39 @@ def attractive_force(d_goal: float, bearing: float, cfg: APFConfig) -> np.ndarra
     return magnitude * np.array([math.cos(bearing), math.sin(bearing)])
 
 
+def scan_obstacles(ranges: np.ndarray, range_max: float, cluster_gap: float) -> np.ndarray:
+    """Index of the closest beam of each obstacle in a scan (ranges [m], ``cluster_gap`` [m]).
+
+    An obstacle is a run of neighbouring beams with a return (range < ``range_max``)
+    whose consecutive ranges differ by less than ``cluster_gap``.
+    """
+    hit = ranges < range_max - 1e-9
+    if not hit.any():
+        return np.zeros(0, dtype=np.int64)
+    idx = np.flatnonzero(hit)
+    # a new obstacle starts after a beam without a return or at a range jump
+    starts = np.ones(len(idx), dtype=bool)
+    starts[1:] = (np.diff(idx) > 1) | (np.abs(np.diff(ranges[idx])) >= cluster_gap)
+    labels = np.cumsum(starts) - 1
+    order = np.lexsort((ranges[idx], labels))  # by obstacle, then by range
+    first = np.ones(len(order), dtype=bool)
+    first[1:] = labels[order][1:] != labels[order][:-1]
+    closest: np.ndarray = idx[order[first]]
+    return closest
+
+
 def repulsive_force(
     ranges: np.ndarray, beam_angles: np.ndarray, range_max: float, robot_radius: float, cfg: APFConfig
 ) -> np.ndarray:
     """F_rep [m/s] in the robot frame from a scan: ranges [m] at ``beam_angles`` [rad] (robot frame).
 
-    Beams without a return (range >= ``range_max``) and beams whose clearance
-    ``range - robot_radius`` exceeds ``rho0`` push nothing.
+    Obstacles whose clearance ``range - robot_radius`` is at least ``rho0`` push nothing.
     """
-    if len(ranges) == 0:
-        return np.zeros(2)
-    dalpha = (
-        (beam_angles[-1] - beam_angles[0]) / max(len(beam_angles) - 1, 1) if len(beam_angles) > 1 else 1.0
-    )
-    rho = np.maximum(ranges - robot_radius, cfg.rho_min)
-    active = (rho < cfg.rho0) & (ranges < range_max - 1e-9)
-    magnitude = np.where(active, cfg.k_rep * (1.0 / rho - 1.0 / cfg.rho0) / rho**2 * dalpha, 0.0)
-    return -np.array([np.sum(magnitude * np.cos(beam_angles)), np.sum(magnitude * np.sin(beam_angles))])
+    closest = scan_obstacles(ranges, range_max, cfg.cluster_gap)
+    rho = np.maximum(ranges[closest] - robot_radius, cfg.rho_min)
+    magnitude = np.where(rho < cfg.rho0, cfg.k_rep * (1.0 / rho - 1.0 / cfg.rho0) / rho**2, 0.0)
+    angles = beam_angles[closest]
+    return -np.array([np.sum(magnitude * np.cos(angles)), np.sum(magnitude * np.sin(angles))])
 
 
 def force_to_velocity(force: np.ndarray, v_max: float, w_max: float, cfg: APFConfig) -> tuple[float, float]:

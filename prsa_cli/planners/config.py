@@ -43,15 +43,16 @@ class APFConfig(BaseModel):
         description="[m] goal distance beyond which the attraction is conic (|F_att| = k_att * d_att)",
     )
     k_rep: float = Field(
-        0.03,
-        ge=0.0,
-        description="repulsive gain [m^4/(s rad)]: F = k_rep (1/rho - 1/rho0) / rho^2 per rad of scan",
+        0.01, ge=0.0, description="repulsive gain [m^4/s]: F = k_rep (1/rho - 1/rho0) / rho^2 per obstacle"
     )
     rho0: float = Field(
         1.0, gt=0.0, description="[m] influence distance of an obstacle (clearance, not range)"
     )
     rho_min: float = Field(
         0.02, gt=0.0, description="[m] smallest clearance used in the Khatib term (no 1/0)"
+    )
+    cluster_gap: float = Field(
+        0.3, gt=0.0, description="[m] range jump between neighbouring beams that separates two obstacles"
     )
     k_w: float = Field(1.5, gt=0.0, description="heading gain [1/s]: w = k_w * angle(F)")
     heading_slowdown: bool = Field(

@@ -52,6 +52,8 @@ class RobotModel:
     v_max: float  # [m/s]
     w_max: float  # [rad/s]
     dt: float  # [s] control period
+    accel_lin: float | None = None  # [m/s^2] the robot's own limit, if any (tightens acc_lim_x)
+    accel_ang: float | None = None  # [rad/s^2] likewise for acc_lim_theta
 
 
 @dataclass(frozen=True)
@@ -103,6 +105,13 @@ class MoveBase:
         self.static_costmap = self._inflate(static_occupied)
         self.layer = ObstacleLayer(geometry, cfg.costmap.obstacle_range, cfg.costmap.raytrace_range)
         self.oscillation = OscillationFlags(cfg.dwa.oscillation_reset_dist, cfg.dwa.oscillation_reset_angle)
+        # the dynamic window never assumes more acceleration than the robot has
+        limits: dict[str, float] = {}
+        if robot.accel_lin is not None:
+            limits["acc_lim_x"] = min(cfg.dwa.acc_lim_x, robot.accel_lin)
+        if robot.accel_ang is not None:
+            limits["acc_lim_theta"] = min(cfg.dwa.acc_lim_theta, robot.accel_ang)
+        self.dwa_cfg = cfg.dwa.model_copy(update=limits)
         self.goal: tuple[float, float] = (0.0, 0.0)
         self.reset(self.goal)
 
@@ -238,7 +247,7 @@ class MoveBase:
         costmap = self.local_costmap((x, y))
         t1 = time.perf_counter()
         result = dwa_step(
-            scan.pose, scan.velocity, local, costmap, self.cfg.dwa, self.robot.dt, self.oscillation,
+            scan.pose, scan.velocity, local, costmap, self.dwa_cfg, self.robot.dt, self.oscillation,
             w_max=self.robot.w_max,
         )  # fmt: skip
         self.times = StepTimes(self.times.replan, t1 - t0, time.perf_counter() - t1)

@@ -16,7 +16,6 @@ which case the outcome is still "lost" and the reason goes into the record.
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import numpy as np
@@ -129,7 +128,12 @@ def build_movebase(cfg: MoveBaseConfig, world: Any, robot: Any, dt: float) -> Mo
         float(grid.resolution), (float(grid.origin[0]), float(grid.origin[1])), data.shape
     )
     occupied, geometry = pad_grid(data, geometry, cfg.costmap.map_padding)
-    model = RobotModel(radius=float(robot.radius), v_max=float(robot.v_max), w_max=float(robot.w_max), dt=dt)
-    if not math.isfinite(dt) or dt <= 0.0:
-        raise ValueError(f"control period must be positive, got {dt}")
+    model = RobotModel(
+        radius=float(robot.radius),
+        v_max=float(robot.v_max),
+        w_max=float(robot.w_max),
+        dt=dt,
+        accel_lin=robot.accel_lin,
+        accel_ang=robot.accel_ang,
+    )
     return MoveBase(cfg, model, occupied, geometry)

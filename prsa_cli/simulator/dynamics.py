@@ -5,7 +5,7 @@ ends (ping-pong), so its position is a closed-form function of time: determinist
 cheap, and never outside the free space the path was swept through.
 
 * ``direction`` mode: the shape is swept along +direction and -direction with exact
-  continuous collision queries (pymunk) against walls and static obstacles, and
+  exact continuous collision queries against walls and static obstacles, and
   clipped to the world bounds. The free interval, less :data:`CONTACT_MARGIN`, is
   the path; the obstacle starts at its given centre moving along +direction.
 * ``waypoints`` mode: the path is ``shape.center -> waypoints...``; every leg is
@@ -13,7 +13,9 @@ cheap, and never outside the free space the path was swept through.
 
 Exact sweep of a convex shape A translating along u against convex obstacles B:
 first contact is the earliest of (vertex of A hits B along +u) and (vertex of B hits
-A along -u); circles are swept discs (pymunk segment queries with a radius).
+A along -u); a disc is a ray against the other shape grown by its radius. (pymunk's
+swept ``segment_query`` with a radius was tried first and found to report contact
+centimetres late for motion nearly parallel to a segment, so it is not used.)
 """
 
 from __future__ import annotations
@@ -23,14 +25,20 @@ import math
 import numpy as np
 import pymunk
 
-from prsa_cli.simulator.geometry import Box, Circle, DynamicObstacle, StaticShape, Vec2, WorldSpec, shape_vertices
-from prsa_cli.simulator.physics import STATIC_FILTER, make_local_shape, overlaps, static_space
+from prsa_cli.simulator.geometry import (
+    Box,
+    Circle,
+    DynamicObstacle,
+    StaticShape,
+    Vec2,
+    WorldSpec,
+    shape_bbox,
+    shape_vertices,
+)
+from prsa_cli.simulator.physics import STATIC_FILTER, overlaps, static_space
 from prsa_cli.simulator.scene import DynamicArrays, PathArrays
 
 CONTACT_MARGIN = 0.02  # [m] gap kept between a dynamic obstacle and what it reverses at
-
-_ANY = pymunk.ShapeFilter()
-
 
 class PathError(ValueError):
     """A dynamic obstacle whose path is invalid; ``index`` is its position in ``world.dynamic``."""
@@ -69,53 +77,113 @@ def _bounds_limit(shape: Box | Circle, center: Vec2, u: Vec2, bounds: tuple[floa
     return max(0.0, limit)
 
 
-def sweep_distance(
-    space: pymunk.Space,
-    statics: tuple[StaticShape, ...],
-    shape: Box | Circle,
-    center: Vec2,
-    u: Vec2,
-    max_dist: float,
-) -> float:
-    """Distance [m] the shape at ``center`` can translate along unit ``u`` before touching a static shape.
+def _ray_segment(ox: float, oy: float, dx: float, dy: float, a: Vec2, b: Vec2) -> float:
+    """Distance along unit (dx, dy) from (ox, oy) to segment ab (either side); inf if missed."""
+    ex, ey = b[0] - a[0], b[1] - a[1]
+    den = dx * ey - dy * ex
+    if den == 0.0:
+        return math.inf
+    wx, wy = a[0] - ox, a[1] - oy
+    t = (wx * ey - wy * ex) / den
+    u = (wx * dy - wy * dx) / den
+    return t if t >= 0.0 and 0.0 <= u <= 1.0 else math.inf
 
-    Returns ``max_dist`` when nothing is hit within it. ``space`` holds ``statics``.
-    """
-    best = max_dist
-    if best <= 0.0:
-        return 0.0
+
+def _ray_circle(ox: float, oy: float, dx: float, dy: float, c: Vec2, r: float) -> float:
+    """Distance along unit (dx, dy) from (ox, oy) to where it enters the disc (c, r); inf if missed."""
+    px, py = c[0] - ox, c[1] - oy
+    b = px * dx + py * dy
+    q = px * px + py * py - r * r
+    if q <= 0.0:
+        return 0.0  # starts touching / inside
+    disc = b * b - q
+    if b <= 0.0 or disc < 0.0:
+        return math.inf
+    return b - math.sqrt(disc)
+
+
+def _edges(verts: list[Vec2] | tuple[Vec2, ...]) -> list[tuple[Vec2, Vec2]]:
+    if len(verts) == 2:
+        return [(verts[0], verts[1])]
+    return [(verts[i], verts[(i + 1) % len(verts)]) for i in range(len(verts))]
+
+
+def _offset_edges(verts: list[Vec2] | tuple[Vec2, ...], r: float) -> list[tuple[Vec2, Vec2]]:
+    """Edges moved outward by r (both sides for a segment): the flat part of a Minkowski sum with a disc."""
+    out = []
+    for a, b in _edges(verts):
+        ex, ey = b[0] - a[0], b[1] - a[1]
+        n = math.hypot(ex, ey)
+        nx, ny = ey / n * r, -ex / n * r
+        out.append(((a[0] + nx, a[1] + ny), (b[0] + nx, b[1] + ny)))
+        if len(verts) == 2:
+            out.append(((a[0] - nx, a[1] - ny), (b[0] - nx, b[1] - ny)))
+    return out
+
+
+def _moving_disc_vs(c: Vec2, r: float, u: Vec2, obstacle: StaticShape) -> float:
+    """First contact distance of the disc (c, r) translating along u with a static shape."""
     ux, uy = u
+    if isinstance(obstacle, Circle):
+        return _ray_circle(c[0], c[1], ux, uy, obstacle.center, obstacle.radius + r)
+    verts = shape_vertices(obstacle)
+    best = min(_ray_circle(c[0], c[1], ux, uy, v, r) for v in verts)
+    for a, b in _offset_edges(verts, r):
+        best = min(best, _ray_segment(c[0], c[1], ux, uy, a, b))
+    return best
+
+
+def _moving_polygon_vs(verts: list[Vec2], u: Vec2, obstacle: StaticShape) -> float:
+    """First contact distance of a convex polygon translating along u with a static shape."""
+    ux, uy = u
+    if isinstance(obstacle, Circle):  # the disc's centre moves along -u against the polygon + disc
+        cx, cy = obstacle.center
+        r = obstacle.radius
+        best = min(_ray_circle(cx, cy, -ux, -uy, v, r) for v in verts)
+        for a, b in _offset_edges(verts, r):
+            best = min(best, _ray_segment(cx, cy, -ux, -uy, a, b))
+        return best
+    other = shape_vertices(obstacle)
+    best = math.inf
+    for vx, vy in verts:  # our vertices hit their edges
+        for a, b in _edges(other):
+            best = min(best, _ray_segment(vx, vy, ux, uy, a, b))
+    for wx, wy in other:  # their vertices hit our edges
+        for a, b in _edges(verts):
+            best = min(best, _ray_segment(wx, wy, -ux, -uy, a, b))
+    return best
+
+
+def sweep_distance(statics: tuple[StaticShape, ...], shape: Box | Circle, center: Vec2, u: Vec2, max_dist: float) -> float:
+    """Exact distance [m] the shape at ``center`` can translate along unit ``u`` before touching a static shape.
+
+    Continuous collision by ray casts against Minkowski sums: for convex shapes the
+    first contact is a vertex of one meeting an edge of the other (discs: a ray
+    against the other shape grown by the radius). Returns ``max_dist`` when
+    nothing is hit within it.
+    """
+    if max_dist <= 0.0:
+        return 0.0
     if isinstance(shape, Circle):
-        cx, cy = center
-        hit = space.segment_query_first((cx, cy), (cx + ux * best, cy + uy * best), shape.radius, STATIC_FILTER)
-        return best if hit is None else hit.alpha * best
-    # (1) vertices of the moving box against the static shapes
-    for vx, vy in _local_vertices(shape, center):
-        hit = space.segment_query_first((vx, vy), (vx + ux * best, vy + uy * best), 0.0, STATIC_FILTER)
-        if hit is not None:
-            best = hit.alpha * best
-    # (2) vertices (and discs) of static shapes against the box, moving the other way
-    box_space = pymunk.Space()
-    body = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
-    body.position = center
-    box_shape = make_local_shape(body, shape)
-    box_space.add(body, box_shape)
-    box_space.reindex_shapes_for_body(body)
-    bx0, by0, bx1, by1 = box_shape.bb.left, box_shape.bb.bottom, box_shape.bb.right, box_shape.bb.top
+        r = shape.radius
+        reach = (min(center[0], center[0] + u[0] * max_dist) - r, min(center[1], center[1] + u[1] * max_dist) - r,
+                 max(center[0], center[0] + u[0] * max_dist) + r, max(center[1], center[1] + u[1] * max_dist) + r)  # fmt: skip
+    else:
+        verts0 = _local_vertices(shape, center)
+        xs = [v[0] for v in verts0] + [v[0] + u[0] * max_dist for v in verts0]
+        ys = [v[1] for v in verts0] + [v[1] + u[1] * max_dist for v in verts0]
+        reach = (min(xs), min(ys), max(xs), max(ys))
+    best = max_dist
+    verts = _local_vertices(shape, center)
     for s in statics:
-        if isinstance(s, Circle):
-            points, radius = [s.center], s.radius
+        x0, y0, x1, y1 = shape_bbox(s)
+        if x1 < reach[0] or x0 > reach[2] or y1 < reach[1] or y0 > reach[3]:
+            continue  # outside the swept bounding box
+        if isinstance(shape, Circle):
+            d = _moving_disc_vs(center, shape.radius, u, s)
         else:
-            points, radius = list(shape_vertices(s)), 0.0
-        for wx, wy in points:
-            # cull points that cannot reach the box within `best` (swept box bbox)
-            ex0, ex1 = min(bx0, bx0 + ux * best) - radius, max(bx1, bx1 + ux * best) + radius
-            ey0, ey1 = min(by0, by0 + uy * best) - radius, max(by1, by1 + uy * best) + radius
-            if not (ex0 <= wx <= ex1 and ey0 <= wy <= ey1):
-                continue
-            hit = box_space.segment_query_first((wx, wy), (wx - ux * best, wy - uy * best), radius, _ANY)
-            if hit is not None:
-                best = hit.alpha * best
+            d = _moving_polygon_vs(verts, u, s)
+        best = min(best, d)
     return best
 
 
@@ -160,8 +228,8 @@ def _path_for(
         back = (-u[0], -u[1])
         fwd_lim = _bounds_limit(obs.shape, c, u, world.bounds)
         back_lim = _bounds_limit(obs.shape, c, back, world.bounds)
-        fwd = sweep_distance(space, statics, obs.shape, c, u, fwd_lim + CONTACT_MARGIN)
-        bwd = sweep_distance(space, statics, obs.shape, c, back, back_lim + CONTACT_MARGIN)
+        fwd = sweep_distance(statics, obs.shape, c, u, fwd_lim + CONTACT_MARGIN)
+        bwd = sweep_distance(statics, obs.shape, c, back, back_lim + CONTACT_MARGIN)
         fwd = max(0.0, fwd - CONTACT_MARGIN)
         bwd = max(0.0, bwd - CONTACT_MARGIN)
         p0 = (c[0] - bwd * u[0], c[1] - bwd * u[1])
@@ -179,7 +247,7 @@ def _path_for(
         if leg <= 1e-12:
             continue
         u = ((w[0] - a[0]) / leg, (w[1] - a[1]) / leg)
-        free = sweep_distance(space, statics, obs.shape, a, u, leg)
+        free = sweep_distance(statics, obs.shape, a, u, leg)
         if free < leg - 1e-9:
             raise PathError(
                 k,

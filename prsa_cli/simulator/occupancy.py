@@ -5,8 +5,9 @@ Convention: ``data[row, col]`` is the cell whose centre is
 row 0 is at the bottom (y up, like the world frame; a ROS map image is flipped).
 
 :func:`rasterize` is exact and conservative: a cell is occupied when a static shape
-intersects the inside of the cell square (separating-axis test), so thin walls stay
-watertight and an axis-aligned box that covers whole cells marks exactly those cells.
+intersects the inside of the cell square (separating-axis test), so an axis-aligned
+box that covers whole cells marks exactly those cells; a zero-thickness ``Segment``
+marks every cell it touches, so a wall on a grid line blocks both sides.
 """
 
 from __future__ import annotations
@@ -131,7 +132,19 @@ def rasterize(world: WorldSpec, resolution: float) -> OccupancyGrid:
     rows, cols = grid_shape(world.bounds, resolution)
     origin = (world.bounds[0], world.bounds[1])
     data = np.zeros((rows, cols), dtype=bool)
-    rasterize_into(data, world.static_shapes(), resolution, origin)
+    # boundary walls that lie on the grid's own edge add nothing: beyond the edge is
+    # already "outside" (inflation treats it as occupied); others are rasterised
+    edge_x = (origin[0], origin[0] + cols * resolution)
+    edge_y = (origin[1], origin[1] + rows * resolution)
+
+    def on_edge(w: Segment) -> bool:
+        (ax, ay), (bx, by) = w.a, w.b
+        return (ax == bx and min(abs(ax - e) for e in edge_x) < 1e-9) or (
+            ay == by and min(abs(ay - e) for e in edge_y) < 1e-9
+        )
+
+    walls = [w for w in world.wall_segments() if not on_edge(w)]
+    rasterize_into(data, (*world.obstacles, *walls), resolution, origin)
     grid = OccupancyGrid(data, resolution, origin)
     world._cache[key] = grid
     return grid
@@ -151,9 +164,11 @@ def rasterize_into(data: BoolGrid, shapes: Iterable[StaticShape], resolution: fl
             continue
         xs = origin[0] + (np.arange(c0, c1 + 1) + 0.5) * resolution
         ys = origin[1] + (np.arange(r0, r1 + 1) + 0.5) * resolution
-        # bounding-box axes of the separating-axis test
-        mx = (xs + h > x0 + _EPS) & (xs - h < x1 - _EPS)
-        my = (ys + h > y0 + _EPS) & (ys - h < y1 - _EPS)
+        # a shape with area must overlap the cell's interior; a zero-thickness segment only
+        # has to touch the closed cell, so a wall on a grid line still blocks both sides
+        e = -_EPS if isinstance(shape, Segment) else _EPS
+        mx = (xs + h > x0 + e) & (xs - h < x1 - e)  # bounding-box axes of the separating-axis test
+        my = (ys + h > y0 + e) & (ys - h < y1 - e)
         hit = my[:, None] & mx[None, :]
         axis_aligned_box = isinstance(shape, Box) and abs(math.sin(2.0 * shape.angle)) < 1e-12
         if axis_aligned_box or not hit.any():
@@ -178,7 +193,7 @@ def rasterize_into(data: BoolGrid, shapes: Iterable[StaticShape], resolution: fl
                 pmin, pmax = proj.min(), proj.max()
                 ext = h * (abs(nx) + abs(ny))
                 cproj = ys[:, None] * ny + xs[None, :] * nx
-                hit &= (cproj - ext < pmax - _EPS) & (cproj + ext > pmin + _EPS)
+                hit &= (cproj - ext < pmax - e) & (cproj + ext > pmin + e)
         data[r0 : r1 + 1, c0 : c1 + 1] |= hit
 
 

@@ -61,27 +61,19 @@ def limit_command(
     return v, w
 
 
-# below this |w| [rad/s] the arc formula loses precision; use its 2nd-order series
-_W_EPS = 1e-9
-
-
 def integrate_unicycle(pose: Pose, v: float, w: float, dt: float) -> Pose:
     """Exact pose after driving at constant (v [m/s], w [rad/s]) for ``dt`` [s].
 
-    x' = v cos(theta), y' = v sin(theta), theta' = w, solved in closed form: an arc
-    of radius v/w when w != 0, a straight line otherwise.
+    x' = v cos(theta), y' = v sin(theta), theta' = w, solved in closed form: the robot
+    moves along an arc of radius v / w (a line when w = 0), whose chord has length
+    v dt sinc(w dt / 2) and points along the mid-step heading theta + w dt / 2. This
+    form is exact and numerically stable for every w, including w -> 0.
     """
     x, y, th = pose
-    dth = w * dt
-    if abs(w) > _W_EPS:
-        r = v / w
-        th1 = th + dth
-        x += r * (math.sin(th1) - math.sin(th))
-        y -= r * (math.cos(th1) - math.cos(th))
-    else:
-        # series of the arc about w = 0 (mid-point heading), exact to O(w^2)
-        d = v * dt
-        thm = th + 0.5 * dth
-        x += d * math.cos(thm)
-        y += d * math.sin(thm)
-    return Pose(x, y, wrap_angle(th + dth))
+    half = 0.5 * w * dt
+    if abs(half) > 1e-6:
+        chord = v * dt * math.sin(half) / half
+    else:  # sinc series; the next term is O(half^4) < 1e-24
+        chord = v * dt * (1.0 - half * half / 6.0)
+    thm = th + half
+    return Pose(x + chord * math.cos(thm), y + chord * math.sin(thm), wrap_angle(th + 2.0 * half))

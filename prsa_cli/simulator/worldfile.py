@@ -177,7 +177,9 @@ def validation_error(
 ) -> InputError:
     """One readable :class:`InputError` for a pydantic ``ValidationError`` on file ``source``."""
     allowed = allowed if allowed is not None else _FIELDS
-    errors = exc.errors(include_url=False)
+    # a typo (unknown field or type) usually also causes a "missing" error: report it first
+    priority = {"extra_forbidden": 0, "union_tag_invalid": 0, "union_tag_not_found": 0, "finite_number": 1}
+    errors = sorted(exc.errors(include_url=False), key=lambda e: priority.get(e["type"], 2))
     err = errors[0]
     field, tag = _loc_path(tuple(err["loc"]), {"segment", "box", "polygon", "circle"})
     kind = err["type"]

@@ -51,7 +51,9 @@ def gauss_logpdf(u: np.ndarray, mean: np.ndarray, log_std: np.ndarray) -> np.nda
     return -0.5 * ((u - mean) / std) ** 2 - log_std - 0.5 * math.log(2 * math.pi)
 
 
-def squashed_logp_naive(mean: np.ndarray, log_std: np.ndarray, eps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def squashed_logp_naive(
+    mean: np.ndarray, log_std: np.ndarray, eps: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """a = tanh(u), log π(a) = Σ log N(u) - log(1 - tanh(u)²), textbook form in float64."""
     u = mean + np.exp(log_std) * eps
     a = np.tanh(u)

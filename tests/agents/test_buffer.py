@@ -8,9 +8,13 @@ import pytest
 from prsa_cli.agents.buffer import PrioritizedReplayBuffer, ReplayBuffer
 
 
-def _fill(buf: ReplayBuffer, rewards: list[float], terminated_at: int | None, truncated_at: int | None) -> None:
+def _fill(
+    buf: ReplayBuffer, rewards: list[float], terminated_at: int | None, truncated_at: int | None
+) -> None:
     for t, r in enumerate(rewards):
-        buf.add(np.full(2, t), np.full(1, t / 10), r, np.full(2, t + 1), t == terminated_at, t == truncated_at)
+        buf.add(
+            np.full(2, t), np.full(1, t / 10), r, np.full(2, t + 1), t == terminated_at, t == truncated_at
+        )
 
 
 def test_truncation_is_not_terminal() -> None:
@@ -72,7 +76,7 @@ def test_prioritized_sampling_follows_priorities() -> None:
     import torch
 
     buf = PrioritizedReplayBuffer(1, 1, 4, seed=0, alpha=1.0, eps=1e-9)
-    for i in range(4):
+    for _ in range(4):
         buf.add(np.zeros(1), np.zeros(1), 0.0, np.zeros(1), False, False)
     buf.update_priorities(torch.arange(4), torch.tensor([1.0, 1.0, 2.0, 4.0]))
     assert buf.tree[1] == pytest.approx(8.0)
@@ -86,5 +90,7 @@ def test_prioritized_sampling_follows_priorities() -> None:
     # w_i ∝ (N·P(i))^-β, normalised by the max: P = 1/8 → 1, P = 1/2 → 1/4
     w = {int(i): float(x) for i, x in zip(batch.indices, batch.weights, strict=True)}
     for i, x in w.items():
-        assert x == pytest.approx({0: 1.0, 1: 1.0, 2: 0.5, 3: 0.25}[i] / max(
-            {0: 1.0, 1: 1.0, 2: 0.5, 3: 0.25}[j] for j in w), rel=1e-5)  # fmt: skip
+        assert x == pytest.approx(
+            {0: 1.0, 1: 1.0, 2: 0.5, 3: 0.25}[i] / max({0: 1.0, 1: 1.0, 2: 0.5, 3: 0.25}[j] for j in w),
+            rel=1e-5,
+        )

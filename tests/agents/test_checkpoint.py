@@ -29,8 +29,13 @@ def test_plain_payload_round_trips_with_big_ints_and_rng_states(tmp_path: Path) 
     import random
 
     gen = np.random.default_rng(5)
-    payload = {"spec_hash": "abc", "x": np.arange(3, dtype=np.float32), "rng": gen.bit_generator.state,
-               "py": random.getstate(), "t": torch.get_rng_state()}  # fmt: skip
+    payload = {
+        "spec_hash": "abc",
+        "x": np.arange(3, dtype=np.float32),
+        "rng": gen.bit_generator.state,
+        "py": random.getstate(),
+        "t": torch.get_rng_state(),
+    }
     path = ckpt.save_checkpoint(tmp_path, 7, payload)
     out = ckpt.load_checkpoint(path, spec_hash="abc")
     assert out["format_version"] == ckpt.FORMAT_VERSION
@@ -64,8 +69,11 @@ def test_crafted_checkpoint_is_refused_without_running_code(tmp_path: Path, lega
 
     marker = tmp_path / "pwned_marker"
     evil = tmp_path / "ckpt_000000000001.pt"
-    torch.save({"format_version": 1, "spec_hash": "h", "agent": _Touch(marker)}, evil,
-               _use_new_zipfile_serialization=not legacy_format)  # fmt: skip
+    torch.save(
+        {"format_version": 1, "spec_hash": "h", "agent": _Touch(marker)},
+        evil,
+        _use_new_zipfile_serialization=not legacy_format,
+    )
     assert not marker.exists()
     with pytest.raises(CheckpointError, match="refused"):
         ckpt.load_checkpoint(evil, spec_hash="h")
@@ -105,7 +113,7 @@ def test_not_a_prsa_checkpoint(tmp_path: Path) -> None:
 
 def test_version_and_spec_hash_are_checked_unless_forced(tmp_path: Path) -> None:
     p = ckpt.save_checkpoint(tmp_path, 1, {"spec_hash": "aaaa"})
-    with pytest.raises(CheckpointError, match="spec hash 'aaaa'.*'bbbb'"):
+    with pytest.raises(CheckpointError, match=r"spec hash 'aaaa'.*'bbbb'"):
         ckpt.load_checkpoint(p, spec_hash="bbbb")
     assert ckpt.load_checkpoint(p, spec_hash="bbbb", force=True)["spec_hash"] == "aaaa"
 

@@ -74,7 +74,11 @@ def test_tanh_log_prob_matches_numerical_density() -> None:
 def test_tanh_log_prob_matches_sb3_peer() -> None:
     sb3 = pytest.importorskip("stable_baselines3.common.distributions")
     rng = np.random.default_rng(2)
-    mean, log_std, eps = rng.normal(0, 0.5, (32, 2)), rng.uniform(-1.5, 0.0, (32, 2)), rng.normal(0, 1, (32, 2))
+    mean, log_std, eps = (
+        rng.normal(0, 0.5, (32, 2)),
+        rng.uniform(-1.5, 0.0, (32, 2)),
+        rng.normal(0, 1, (32, 2)),
+    )
     a, logp = squashed_gaussian(t64(mean), t64(log_std), t64(eps))
     dist = sb3.SquashedDiagGaussianDistribution(2).proba_distribution(t64(mean), t64(log_std))
     gaussian_actions = t64(mean) + t64(log_std).exp() * t64(eps)
@@ -88,15 +92,23 @@ def test_tanh_log_prob_matches_sb3_peer() -> None:
 @pytest.mark.parametrize("alpha_init", [1.0, 0.2])
 def test_sac_actor_alpha_and_polyak_match_hand_computation(alpha_init: float) -> None:
     torch.manual_seed(0)
-    cfg = SACConfig(actor_hidden=(4,), critic_hidden=(4, 3), batch_size=B, buffer_size=10, gamma=0.9,
-                    tau=0.1, alpha_init=alpha_init)  # fmt: skip
+    cfg = SACConfig(
+        actor_hidden=(4,),
+        critic_hidden=(4, 3),
+        batch_size=B,
+        buffer_size=10,
+        gamma=0.9,
+        tau=0.1,
+        alpha_init=alpha_init,
+    )
     agent = SAC(cfg, OBS, ACT, seed=3)
     batch = _batch()
     actor0, critic_t0 = np_params(agent.actor), np_params(agent.critic_target)
     log_alpha0 = float(agent.log_alpha.detach())
     gen = torch.Generator()
     gen.set_state(agent.generator.get_state())
-    eps_next, eps_pi = _np(torch.randn(B, ACT, generator=gen)), _np(torch.randn(B, ACT, generator=gen))
+    _eps_next = torch.randn(B, ACT, generator=gen)  # drawn first, for the critic target
+    eps_pi = _np(torch.randn(B, ACT, generator=gen))
 
     metrics = agent.update(batch, update_index=0)
 
@@ -111,9 +123,12 @@ def test_sac_actor_alpha_and_polyak_match_hand_computation(alpha_init: float) ->
     critic1 = np_params(agent.critic)
     a_pi, logp_pi = actor_np(actor0, obs, eps_pi)
     q_pi = critic_np(critic1, obs, a_pi, 3).min(axis=0)
-    np.testing.assert_allclose(float(metrics["losses/actor"]), np.mean(alpha * logp_pi - q_pi), rtol=1e-5, atol=1e-6)
-    np.testing.assert_allclose(float(metrics["losses/alpha"]), -np.mean(log_alpha0 * (logp_pi - ACT)), rtol=1e-5,
-                               atol=1e-6)  # fmt: skip
+    np.testing.assert_allclose(
+        float(metrics["losses/actor"]), np.mean(alpha * logp_pi - q_pi), rtol=1e-5, atol=1e-6
+    )
+    np.testing.assert_allclose(
+        float(metrics["losses/alpha"]), -np.mean(log_alpha0 * (logp_pi - ACT)), rtol=1e-5, atol=1e-6
+    )
     # Polyak: ξ̄ ← (1 - τ) ξ̄ + τ ξ
     critic_t1 = np_params(agent.critic_target)
     for k in critic_t0:
@@ -124,11 +139,22 @@ def test_sac_actor_alpha_and_polyak_match_hand_computation(alpha_init: float) ->
 def test_sac_critic_loss_matches_hand_computation(alpha_init: float) -> None:
     """Critic loss eq. (5) with the target eq. (6), from the pre-update networks."""
     torch.manual_seed(0)
-    cfg = SACConfig(actor_hidden=(4,), critic_hidden=(4, 3), batch_size=B, buffer_size=10, gamma=0.9,
-                    tau=0.1, alpha_init=alpha_init)  # fmt: skip
+    cfg = SACConfig(
+        actor_hidden=(4,),
+        critic_hidden=(4, 3),
+        batch_size=B,
+        buffer_size=10,
+        gamma=0.9,
+        tau=0.1,
+        alpha_init=alpha_init,
+    )
     agent = SAC(cfg, OBS, ACT, seed=3)
     batch = _batch()
-    actor0, critic0, critic_t0 = np_params(agent.actor), np_params(agent.critic), np_params(agent.critic_target)
+    actor0, critic0, critic_t0 = (
+        np_params(agent.actor),
+        np_params(agent.critic),
+        np_params(agent.critic_target),
+    )
     gen = torch.Generator()
     gen.set_state(agent.generator.get_state())
     eps_next = _np(torch.randn(B, ACT, generator=gen))
@@ -178,9 +204,11 @@ def test_icm_losses_and_intrinsic_reward_match_hand_computation() -> None:
 
     terms = icm.terms(batch.obs, batch.actions, batch.next_obs)
     total, fm, im = icm_loss(terms, sigma)
-    np.testing.assert_allclose(float(fm), l_fm.mean(), rtol=1e-5, atol=1e-7)
-    np.testing.assert_allclose(float(im), l_im.mean(), rtol=1e-5, atol=1e-7)
-    np.testing.assert_allclose(float(total), sigma * l_fm.mean() + (1 - sigma) * l_im.mean(), rtol=1e-5)
+    np.testing.assert_allclose(float(fm.detach()), l_fm.mean(), rtol=1e-5, atol=1e-7)
+    np.testing.assert_allclose(float(im.detach()), l_im.mean(), rtol=1e-5, atol=1e-7)
+    np.testing.assert_allclose(
+        float(total.detach()), sigma * l_fm.mean() + (1 - sigma) * l_im.mean(), rtol=1e-5
+    )
     r_in = intrinsic_reward(terms, lam)  # eq. (22): λ/2·‖φ' - φ̂'‖²
     np.testing.assert_allclose(_np(r_in), lam / 2 * ((phi_n - phi_hat) ** 2).sum(1), rtol=1e-5, atol=1e-7)
     assert not r_in.requires_grad
@@ -196,15 +224,24 @@ def test_icm_losses_and_intrinsic_reward_match_hand_computation() -> None:
 def test_irsac_critic_target_adds_intrinsic_reward_from_pre_update_icm() -> None:
     """r = r_ex + r_in with r_in from the ICM *before* its step (Algorithm 1 order)."""
     torch.manual_seed(4)
-    cfg = IRSACConfig(actor_hidden=(4,), critic_hidden=(4,), batch_size=B, buffer_size=10, icm_lambda=3.0,
-                      icm_feature_hidden=(6,), icm_feature_dim=3)  # fmt: skip
+    cfg = IRSACConfig(
+        actor_hidden=(4,),
+        critic_hidden=(4,),
+        batch_size=B,
+        buffer_size=10,
+        icm_lambda=3.0,
+        icm_feature_hidden=(6,),
+        icm_feature_dim=3,
+    )
     agent = SAC(cfg, OBS, ACT, seed=5)
     batch = _batch(2)
     assert agent.icm is not None
     with torch.no_grad():
         r_in_expected = intrinsic_reward(agent.icm.terms(batch.obs, batch.actions, batch.next_obs), 3.0)
     metrics = agent.update(batch, 0)
-    np.testing.assert_allclose(float(metrics["charts/intrinsic_reward"]), float(r_in_expected.mean()), rtol=1e-6)
+    np.testing.assert_allclose(
+        float(metrics["charts/intrinsic_reward"]), float(r_in_expected.mean()), rtol=1e-6
+    )
     # the ICM did take its step
     with torch.no_grad():
         r_in_after = intrinsic_reward(agent.icm.terms(batch.obs, batch.actions, batch.next_obs), 3.0)
@@ -224,11 +261,23 @@ def test_td3_target_smoothing_clips_noise_and_action() -> None:
 
 def test_td3_update_matches_hand_computation() -> None:
     torch.manual_seed(3)
-    cfg = TD3Config(actor_hidden=(4,), critic_hidden=(4,), batch_size=B, buffer_size=10, gamma=0.9,
-                    target_noise=0.3, target_noise_clip=0.4, policy_delay=1)  # fmt: skip
+    cfg = TD3Config(
+        actor_hidden=(4,),
+        critic_hidden=(4,),
+        batch_size=B,
+        buffer_size=10,
+        gamma=0.9,
+        target_noise=0.3,
+        target_noise_clip=0.4,
+        policy_delay=1,
+    )
     agent = TD3(cfg, OBS, ACT, seed=1)
     batch = _batch(3)
-    actor_t, critic0, critic_t = np_params(agent.actor_target), np_params(agent.critic), np_params(agent.critic_target)
+    actor_t, critic0, critic_t = (
+        np_params(agent.actor_target),
+        np_params(agent.critic),
+        np_params(agent.critic_target),
+    )
     actor0 = np_params(agent.actor)
     gen = torch.Generator()
     gen.set_state(agent.generator.get_state())
@@ -239,8 +288,12 @@ def test_td3_update_matches_hand_computation() -> None:
     a_next = np.clip(np.tanh(mlp_np(actor_t, "net.", nobs, 2)) + np.clip(0.3 * eps, -0.4, 0.4), -1, 1)
     y = _np(batch.rewards) + (1 - _np(batch.terminated)) * 0.9 * critic_np(critic_t, nobs, a_next, 2).min(0)
     q = critic_np(critic0, obs, _np(batch.actions), 2)
-    np.testing.assert_allclose(float(metrics["losses/qf"]), sum(0.5 * np.mean((q[k] - y) ** 2) for k in range(2)),
-                               rtol=1e-5, atol=1e-6)  # fmt: skip
+    np.testing.assert_allclose(
+        float(metrics["losses/qf"]),
+        sum(0.5 * np.mean((q[k] - y) ** 2) for k in range(2)),
+        rtol=1e-5,
+        atol=1e-6,
+    )
     q1_pi = critic_np(np_params(agent.critic), obs, np.tanh(mlp_np(actor0, "net.", obs, 2)), 2)[0]
     np.testing.assert_allclose(float(metrics["losses/actor"]), -q1_pi.mean(), rtol=1e-5, atol=1e-6)
 

@@ -23,13 +23,20 @@ from prsa_cli.errors import CheckpointError, InputError, TrainingError
 from tests.agents.toy_env import ToyEnv
 
 REPO = Path(__file__).resolve().parents[2]
-SMALL: dict[str, Any] = {"actor_hidden": (16, 16), "critic_hidden": (16, 16), "batch_size": 8,
-                         "buffer_size": 500, "learning_starts": 20, "log_every": 7}  # fmt: skip
+SMALL: dict[str, Any] = {
+    "actor_hidden": (16, 16),
+    "critic_hidden": (16, 16),
+    "batch_size": 8,
+    "buffer_size": 500,
+    "learning_starts": 20,
+    "log_every": 7,
+}
 CONFIGS: dict[str, AnyAgentConfig] = {
     "sac-ipaprec": SACConfig(**SMALL, ipaprec=True, lidar_slice=(0, 4)),
     "irsac": IRSACConfig(**SMALL, icm_feature_hidden=(16, 8), icm_feature_dim=4),
-    "td3-cln-nstep-per": TD3Config(**SMALL, cln=True, lidar_slice=(0, 6), cln_channels=(2, 3), cln_kernel=3,
-                                   n_step=3, prioritized=True),  # fmt: skip
+    "td3-cln-nstep-per": TD3Config(
+        **SMALL, cln=True, lidar_slice=(0, 6), cln_channels=(2, 3), cln_kernel=3, n_step=3, prioritized=True
+    ),
 }
 
 
@@ -55,7 +62,9 @@ def _trainer(cfg: AnyAgentConfig, total: int, tmp: Path | None = None, seed: int
 
 def _assert_same_state(a: Trainer, b: Trainer) -> None:
     for name, ma in a.agent.modules.items():
-        for (ka, pa), (kb, pb) in zip(ma.state_dict().items(), b.agent.modules[name].state_dict().items(), strict=True):
+        for (ka, pa), (kb, pb) in zip(
+            ma.state_dict().items(), b.agent.modules[name].state_dict().items(), strict=True
+        ):
             assert ka == kb and torch.equal(pa, pb), f"{name}.{ka} differs"
     sa, sb = a.agent.state_dict(), b.agent.state_dict()
     for key in sa:
@@ -115,9 +124,18 @@ def test_evaluation_is_deterministic_and_does_not_perturb_training() -> None:
 
 
 def test_nan_loss_stops_with_named_error_and_keeps_last_good_checkpoint(tmp_path: Path) -> None:
-    trainer = Trainer(lambda: ToyEnv(nan_after=75), CONFIGS["sac-ipaprec"], seed=0, total_steps=400,
-                      checkpoint_dir=tmp_path, checkpoint_every=20, keep_last_k=2)  # fmt: skip
-    with pytest.raises(TrainingError, match=r"non-finite loss 'losses/qf'.*gradient update \d+.*env step \d+") as err:
+    trainer = Trainer(
+        lambda: ToyEnv(nan_after=75),
+        CONFIGS["sac-ipaprec"],
+        seed=0,
+        total_steps=400,
+        checkpoint_dir=tmp_path,
+        checkpoint_every=20,
+        keep_last_k=2,
+    )
+    with pytest.raises(
+        TrainingError, match=r"non-finite loss 'losses/qf'.*gradient update \d+.*env step \d+"
+    ) as err:
         trainer.run()
     assert 75 < trainer.global_step < 100  # NaN rewards from step 76 on reach a batch quickly
     last = ckpt.latest_checkpoint(tmp_path)
@@ -143,7 +161,9 @@ def test_graceful_stop_writes_checkpoint_and_reports_interrupted(tmp_path: Path)
     cb.trainer = trainer
     result = trainer.run()
     assert result.status == "interrupted"
-    assert result.last_checkpoint is not None and result.global_step == 26  # updates at steps 20..26: 7th flushes metrics
+    assert (
+        result.last_checkpoint is not None and result.global_step == 26
+    )  # updates at steps 20..26: 7th flushes metrics
     resumed = _trainer(CONFIGS["td3-cln-nstep-per"], 60)
     assert resumed.load_checkpoint(result.last_checkpoint) is False  # mid-episode: not exact
     assert resumed.run().global_step == 60
@@ -176,7 +196,8 @@ KILL_SCRIPT = textwrap.dedent(
     from prsa_cli.agents.config import SACConfig
     from prsa_cli.agents.trainer import Trainer
     from tests.agents.toy_env import ToyEnv
-    cfg = SACConfig(actor_hidden=(16,), critic_hidden=(16,), batch_size=8, buffer_size=100000, learning_starts=10)
+    cfg = SACConfig(actor_hidden=(16,), critic_hidden=(16,), batch_size=8, buffer_size=100000,
+                    learning_starts=10)
     Trainer(ToyEnv, cfg, seed=1, total_steps=10**7, checkpoint_dir={ckdir!r}, checkpoint_every=40,
             keep_last_k=2).run()
     """
@@ -187,7 +208,9 @@ def test_kill_9_then_resume_from_last_checkpoint(tmp_path: Path) -> None:
     ckdir = tmp_path / "ck"
     script = tmp_path / "train.py"
     script.write_text(KILL_SCRIPT.format(repo=str(REPO), ckdir=str(ckdir)))
-    proc = subprocess.Popen([sys.executable, str(script)], cwd=REPO, env={**os.environ, "PYTHONHASHSEED": "0"})
+    proc = subprocess.Popen(
+        [sys.executable, str(script)], cwd=REPO, env={**os.environ, "PYTHONHASHSEED": "0"}
+    )
     try:
         deadline = time.monotonic() + 120
         while time.monotonic() < deadline and len(ckpt.list_checkpoints(ckdir)) < 2:
@@ -204,7 +227,9 @@ def test_kill_9_then_resume_from_last_checkpoint(tmp_path: Path) -> None:
     last = ckpt.latest_checkpoint(ckdir)
     assert last is not None
     step = int(last.stem.split("_")[1])
-    cfg = SACConfig(actor_hidden=(16,), critic_hidden=(16,), batch_size=8, buffer_size=100000, learning_starts=10)
+    cfg = SACConfig(
+        actor_hidden=(16,), critic_hidden=(16,), batch_size=8, buffer_size=100000, learning_starts=10
+    )
     resumed = Trainer(ToyEnv, cfg, seed=1, total_steps=step + 50, checkpoint_dir=ckdir)
     assert resumed.load_checkpoint(ckdir) is True
     assert resumed.global_step == step and len(resumed.buffer) == step

@@ -34,7 +34,11 @@ class ToyEnv(gym.Env[np.ndarray, np.ndarray]):
 
     def get_checkpoint_state(self) -> dict[str, Any]:
         """What the next episode depends on besides the agent: RNG and counters."""
-        return {"rng": self.np_random.bit_generator.state, "episodes": self.episodes, "total": self.total_steps}
+        return {
+            "rng": self.np_random.bit_generator.state,
+            "episodes": self.episodes,
+            "total": self.total_steps,
+        }
 
     def set_checkpoint_state(self, state: dict[str, Any]) -> None:
         gen = np.random.Generator(np.random.PCG64())
@@ -46,7 +50,9 @@ class ToyEnv(gym.Env[np.ndarray, np.ndarray]):
         self.t += 1
         self.total_steps += 1
         a = np.asarray(action, np.float64)
-        self.state = np.clip(0.9 * self.state + 0.1 * np.resize(a, self.state.shape), -10, 10).astype(np.float32)
+        self.state = np.clip(0.9 * self.state + 0.1 * np.resize(a, self.state.shape), -10, 10).astype(
+            np.float32
+        )
         reward = float(-np.sum(self.state**2) - 0.1 * np.sum(a**2))
         if self.nan_after is not None and self.total_steps > self.nan_after:
             reward = float("nan")

@@ -279,3 +279,30 @@ def test_every_observation_lies_in_its_space(kind, seed, d_goal, phi_goal, v, w)
     space = obs.space()
     assert z.dtype == np.float32 and z.shape == space.shape
     assert space.contains(z)
+
+
+# ------------------------------------------------------------------ compiled = numpy
+
+
+@pytest.mark.parametrize(
+    "config, n_beams",
+    [
+        ("raw", 190),
+        ("ln", 190),
+        ({"kind": "rec", "j": -0.3}, 190),
+        ("ipaprec", 190),
+        ("prsa", 190),
+        ({"kind": "prsa", "sectors": 38}, 730),
+        ({"kind": "ln", "obstacle_state": True}, 191),
+    ],
+)
+def test_the_compiled_observation_equals_the_numpy_reference(config, n_beams):
+    lidar = ScanSpec(n_beams=n_beams)
+    fast = make_observation(config, lidar, backend="numba")
+    reference = make_observation(config, lidar, backend="numpy")
+    assert (fast.backend, reference.backend) == ("numba", "numpy")
+    rng = np.random.default_rng(n_beams)
+    for _ in range(20):
+        ranges = rng.uniform(0.15, 8.0, n_beams)
+        args = (rng.uniform(0, 15), rng.uniform(-math.pi, math.pi), rng.uniform(0, 0.5), rng.uniform(-0.8, 0.8))
+        np.testing.assert_allclose(fast.observe(ranges, *args), reference.observe(ranges, *args), rtol=2e-7)

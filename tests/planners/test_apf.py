@@ -9,7 +9,13 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from prsa_cli.planners.apf import apf_command, attractive_force, force_to_velocity, repulsive_force
+from prsa_cli.planners.apf import (
+    apf_command,
+    attractive_force,
+    force_to_velocity,
+    repulsive_force,
+    scan_obstacles,
+)
 from prsa_cli.planners.config import APFConfig
 
 ANGLES = -math.radians(95) + (np.arange(190) + 0.5) * math.radians(1.0)  # the paper's LiDAR
@@ -22,14 +28,30 @@ def test_attraction_is_quadratic_near_and_conic_far():
     np.testing.assert_allclose(attractive_force(4.0, math.pi / 2, cfg), [0.0, 0.6], atol=1e-12)
 
 
-def test_khatib_repulsion_of_one_beam_by_hand():
-    cfg = APFConfig(k_rep=0.03, rho0=1.0)
-    angles = np.array([-0.01, 0.0, 0.01])  # dalpha = 0.01 rad
+def test_khatib_repulsion_of_one_obstacle_by_hand():
+    cfg = APFConfig(k_rep=0.01, rho0=1.0)
+    angles = np.array([-0.01, 0.0, 0.01])
     ranges = np.array([RANGE_MAX, 0.8, RANGE_MAX])  # one return straight ahead
-    # clearance rho = 0.8 - 0.3 = 0.5 m: 0.03 * (1/0.5 - 1/1) / 0.5^2 * 0.01 = 0.0012 m/s, pointing back
-    np.testing.assert_allclose(
-        repulsive_force(ranges, angles, RANGE_MAX, 0.3, cfg), [-0.0012, 0.0], atol=1e-15
-    )
+    # clearance rho = 0.8 - 0.3 = 0.5 m: 0.01 * (1/0.5 - 1/1) / 0.5^2 = 0.04 m/s, pointing back
+    np.testing.assert_allclose(repulsive_force(ranges, angles, RANGE_MAX, 0.3, cfg), [-0.04, 0.0], atol=1e-15)
+
+
+def test_scan_obstacles_split_at_gaps_and_range_jumps():
+    ranges = np.array([8.0, 2.0, 1.9, 1.95, 8.0, 3.0, 3.1, 1.0, 1.05, 8.0])
+    # obstacles: beams 1-3 (closest 2), beams 5-6 (closest 5), beams 7-8 (jump 3.1 -> 1.0; closest 7)
+    assert scan_obstacles(ranges, RANGE_MAX, cluster_gap=0.3).tolist() == [2, 5, 7]
+    assert scan_obstacles(np.full(5, RANGE_MAX), RANGE_MAX, 0.3).tolist() == []
+
+
+def test_a_wall_pushes_once_from_its_closest_point():
+    # a wall 0.8 m ahead, perpendicular to the heading: ranges 0.8 / cos(angle) within +-60 deg
+    wall = np.where(np.abs(ANGLES) < math.radians(60), 0.8 / np.cos(ANGLES), RANGE_MAX)
+    force = repulsive_force(wall, ANGLES, RANGE_MAX, 0.3, APFConfig(k_rep=0.01))
+    closest = 0.8 / math.cos(math.radians(0.5))  # the two centre beams sit at +-0.5 deg
+    rho = closest - 0.3
+    expected = 0.01 * (1 / rho - 1) / rho**2
+    assert force[0] == pytest.approx(-expected * math.cos(math.radians(0.5)))
+    assert abs(force[1]) == pytest.approx(expected * math.sin(math.radians(0.5)))
 
 
 def test_beams_beyond_the_influence_distance_push_nothing():
@@ -37,10 +59,13 @@ def test_beams_beyond_the_influence_distance_push_nothing():
     np.testing.assert_array_equal(repulsive_force(ranges, ANGLES, RANGE_MAX, 0.3, APFConfig()), [0.0, 0.0])
 
 
-def test_a_symmetric_corridor_pushes_only_backwards():
-    ranges = np.where(np.abs(ANGLES) > math.radians(60), 0.9, RANGE_MAX)
+def test_a_centred_corridor_pushes_nothing_sideways():
+    # walls 0.9 m to either side, parallel to the heading
+    ranges = np.minimum(0.9 / np.abs(np.sin(ANGLES)), RANGE_MAX)
     force = repulsive_force(ranges, ANGLES, RANGE_MAX, 0.3, APFConfig())
-    assert force[1] == pytest.approx(0.0, abs=1e-12)
+    np.testing.assert_allclose(force, [0.0, 0.0], atol=1e-12)
+    off_centre = np.minimum(np.where(ANGLES < 0, 0.7, 1.1) / np.abs(np.sin(ANGLES)), RANGE_MAX)
+    assert repulsive_force(off_centre, ANGLES, RANGE_MAX, 0.3, APFConfig())[1] > 0.0  # pushed to the left
 
 
 def test_a_wall_on_the_right_pushes_left():

@@ -82,3 +82,30 @@ def shared_maps() -> list[Path]:
     if not maps:
         pytest.skip(f"no shared maps at {SHARED_MAPS}")
     return maps
+
+
+def follow_path(sim: object, path: list[tuple[float, float]], goal_tol: float = 0.25, max_steps: int = 3000,
+                check: object = None) -> bool:  # fmt: skip
+    """Scripted robot: pure pursuit along ``path`` (lookahead 0.5 m); True when the goal is reached.
+
+    ``check(sim)`` is called after every step.
+    """
+    from prsa_cli.simulator.simulator import Simulator
+
+    assert isinstance(sim, Simulator)
+    pts = np.array(path)
+    seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+    cum = np.concatenate([[0.0], np.cumsum(seg)])
+    for _ in range(max_steps):
+        x, y, th = sim.pose
+        if math.dist((x, y), path[-1]) < goal_tol:
+            return True
+        i = int(np.argmin(np.hypot(pts[:, 0] - x, pts[:, 1] - y)))
+        j = int(np.searchsorted(cum, cum[i] + 0.5))
+        tx, ty = pts[min(j, len(pts) - 1)]
+        err = (math.atan2(ty - y, tx - x) - th + math.pi) % (2 * math.pi) - math.pi
+        v = 0.4 * max(0.0, math.cos(err)) ** 4
+        sim.step(v, 2.0 * err)
+        if callable(check):
+            check(sim)
+    return False

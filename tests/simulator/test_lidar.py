@@ -7,13 +7,14 @@ import math
 import numpy as np
 import pymunk
 import pytest
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from prsa_cli.simulator.geometry import Box, Circle, Polygon, Pose, Segment, WorldSpec
 from prsa_cli.simulator.lidar import LidarConfig, beam_angles, scan_pymunk
 from prsa_cli.simulator.physics import OBSTACLE_FILTER
 from prsa_cli.simulator.simulator import D_COLL, Simulator
+from prsa_cli.simulator.tasks import static_distance
 from tests.simulator.conftest import random_world
 
 TOL = 1e-6  # [m] agreement with pymunk required by the issue
@@ -108,6 +109,8 @@ def test_single_shape_anywhere_matches_pymunk(kind: str, x: float, y: float, siz
         "polygon": Polygon(((x, y), (x + size, y), (x + 0.3 * size, y + size * (1 + abs(angle))))),
     }[kind]
     world = WorldSpec("one", (-5, -5, 5, 5), False, (shape,))
+    # a robot centre exactly on a zero-thickness wall is degenerate (and unreachable: contact stops it)
+    assume(not isinstance(shape, Segment) or float(static_distance(world, np.zeros(2))[0]) > 1e-6)
     sim = Simulator(world)
     sim.reset(Pose(0.0, 0.0, th), np.random.default_rng(0))
     ref = scan_pymunk(sim.space, sim.pose, sim.lidar, OBSTACLE_FILTER, sim.beam_angles)

@@ -1,0 +1,54 @@
+"""``prsa bench train`` through the CLI (tiny sizes: a smoke of the wiring and the JSON)."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+from typer.testing import CliRunner
+
+from prsa_cli.cli.app import app
+
+pytest.importorskip("prsa_cli.env.nav_env", reason="the navigation env has not landed")
+
+
+def test_bench_train_json_has_steps_per_s_and_ratio() -> None:
+    args = ["bench", "train", "--hidden", "16", "--steps", "10", "--rounds", "2", "--threads", "1", "--json"]
+    result = CliRunner().invoke(app, args)
+    assert result.exit_code == 0, result.output
+    doc = json.loads(result.stdout)
+    rows = {r["agent"]: r for r in doc["results"]}
+    assert set(rows) >= {"sac", "irsac", "td3"}
+    for row in rows.values():
+        assert row["steps_per_s"] > 0 and len(row["rounds"]) == 2 and row["hidden"] == 16
+    if "sb3_sac" in rows:
+        assert rows["sb3_sac"]["ratio_vs_sb3"] == 1.0
+        assert rows["sac"]["ratio_vs_sb3"] == pytest.approx(
+            rows["sac"]["steps_per_s"] / rows["sb3_sac"]["steps_per_s"], rel=1e-2
+        )
+
+
+def test_bench_train_table_and_bad_input() -> None:
+    ok = CliRunner().invoke(
+        app,
+        [
+            "bench",
+            "train",
+            "--hidden",
+            "8",
+            "--steps",
+            "10",
+            "--rounds",
+            "1",
+            "--agents",
+            "sac",
+            "--threads",
+            "1",
+        ],
+    )
+    assert ok.exit_code == 0, ok.output
+    assert "steps/s" in ok.stdout and "sac" in ok.stdout
+    bad = CliRunner().invoke(app, ["bench", "train", "--hidden", "abc"])
+    assert bad.exit_code == 2 and "--hidden" in bad.output
+    bad = CliRunner().invoke(app, ["bench", "train", "--agents", "ppo"])
+    assert bad.exit_code == 2 and "ppo" in bad.output

@@ -1,0 +1,99 @@
+"""Networks and configs: IPAPRec, CLN, the fused ensemble; config validation."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+import torch
+import torch.nn.functional as F  # noqa: N812
+from pydantic import TypeAdapter, ValidationError
+
+from prsa_cli.agents.config import AgentConfig, IRSACConfig, SACConfig, TD3Config
+from prsa_cli.agents.networks import IPAPREC_ALPHA_MIN, CLNEncoder, IPAPRec
+
+ALPHA_MIN_F32 = float(torch.tensor(IPAPREC_ALPHA_MIN))  # the bound as float32 represents it
+
+
+def test_ipaprec_applies_reciprocal_to_the_slice_only() -> None:
+    layer = IPAPRec(n_members=2, obs_dim=5, lidar_slice=(1, 4), alpha_init=0.5)
+    obs = torch.tensor([[9.0, 1.0, 2.0, 3.0, -7.0]])
+    out = layer(obs)
+    assert out.shape == (2, 1, 5)
+    alpha = layer.alpha()
+    torch.testing.assert_close(alpha, torch.full((2,), 0.5))
+    torch.testing.assert_close(out[0, 0], torch.tensor([9.0, 1 / 1.5, 1 / 2.5, 1 / 3.5, -7.0]))
+
+
+def test_ipaprec_alpha_is_learnable_and_bounded_below() -> None:
+    layer = IPAPRec(1, 3, (0, 3), alpha_init=1e-8)
+    assert float(layer.alpha().detach()[0]) >= ALPHA_MIN_F32
+    with torch.no_grad():
+        layer.rho.fill_(-1e4)  # as far down as an optimizer could push it
+    assert float(layer.alpha().detach()[0]) >= ALPHA_MIN_F32
+    layer = IPAPRec(1, 3, (0, 3), alpha_init=2.0)
+    layer(torch.rand(4, 3) + 0.2).sum().backward()
+    assert layer.rho.grad is not None and float(layer.rho.grad[0]) != 0.0
+    assert math.isclose(float(layer.alpha().detach()[0]), 2.0, rel_tol=1e-6)
+
+
+def test_cln_grouped_convolution_equals_separate_networks() -> None:
+    torch.manual_seed(0)
+    enc = CLNEncoder(n_members=2, obs_dim=12, lidar_slice=(0, 10), channels=(3, 4), kernel=3, stride=2)
+    obs = torch.randn(5, 12)
+    out = enc(obs)
+    assert out.shape == (2, 5, enc.out_dim) and enc.out_dim == 4 * 1 + 2  # L: 10 → 4 → 1
+    for k in range(2):
+        x = obs[:, None, :10]
+        for conv in enc.convs:
+            c_out = conv.out_channels // 2
+            c_in = conv.in_channels // 2
+            w = conv.weight[k * c_out : (k + 1) * c_out]
+            b = conv.bias[k * c_out : (k + 1) * c_out]
+            assert w.shape[1] == c_in
+            x = F.relu(F.conv1d(x, w, b, stride=2))
+        ref = torch.cat([x.flatten(1), obs[:, 10:]], dim=1)
+        torch.testing.assert_close(out[k], ref)
+
+
+def test_configs_forbid_extra_fields_and_check_ranges() -> None:
+    with pytest.raises(ValidationError, match="extra"):
+        SACConfig(lr=1e-3)  # type: ignore[call-arg]
+    with pytest.raises(ValidationError):
+        SACConfig(gamma=1.5)
+    with pytest.raises(ValidationError):
+        SACConfig(actor_hidden=(256, 0))
+    with pytest.raises(ValidationError, match="lidar_slice"):
+        SACConfig(ipaprec=True)
+    with pytest.raises(ValidationError, match="lidar_slice"):
+        TD3Config(cln=True)
+    with pytest.raises(ValidationError, match="batch_size"):
+        SACConfig(batch_size=512, buffer_size=100)
+    with pytest.raises(ValidationError):
+        IRSACConfig(icm_sigma=1.5)
+    cfg = SACConfig()
+    with pytest.raises(ValidationError):
+        cfg.gamma = 0.5  # type: ignore[misc]  # frozen
+
+
+def test_discriminated_union_picks_the_model_by_kind() -> None:
+    adapter: TypeAdapter[SACConfig | IRSACConfig | TD3Config] = TypeAdapter(AgentConfig)
+    assert isinstance(adapter.validate_python({"kind": "irsac", "icm_lambda": 0.5}), IRSACConfig)
+    td3 = adapter.validate_python({"kind": "td3", "cln": True, "lidar_slice": [0, 38], "n_step": 3})
+    assert isinstance(td3, TD3Config) and td3.lidar_slice == (0, 38)
+    assert adapter.validate_python({"kind": "sac", "actor_hidden": [64, 64]}).actor_hidden == (64, 64)
+    with pytest.raises(ValidationError):
+        adapter.validate_python({"kind": "ppo"})
+
+
+def test_config_module_does_not_import_torch() -> None:
+    import subprocess
+    import sys
+
+    code = "import sys, prsa_cli.agents.config; print('torch' in sys.modules)"
+    assert (
+        subprocess.run(
+            [sys.executable, "-c", code], capture_output=True, text=True, check=True
+        ).stdout.strip()
+        == "False"
+    )

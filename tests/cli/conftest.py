@@ -1,0 +1,107 @@
+"""Fixtures for the CLI tests: an isolated run store and tiny specs.
+
+Every test that may touch a store points ``PRSA_RUNS_DIR`` at a temporary folder and
+unsets ``MLFLOW_TRACKING_URI``, so the project's own ``runs/`` is never written.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[2]
+
+# A few hundred steps: the pipeline in seconds. One learned configuration and one planner.
+TINY_SPEC = """
+version = 1
+
+[experiments.tiny]
+description = "tiny pipeline test"
+seeds = [0, 1]
+env = { world = "train", max_episode_steps = 80 }
+algorithm = { kind = "irsac", actor_hidden = [32, 32], critic_hidden = [32, 32], batch_size = 32, learning_starts = 100, icm_feature_hidden = [32], icm_feature_dim = 16, icm_inverse_hidden = 32, icm_forward_hidden = 32, log_every = 50 }
+training = { total_steps = 300, eval_every = 150, eval_envs = ["train"], eval_episodes = 2, checkpoint_every = 150, milestones = [150] }
+evaluation = { envs = ["train", "senv0"], episodes = 3 }
+report = { metrics = ["SR", "CR", "LR", "MNR", "MNS"], per_env = true, bootstrap = 200 }
+
+[[experiments.tiny.configurations]]
+name = "irsac"
+label = "IRSAC"
+
+[[experiments.tiny.configurations]]
+name = "apf"
+label = "APF"
+algorithm = { kind = "apf" }
+"""
+
+# Env steps only (no gradient update before learning_starts): thousands of steps per second.
+FAST_SPEC = """
+version = 1
+
+[experiments.fast]
+seeds = [0]
+env = {{ world = "train", max_episode_steps = 100 }}
+algorithm = {{ kind = "sac", actor_hidden = [16], critic_hidden = [16], batch_size = 16, learning_starts = {steps}, buffer_size = 5000 }}
+training = {{ total_steps = {steps}, eval_every = 0, checkpoint_every = {checkpoint_every}, milestones = [] }}
+evaluation = {{ envs = ["train"], episodes = 2 }}
+"""
+
+
+@pytest.fixture
+def store_dir(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Iterator[Path]:
+    """An empty, isolated runs folder (``PRSA_RUNS_DIR``); the cwd is a temporary folder too."""
+    runs = tmp_path / "runs"
+    monkeypatch.setenv("PRSA_RUNS_DIR", str(runs))
+    monkeypatch.delenv("MLFLOW_TRACKING_URI", raising=False)
+    work = tmp_path / "work"
+    work.mkdir()
+    monkeypatch.chdir(work)
+    yield runs
+
+
+@pytest.fixture
+def tiny_spec(tmp_path: Path) -> Path:
+    path = tmp_path / "tiny.toml"
+    path.write_text(TINY_SPEC)
+    return path
+
+
+def fast_spec(tmp_path: Path, steps: int, checkpoint_every: int) -> Path:
+    path = tmp_path / f"fast_{steps}.toml"
+    path.write_text(FAST_SPEC.format(steps=steps, checkpoint_every=checkpoint_every))
+    return path
+
+
+def subprocess_env(runs: Path, **extra: str) -> dict[str, str]:
+    env = {k: v for k, v in os.environ.items() if k != "MLFLOW_TRACKING_URI"}
+    env.update({"PRSA_RUNS_DIR": str(runs), "PYTHONUNBUFFERED": "1", **extra})
+    return env
+
+
+@pytest.fixture(scope="session")
+def store_template(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A freshly migrated, empty MLflow SQLite store, made once per session.
+
+    Creating an MLflow schema runs ~50 migrations with an fsync each (seconds to tens of
+    seconds on a busy disk); tests that only need *a* store copy this file instead.
+    """
+    import subprocess
+    import sys
+
+    folder = tmp_path_factory.mktemp("store-template")
+    code = "from prsa_cli.tracking.store import Store; Store.open(create=True)"
+    subprocess.run([sys.executable, "-c", code], env=subprocess_env(folder), check=True, timeout=300)
+    return folder / "mlflow.db"
+
+
+@pytest.fixture
+def seeded_store(store_dir: Path, store_template: Path) -> Path:
+    """``store_dir`` holding an empty, already migrated store."""
+    import shutil
+
+    store_dir.mkdir(parents=True)
+    shutil.copyfile(store_template, store_dir / "mlflow.db")
+    return store_dir
