@@ -10,9 +10,9 @@ both with optional n-step returns.
 * ``state_dict`` holds only numpy arrays, ints and floats (the checkpoint turns the
   arrays into tensors), so a checkpoint can be loaded with ``weights_only=True``.
 
-Memory: obs and next_obs are stored as float32, so one transition of the 44-value PRSA
-state with a 2-value action takes (44 + 44 + 2 + 1 + 1) · 4 + 1 = 369 bytes; 1M
-transitions take 369 MB (plus 8 MB of sum tree with ``prioritized``).
+Memory: every field is float32, so one transition of the 44-value PRSA state with a
+2-value action takes (44 + 44 + 2 + 1 + 1 + 1) · 4 = 372 bytes; 1M transitions take
+372 MB (plus 16.8 MB of float64 sum tree with ``prioritized``).
 """
 
 from __future__ import annotations
@@ -70,6 +70,12 @@ class ReplayBuffer:
 
     def __len__(self) -> int:
         return self.size
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes held by the preallocated arrays (the whole capacity)."""
+        arrays = (self.obs, self.next_obs, self.actions, self.rewards, self.terminated, self.discounts)
+        return sum(a.nbytes for a in arrays)
 
     # ---- writing -----------------------------------------------------------------------
 

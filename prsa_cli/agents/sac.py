@@ -14,7 +14,7 @@ standard loop, as in CleanRL's ``sac_continuous_action.py``):
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from typing import Any
 
 import numpy as np
@@ -105,7 +105,13 @@ class SAC:
             self.icm_opt = adam([(self.icm.parameters(), c.lr_icm)])
 
         self.generator = torch.Generator().manual_seed(seed)  # all policy noise comes from here
-        self._update = torch.compile(self._update_impl) if c.compile else self._update_impl
+        # optional torch.compile of the network forwards used in the update (measured slower
+        # on the 2-core CPU: 17.0 vs 14.3 ms per update at 256 units, see docs/agents.md)
+        self._actor_fn: Callable[..., Any] = torch.compile(self.actor) if c.compile else self.actor
+        self._critic_fn: Callable[..., Any] = torch.compile(self.critic) if c.compile else self.critic
+        self._target_fn: Callable[..., Any] = (
+            torch.compile(self.critic_target) if c.compile else self.critic_target
+        )
 
     # ---- acting ----------------------------------------------------------------------
 
@@ -124,9 +130,6 @@ class SAC:
     # ---- learning --------------------------------------------------------------------
 
     def update(self, batch: ReplayBatch, update_index: int) -> dict[str, Tensor]:
-        return self._update(batch, update_index)
-
-    def _update_impl(self, batch: ReplayBatch, update_index: int) -> dict[str, Tensor]:
         c = self.config
         B = batch.obs.shape[0]
         metrics: dict[str, Tensor] = {}
@@ -150,21 +153,21 @@ class SAC:
 
         alpha = self.log_alpha.detach().exp()
         with torch.no_grad():
-            next_action, next_log_prob = self.actor(batch.next_obs, self._noise(B))
-            q_next = self.critic_target(batch.next_obs, next_action)
+            next_action, next_log_prob = self._actor_fn(batch.next_obs, self._noise(B))
+            q_next = self._target_fn(batch.next_obs, next_action)
             target = sac_critic_target(
                 reward, batch.terminated, batch.discounts, q_next, next_log_prob, alpha
             )
 
-        q = self.critic(batch.obs, batch.actions)
+        q = self._critic_fn(batch.obs, batch.actions)
         loss_q = sac_critic_loss(q, target)
         check_finite("losses/qf", loss_q, update_index)
         self.critic_opt.zero_grad(set_to_none=True)
         loss_q.backward()  # type: ignore[no-untyped-call]
         self.critic_opt.step()
 
-        action, log_prob = self.actor(batch.obs, self._noise(B))
-        q_pi = self.critic(batch.obs, action, frozen=True)  # gradients reach the action only
+        action, log_prob = self._actor_fn(batch.obs, self._noise(B))
+        q_pi = self._critic_fn(batch.obs, action, frozen=True)  # gradients reach the action only
         loss_pi = sac_actor_loss(log_prob, q_pi, alpha)
         check_finite("losses/actor", loss_pi, update_index)
         loss = loss_pi

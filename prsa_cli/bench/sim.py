@@ -138,8 +138,12 @@ def bench_world(name: str, steps: int, reference_scans: int, seed: int = 0) -> d
     }
 
 
-def run(worlds: Sequence[str] = ("senv2", "denv0"), steps: int = 10_000, reference_scans: int = 2000,
-        seed: int = 0) -> dict[str, Any]:  # fmt: skip
+def run(
+    worlds: Sequence[str] = ("senv2", "denv0"),
+    steps: int = 10_000,
+    reference_scans: int = 2000,
+    seed: int = 0,
+) -> dict[str, Any]:
     """Benchmark ``worlds``; the result is what ``prsa bench sim --json`` prints."""
     import numba
     import pymunk

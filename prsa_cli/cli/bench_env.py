@@ -50,7 +50,7 @@ def bench_env_command(
     from rich.table import Table
 
     table = Table(title=f"prsa bench env: {steps} random-action steps per case, best of {repeats}")
-    table.add_column("world/obs/reward")
+    table.add_column("case")
     for column in ("episodes", "step/s", "CPU step/s", "sim CPU step/s", "env CPU µs"):
         table.add_column(column, justify="right")
     for r in results:

@@ -18,13 +18,19 @@ def register(bench_app: typer.Typer) -> None:
 def sim(
     steps: Annotated[int, typer.Option("--steps", min=100, help="Timed simulator steps per world.")] = 10_000,
     worlds: Annotated[
-        list[str] | None, typer.Option("--world", help="World to benchmark (repeatable; default senv2 and denv0).")
+        list[str] | None,
+        typer.Option("--world", help="World to benchmark (repeatable; default senv2 and denv0)."),
     ] = None,
     reference_scans: Annotated[
-        int, typer.Option("--reference-scans", min=10, help="Scans replayed through the numpy and naive scanners.")
+        int,
+        typer.Option(
+            "--reference-scans", min=10, help="Scans replayed through the numpy and naive scanners."
+        ),
     ] = 2000,
     seed: Annotated[int, typer.Option("--seed", help="Seed of the tasks and the driver.")] = 0,
-    json_out: Annotated[bool, typer.Option("--json", help="Print one JSON object instead of a table.")] = False,
+    json_out: Annotated[
+        bool, typer.Option("--json", help="Print one JSON object instead of a table.")
+    ] = False,
 ) -> None:
     """Time the full simulator step and the LiDAR scan (numba, numpy, naive pymunk) in senv2 and denv0."""
     from prsa_cli.bench.sim import run
@@ -34,7 +40,9 @@ def sim(
     names = worlds or ["senv2", "denv0"]
     for name in names:
         if name not in BUILTIN_WORLDS:
-            raise input_error(None, "--world", f"unknown world '{name}'", f"use one of {', '.join(BUILTIN_WORLDS)}")
+            raise input_error(
+                None, "--world", f"unknown world '{name}'", f"use one of {', '.join(BUILTIN_WORLDS)}"
+            )
     result = run(names, steps=steps, reference_scans=reference_scans, seed=seed)
     if json_out:
         print_json(result)
@@ -42,19 +50,41 @@ def sim(
     from rich.console import Console
     from rich.table import Table
 
-    table = Table(title=f"prsa bench sim: medians over {steps} steps ({result['machine']['cpus']} CPUs, "
-                        f"load {result['machine']['load_avg_1m']:.2f})")  # fmt: skip
-    cols = ["world", "edges", "dyn", "step [us]", "steps/s", "scan numba [us]", "scan numpy [us]",
-            "scan pymunk [us]", "speedup", "max |diff| [m]"]  # fmt: skip
+    table = Table(
+        title=f"prsa bench sim: medians over {steps} steps ({result['machine']['cpus']} CPUs, "
+        f"load {result['machine']['load_avg_1m']:.2f})"
+    )
+    cols = [
+        "world",
+        "shapes",
+        "dynamic",
+        "step µs",
+        "steps/s",
+        "scan numba µs",
+        "scan numpy µs",
+        "scan pymunk µs",
+        "speedup",
+        "max |diff| m",
+    ]
     for c in cols:
         table.add_column(c, justify="left" if c == "world" else "right")
     for r in result["worlds"]:
         table.add_row(
-            r["world"], str(r["edges"] + r["circles"]), str(r["dynamic"]), f"{r['step_us']:.1f}",
-            f"{r['step_per_s']:,.0f}", f"{r['scan_us']:.1f}", f"{r['numpy_scan_us']:.1f}",
-            f"{r['naive_scan_us']:.1f}", f"{r['speedup_vs_naive']:.0f}x", f"{r['max_abs_diff_vs_pymunk_m']:.1e}",
-        )  # fmt: skip
+            r["world"],
+            str(r["edges"] + r["circles"]),
+            str(r["dynamic"]),
+            f"{r['step_us']:.1f}",
+            f"{r['step_per_s']:,.0f}",
+            f"{r['scan_us']:.1f}",
+            f"{r['numpy_scan_us']:.1f}",
+            f"{r['naive_scan_us']:.1f}",
+            f"{r['speedup_vs_naive']:.0f}x",
+            f"{r['max_abs_diff_vs_pymunk_m']:.1e}",
+        )
     Console().print(table)
-    typer.echo("scan = dynamic obstacles + 190-beam LiDAR + nearest obstacle (one kernel call); "
-               "step = command limits + unicycle + scan + collision; reference scans replay "
-               f"{result['worlds'][0]['reference_scans']} visited states.")  # fmt: skip
+    typer.echo(
+        "step = limits + unicycle + dynamic obstacles + scan + nearest obstacle + collision "
+        "(one numba call); "
+        "scan = dynamic obstacles + LiDAR + nearest obstacle; numpy and pymunk replay "
+        f"{result['worlds'][0]['reference_scans']} of the visited states; speedup = pymunk / numba scan."
+    )

@@ -126,7 +126,10 @@ def evaluate(
     run: Annotated[
         list[str] | None,
         typer.Option(
-            "--run", "-r", help="Run id to evaluate: a training run, or a configuration (all its seeds)."
+            "--run",
+            "-r",
+            help="Run to evaluate (repeatable): a training run id (or unique prefix), a configuration run "
+            "(all its seeds), or 'latest' (every configuration and seed of the experiment trained last).",
         ),
     ] = None,
     exp: Annotated[
@@ -290,13 +293,25 @@ def _metrics_text(metrics: dict[str, float]) -> str:
 # =========================================================================== resume
 @friendly_errors
 def resume(
-    run: Annotated[str, typer.Option("--run", "-r", help="Id of the training run to continue.")],
+    run: Annotated[
+        str, typer.Option("--run", "-r", help="Id (or unique prefix) of the training run to continue.")
+    ],
+    checkpoint: Annotated[
+        Path | None,
+        typer.Option(
+            "--checkpoint", help="Resume from this checkpoint file instead of the newest local one."
+        ),
+    ] = None,
 ) -> None:
-    """Continue a KILLED, FAILED or stale training run from its last checkpoint."""
+    """Continue a KILLED, FAILED or stale training run from its last checkpoint.
+
+    The checkpoints (with the replay buffer) are local: runs/local/RUN_ID/checkpoints.
+    A truncated or corrupt newest checkpoint is refused; --checkpoint picks an older one.
+    """
     from prsa_cli.experiments.runner import resume_run
 
     console = _console()
-    result = resume_run(run, console=console)
+    result = resume_run(run, checkpoint=checkpoint, console=console)
     _print_results(console, [result])
     if result.status == "KILLED":
         raise typer.Exit(130)

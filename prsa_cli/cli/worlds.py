@@ -20,7 +20,10 @@ app = typer.Typer(
 )
 
 WorldArg = Annotated[
-    str, typer.Argument(help="Built-in world name (train, senv0..senv3, denv0), a .toml world file or a ROS map .yaml.")
+    str,
+    typer.Argument(
+        help="Built-in world name (train, senv0..senv3, denv0), a .toml world file or a ROS map .yaml."
+    ),
 ]
 
 
@@ -44,7 +47,9 @@ def _summary(world: Any) -> dict[str, Any]:
 @app.command("list")
 @friendly_errors
 def list_worlds(
-    json_out: Annotated[bool, typer.Option("--json", help="Print one JSON document instead of a table.")] = False,
+    json_out: Annotated[
+        bool, typer.Option("--json", help="Print one JSON document instead of a table.")
+    ] = False,
     extra: Annotated[
         list[str] | None,
         typer.Option("--map", "--world", help="Also list this world file or ROS map (repeatable)."),
@@ -74,9 +79,13 @@ def list_worlds(
     for r in rows:
         w, h = r["size_m"]
         table.add_row(
-            r["name"], f"{w:g} x {h:g}", "yes" if r["walls"] else "no", str(r["obstacles"]), str(r["dynamic"]),
+            r["name"],
+            f"{w:g} x {h:g}",
+            "yes" if r["walls"] else "no",
+            str(r["obstacles"]),
+            str(r["dynamic"]),
             r["description"],
-        )  # fmt: skip
+        )
     Console().print(table)
 
 
@@ -106,8 +115,10 @@ def show(
     if json_out:
         print_json({**_summary(spec), "out": str(out), "image_px": [img.shape[1], img.shape[0]]})
     else:
-        typer.echo(f"wrote {out} ({img.shape[1]}x{img.shape[0]} px): {spec.name}, {len(spec.obstacles)} obstacles, "
-                   f"{len(spec.dynamic)} dynamic, {len(task_list)} tasks drawn")  # fmt: skip
+        typer.echo(
+            f"wrote {out} ({img.shape[1]}x{img.shape[0]} px): {spec.name}, {len(spec.obstacles)} obstacles, "
+            f"{len(spec.dynamic)} dynamic, {len(task_list)} tasks drawn"
+        )
 
 
 @app.command("check")

@@ -14,9 +14,11 @@ closely as the beam grid allows, sizes differing by at most one beam. When k (or
 divides n this is exactly the paper's fixed window. ``strict_pooling=True`` refuses
 uneven windows instead.
 
-The hot path preallocates every work buffer and the pooling boundaries at
-construction; one ``observe`` allocates only the returned array. The configs import
-only pydantic and numpy, so experiment specs can compose them cheaply.
+The hot path: pooling boundaries, weights and normalisation constants are computed at
+construction, and one compiled call (:mod:`prsa_cli.env._kernels`) fills an
+observation; the numpy methods here are the reference and the fallback without numba.
+One ``observe`` allocates only the returned array. The configs import only pydantic
+and numpy, so experiment specs can compose them cheaply.
 """
 
 from __future__ import annotations

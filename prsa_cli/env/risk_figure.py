@@ -56,9 +56,17 @@ def _raw_threat(name: str, strategy: Observation, ranges: Array) -> Array:
     return 1.0 - z if name == "LN" else z  # LN is small when close; PRSA and Rec are large
 
 
+# the largest threat outside the collision radius: an obstacle at D_coll (straight ahead)
+PEAK = {
+    "PRSA": math.exp(-D_COLL),  # sin(90°)·η^{D_coll}, η = e^{-1}
+    "LN": 1.0 - D_COLL / SCAN.range_max,
+    "Rec": 1.0 / D_COLL,  # j = 0
+}
+
+
 def threat(name: str, strategy: Observation, ranges: Array) -> Array:
     """Threat in [0, 1] that ``strategy`` assigns to each beam of ``ranges`` [m] (see module doc)."""
-    peak = _raw_threat(name, strategy, np.full(N_BEAMS, D_COLL)).max()
+    peak = PEAK[name]
     values: Array = np.clip(_raw_threat(name, strategy, np.maximum(ranges, D_COLL)) / peak, 0.0, 1.0)
     return values
 

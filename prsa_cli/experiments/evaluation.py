@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from pydantic import ValidationError
 
 from prsa_cli.env import metrics as m
 from prsa_cli.env.metrics import EpisodeRecord
@@ -35,6 +36,7 @@ from prsa_cli.experiments.spec import (
     SpecError,
     SpecProblem,
     WorldFile,
+    error_message,
     load_run_spec,
 )
 from prsa_cli.tracking import runs as tags
@@ -207,12 +209,9 @@ def parse_envs(text: str, config: ConfigurationSpec, map_file: Path | None) -> l
             continue
         try:
             out.append(Scenario.model_validate(token))
-        except Exception as exc:
-            msg = str(exc).splitlines()
-            detail = msg[-1].strip() if msg else str(exc)
-            raise SpecError(
-                "--envs", [SpecProblem("--envs", token, detail.removeprefix("Value error, "))]
-            ) from None
+        except ValidationError as exc:
+            problems = [SpecProblem("--envs", token, error_message(e)) for e in exc.errors()]
+            raise SpecError("--envs", problems) from None
     if not out:
         raise InputError("--envs is empty. Fix: --envs all, or a comma list such as train,senv1")
     labels = [s.label for s in out]
@@ -226,6 +225,12 @@ def _train_runs_of(store: Store, run_ids: Sequence[str], experiment: str | None)
 
     found: list[Run] = []
     for rid in run_ids:
+        if rid == "latest":  # every seed and configuration of the experiment trained last
+            newest = tags.all_runs(store, run_type="train")
+            if not newest:
+                raise NotFoundError("--run latest: there is no training run yet. Fix: prsa train SPEC first.")
+            found.extend(latest_train_runs(store, newest[0].data.tags.get(tags.EXPERIMENT, "")))
+            continue
         run = tags.get_run(store, rid)
         kind = run.data.tags.get(tags.RUN_TYPE)
         if kind == "config":

@@ -142,7 +142,8 @@ def draw_figure7(out: Path, which: str = "7") -> Path:
         ax.set_xlabel("env steps")
         ax.set_ylabel(ylabel)
         ax.grid(alpha=0.3)
-    axes[0].legend(fontsize=8)
+    if axes[0].get_legend_handles_labels()[0]:
+        axes[0].legend(fontsize=8)
     fig.suptitle(
         f"{layout.title}\n(mean ± std over seeds; each point averages {window} episodes)", fontsize=9
     )
@@ -266,7 +267,8 @@ def draw_figure9(out: Path, which: str = "9") -> Path:
         ax.set_ylim(-5, 105)
         ax.grid(alpha=0.3)
     axes[0][0].set_ylabel("success rate (%)")
-    axes[0][0].legend(fontsize=8)
+    if axes[0][0].get_legend_handles_labels()[0]:
+        axes[0][0].legend(fontsize=8)
     fig.suptitle(f"{layout.title}\n(mean ± std over seeds)", fontsize=9)
     return _save(fig, out)
 

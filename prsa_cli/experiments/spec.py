@@ -750,7 +750,7 @@ def _problem(file: str, err: Any, data: Any, origin_of: Any) -> SpecProblem:
         in_map = isinstance(node, Mapping) and part in node
         in_list = isinstance(node, list) and isinstance(part, int) and part < len(node)
         node = node[part] if in_map or in_list else None
-    message = _message(err)
+    message = error_message(err)
     has_value = err["type"] != "missing" and "input" in err
     value = err.get("input")
     if err["type"] in ("union_tag_invalid", "union_tag_not_found") and isinstance(value, Mapping):
@@ -765,7 +765,8 @@ def _problem(file: str, err: Any, data: Any, origin_of: Any) -> SpecProblem:
     return SpecProblem(file, origin_of(tuple(loc)), message, value, has_value)
 
 
-def _message(err: Any) -> str:
+def error_message(err: Any) -> str:
+    """A pydantic error as one short sentence (friendlier for the common cases)."""
     kind = err["type"]
     ctx = err.get("ctx") or {}
     if kind == "union_tag_invalid":
@@ -814,7 +815,7 @@ def load_run_spec(text: str, source: str = "spec.json") -> RunSpec:
         return RunSpec.model_validate_json(text)
     except ValidationError as exc:
         raise SpecError(
-            source, [SpecProblem(source, key_path(e["loc"]), _message(e)) for e in exc.errors()]
+            source, [SpecProblem(source, key_path(e["loc"]), error_message(e)) for e in exc.errors()]
         ) from None
 
 

@@ -35,11 +35,12 @@ finished runs twice, even when a worker dies after finishing but before reportin
 
 from __future__ import annotations
 
+import contextlib
 import os
 import threading
 import time
 import traceback
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, Literal
 
@@ -110,7 +111,6 @@ def run_job(job: Job, should_stop: Callable[[], bool] | None = None) -> JobOutco
 
     t0 = time.monotonic()
     os.environ.update(dict(job.env))
-    where = {"host": hostname(), "pid": os.getpid()}
     try:
         outcome = _run_job(job, should_stop or (lambda: False))
     except KeyboardInterrupt:  # Ray's cancel before the runner's signal handler is in place
@@ -120,12 +120,11 @@ def run_job(job: Job, should_stop: Callable[[], bool] | None = None) -> JobOutco
     except Exception as exc:  # a bug or a library failure: report it, the driver decides
         tail = "".join(traceback.format_exception(exc)[-3:]).strip()
         outcome = JobOutcome(job.name, "FAILED", None, 0, None, f"{type(exc).__name__}: {exc}\n{tail}")
-    return replace(outcome, wall_s=time.monotonic() - t0, **where)  # type: ignore[arg-type]
+    return replace(outcome, wall_s=time.monotonic() - t0, host=hostname(), pid=os.getpid())
 
 
 def _run_job(job: Job, should_stop: Callable[[], bool]) -> JobOutcome:
-    from prsa_cli.experiments import runner
-    from prsa_cli.experiments.spec import ReportSpec, load_run_spec
+    from prsa_cli.experiments.spec import load_run_spec
     from prsa_cli.tracking.store import Store
 
     store = Store.open(create=False)
@@ -420,13 +419,13 @@ def run_sweep(
     """
     from prsa_cli.experiments.runner import prepare
     from prsa_cli.experiments.sweep_backends import open_backend
-    from prsa_cli.tracking.store import Store, sqlite_path
+    from prsa_cli.tracking.store import Store, sqlite_path, tracking_uri
 
     t0 = time.monotonic()
     stop = stop or threading.Event()
     force_stop = force_stop or threading.Event()
     cpus = check_options(spec, options)
-    db = sqlite_path(Store.__dict__ and _tracking_uri())
+    db = sqlite_path(tracking_uri())
     existing = Store.open(create=False) if db is None or db.exists() else None
     states = plan_jobs(existing, spec, options)
     todo = [s for s in states if s.state == "queued"]
@@ -452,12 +451,6 @@ def run_sweep(
         _tag_attempts(store, todo)
     result.wall_s = time.monotonic() - t0
     return result
-
-
-def _tracking_uri() -> str:
-    from prsa_cli.tracking.store import tracking_uri
-
-    return tracking_uri()
 
 
 def _drive(
@@ -562,7 +555,7 @@ def _bury(store: Store, experiment_id: str, s: JobState, reason: str) -> None:
             store.client.log_batch(run.info.run_id, tags=[RunTag(DIED_TAG, reason[:5000])])
 
 
-def _progress(store: Store, experiment_id: str, running: Iterator[JobState] | Sequence[JobState]) -> None:
+def _progress(store: Store, experiment_id: str, running: Iterable[JobState]) -> None:
     """Each running job's step and last SR, from the tags its run's logger refreshes."""
     jobs = {s.job.spec_hash: s for s in running}
     try:
@@ -586,10 +579,8 @@ def _progress(store: Store, experiment_id: str, running: Iterator[JobState] | Se
 def _tag_attempts(store: Store, states: Sequence[JobState]) -> None:
     for s in states:
         if s.run_id and s.attempts:
-            try:
+            with contextlib.suppress(Exception):  # a note only
                 store.client.set_tag(s.run_id, ATTEMPTS_TAG, str(s.attempts))
-            except Exception:
-                pass  # a note only
 
 
 # =========================================================================== output
@@ -630,4 +621,64 @@ def progress_table(result: SweepResult) -> RenderableType:
     return table
 
 
-@contextmanager_type := None  # placeholder removed below
+@contextlib.contextmanager
+def _view(console: Console | None, result: SweepResult) -> Iterator[Callable[[], None]]:
+    """A live table on a terminal; otherwise one line per change of a job's state."""
+    if console is not None and console.is_terminal:
+        from rich.live import Live
+
+        with Live(progress_table(result), console=console, refresh_per_second=2, transient=True) as live:
+            yield lambda: live.update(progress_table(result))
+        return
+    seen = {id(s): (s.state, s.attempts) for s in result.jobs}
+
+    def report() -> None:
+        for s in result.jobs:
+            now = (s.state, s.attempts)
+            if seen[id(s)] == now:
+                continue
+            seen[id(s)] = now
+            if console is not None:
+                note = f" ({s.message.splitlines()[0]})" if s.message else ""
+                console.print(
+                    f"{s.job.name}: {s.state} (attempt {s.attempts}, step {s.steps:,}){note}", highlight=False
+                )
+
+    if console is not None:
+        console.print(f"sweep {result.experiment} on {result.description}", highlight=False)
+    yield report
+    report()
+
+
+def summary_table(result: SweepResult) -> RenderableType:
+    """The table printed at the end of a sweep."""
+    from rich.table import Table
+
+    c = _counts(result.jobs)
+    title = (
+        f"sweep {result.experiment}: {c['done']} done, {c['failed']} failed"
+        + (f", {c['queued']} not started" if c["queued"] else "")
+        + f" in {result.wall_s:,.0f} s"
+    )
+    table = Table(title=title)
+    for col in ("configuration", "seed", "status", "attempts", "steps", "last eval SR", "run id", "note"):
+        table.add_column(col)
+    if any(s.eval_run for s in result.jobs):
+        table.add_column("eval run")
+    styles = {"FINISHED": "green", "skipped": "green", "FAILED": "red", "KILLED": "magenta"}
+    for s in result.jobs:
+        status = s.status or ("not started" if s.state in ("queued", "cancelled") else s.state)
+        row = [
+            s.job.configuration,
+            str(s.job.seed),
+            f"[{styles.get(status, 'white')}]{status}[/]",
+            str(s.attempts),
+            f"{s.steps:,}",
+            _sr(s.last_sr),
+            s.run_id or "",
+            (s.message.splitlines()[0] if s.message else "")[:80],
+        ]
+        if any(j.eval_run for j in result.jobs):
+            row.append(s.eval_run or "")
+        table.add_row(*row)
+    return table

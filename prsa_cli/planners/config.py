@@ -35,7 +35,7 @@ class APFConfig(BaseModel):
 
     kind: Literal["apf"] = "apf"
     k_att: float = Field(
-        0.6, gt=0.0, description="attractive gain [1/s]: F_att = k_att * d_g (quadratic zone)"
+        1.0, gt=0.0, description="attractive gain [1/s]: F_att = k_att * d_g (quadratic zone)"
     )
     d_att: float = Field(
         1.0,
@@ -46,7 +46,7 @@ class APFConfig(BaseModel):
         0.01, ge=0.0, description="repulsive gain [m^4/s]: F = k_rep (1/rho - 1/rho0) / rho^2 per obstacle"
     )
     rho0: float = Field(
-        1.0, gt=0.0, description="[m] influence distance of an obstacle (clearance, not range)"
+        1.5, gt=0.0, description="[m] influence distance of an obstacle (clearance, not range)"
     )
     rho_min: float = Field(
         0.02, gt=0.0, description="[m] smallest clearance used in the Khatib term (no 1/0)"
@@ -54,7 +54,7 @@ class APFConfig(BaseModel):
     cluster_gap: float = Field(
         0.3, gt=0.0, description="[m] range jump between neighbouring beams that separates two obstacles"
     )
-    k_w: float = Field(1.5, gt=0.0, description="heading gain [1/s]: w = k_w * angle(F)")
+    k_w: float = Field(2.0, gt=0.0, description="heading gain [1/s]: w = k_w * angle(F)")
     heading_slowdown: bool = Field(
         True, description="scale v by cos(angle(F)); v = 0 when F points backwards"
     )

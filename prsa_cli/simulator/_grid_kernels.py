@@ -21,10 +21,8 @@ def _can_move(occ: np.ndarray, r: int, c: int, dr: int, dc: int) -> bool:
     c2 = c + dc
     if r2 < 0 or r2 >= rows or c2 < 0 or c2 >= cols or occ[r2, c2]:
         return False
-    if dr != 0 and dc != 0:  # diagonal: no corner cutting between two occupied cells
-        if occ[r + dr, c] and occ[r, c + dc]:
-            return False
-    return True
+    # diagonal: no corner cutting between two occupied cells
+    return not (dr != 0 and dc != 0 and occ[r + dr, c] and occ[r, c + dc])
 
 
 @_jit

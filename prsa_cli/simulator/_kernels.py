@@ -34,6 +34,26 @@ from prsa_cli.simulator.scene import (
     INFO_INSIDE,
     INFO_QX,
     INFO_QY,
+    P_A0,
+    P_ACC_ANG,
+    P_ACC_LIN,
+    P_DA,
+    P_DT,
+    P_RADIUS,
+    P_RANGE_MAX,
+    P_RANGE_MIN,
+    P_VMAX,
+    P_VMIN,
+    P_WMAX,
+    S_BLOCKED,
+    S_T,
+    S_TH,
+    S_V,
+    S_VCMD,
+    S_W,
+    S_WCMD,
+    S_X,
+    S_Y,
 )
 
 F = TypeVar("F", bound=Callable[..., Any])
@@ -49,10 +69,10 @@ def _jit(fn: F) -> F:
     import numba
 
     try:
-        return numba.njit(cache=True, nogil=True)(fn)  # type: ignore[no-any-return]
+        return numba.njit(cache=True, nogil=True)(fn)  # type: ignore[return-value]
     except RuntimeError as exc:  # "cannot cache function ...: no locator available"
         warnings.warn(f"numba cache unavailable ({exc}); compiling in memory", RuntimeWarning, stacklevel=2)
-        return numba.njit(cache=False, nogil=True)(fn)  # type: ignore[no-any-return]
+        return numba.njit(cache=False, nogil=True)(fn)  # type: ignore[return-value]
 
 
 @_jit
@@ -96,9 +116,18 @@ def _window(lo: float, width: float, a0: float, da: float, n: int) -> tuple[int,
 
 @_jit
 def _cast_seg_range(
-    px: float, py: float, ax: float, ay: float, bx: float, by: float,
-    cb: np.ndarray, sb: np.ndarray, i0: int, i1: int, ranges: np.ndarray,
-) -> None:  # fmt: skip
+    px: float,
+    py: float,
+    ax: float,
+    ay: float,
+    bx: float,
+    by: float,
+    cb: np.ndarray,
+    sb: np.ndarray,
+    i0: int,
+    i1: int,
+    ranges: np.ndarray,
+) -> None:
     ex = bx - ax
     ey = by - ay
     wx = ax - px
@@ -120,9 +149,20 @@ def _cast_seg_range(
 
 @_jit
 def _cast_seg(
-    px: float, py: float, th: float, ax: float, ay: float, bx: float, by: float, dist: float,
-    cb: np.ndarray, sb: np.ndarray, a0: float, da: float, ranges: np.ndarray,
-) -> None:  # fmt: skip
+    px: float,
+    py: float,
+    th: float,
+    ax: float,
+    ay: float,
+    bx: float,
+    by: float,
+    dist: float,
+    cb: np.ndarray,
+    sb: np.ndarray,
+    a0: float,
+    da: float,
+    ranges: np.ndarray,
+) -> None:
     n = ranges.shape[0]
     if dist < 1e-12:
         _cast_seg_range(px, py, ax, ay, bx, by, cb, sb, 0, n - 1, ranges)
@@ -148,9 +188,19 @@ def _cast_seg(
 
 @_jit
 def _cast_circle(
-    px: float, py: float, th: float, cx: float, cy: float, r: float, dc: float,
-    cb: np.ndarray, sb: np.ndarray, a0: float, da: float, ranges: np.ndarray,
-) -> None:  # fmt: skip
+    px: float,
+    py: float,
+    th: float,
+    cx: float,
+    cy: float,
+    r: float,
+    dc: float,
+    cb: np.ndarray,
+    sb: np.ndarray,
+    a0: float,
+    da: float,
+    ranges: np.ndarray,
+) -> None:
     """Entry hits of the beams on a circle; the robot centre is outside it (dc > r)."""
     n = ranges.shape[0]
     ox = cx - px
@@ -176,10 +226,25 @@ def _cast_circle(
 
 @_jit
 def _polygon(
-    px: float, py: float, th: float, pe: np.ndarray, lo: int, hi: int, ox: float, oy: float,
-    bcx: float, bcy: float, bcr: float, best: float, range_max: float,
-    cb: np.ndarray, sb: np.ndarray, a0: float, da: float, ranges: np.ndarray,
-) -> tuple[float, float, float, bool]:  # fmt: skip
+    px: float,
+    py: float,
+    th: float,
+    pe: np.ndarray,
+    lo: int,
+    hi: int,
+    ox: float,
+    oy: float,
+    bcx: float,
+    bcy: float,
+    bcr: float,
+    best: float,
+    range_max: float,
+    cb: np.ndarray,
+    sb: np.ndarray,
+    a0: float,
+    da: float,
+    ranges: np.ndarray,
+) -> tuple[float, float, float, bool]:
     """Scan one convex polygon (edges ``pe[lo:hi]`` shifted by (ox, oy)).
 
     Returns its signed distance (negative inside), the nearest point, and whether the
@@ -220,9 +285,16 @@ def _polygon(
 
 @_jit
 def _place_dynamic(
-    t: float, speed: np.ndarray, path_pts: np.ndarray, path_cum: np.ndarray, path_off: np.ndarray,
-    path_len: np.ndarray, s0: np.ndarray, pos: np.ndarray, vel: np.ndarray,
-) -> None:  # fmt: skip
+    t: float,
+    speed: np.ndarray,
+    path_pts: np.ndarray,
+    path_cum: np.ndarray,
+    path_off: np.ndarray,
+    path_len: np.ndarray,
+    s0: np.ndarray,
+    pos: np.ndarray,
+    vel: np.ndarray,
+) -> None:
     """Closed-form ping-pong positions [m] and velocities [m/s] at time ``t`` [s]."""
     for k in range(path_len.shape[0]):
         lo = path_off[k]
@@ -259,13 +331,30 @@ def _place_dynamic(
 
 @_jit
 def scan_kernel(
-    px: float, py: float, th: float, ux: np.ndarray, uy: np.ndarray, a0: float, da: float,
-    range_min: float, range_max: float,
-    seg: np.ndarray, pe: np.ndarray, poff: np.ndarray, pbc: np.ndarray, circ: np.ndarray,
-    dpe: np.ndarray, dpoff: np.ndarray, dpbr: np.ndarray, dpowner: np.ndarray,
-    dcirc: np.ndarray, dcowner: np.ndarray, pos: np.ndarray,
-    ranges: np.ndarray, info: np.ndarray,
-) -> None:  # fmt: skip
+    px: float,
+    py: float,
+    th: float,
+    ux: np.ndarray,
+    uy: np.ndarray,
+    a0: float,
+    da: float,
+    range_min: float,
+    range_max: float,
+    seg: np.ndarray,
+    pe: np.ndarray,
+    poff: np.ndarray,
+    pbc: np.ndarray,
+    circ: np.ndarray,
+    dpe: np.ndarray,
+    dpoff: np.ndarray,
+    dpbr: np.ndarray,
+    dpowner: np.ndarray,
+    dcirc: np.ndarray,
+    dcowner: np.ndarray,
+    pos: np.ndarray,
+    ranges: np.ndarray,
+    info: np.ndarray,
+) -> None:
     """Scan and nearest obstacle at pose (px, py, th), dynamic obstacles at ``pos``.
 
     ``ux, uy``: beam directions in the robot frame; ``a0``: angle of beam 0 [rad];
@@ -301,9 +390,25 @@ def scan_kernel(
     # static polygons
     for q in range(pbc.shape[0]):
         d, qx, qy, inside = _polygon(
-            px, py, th, pe, poff[q], poff[q + 1], 0.0, 0.0, pbc[q, 0], pbc[q, 1], pbc[q, 2],
-            best, range_max, cb, sb, a0, da, ranges,
-        )  # fmt: skip
+            px,
+            py,
+            th,
+            pe,
+            poff[q],
+            poff[q + 1],
+            0.0,
+            0.0,
+            pbc[q, 0],
+            pbc[q, 1],
+            pbc[q, 2],
+            best,
+            range_max,
+            cb,
+            sb,
+            a0,
+            da,
+            ranges,
+        )
         inside_any = inside_any or inside
         if d < best:
             best = d
@@ -337,9 +442,25 @@ def scan_kernel(
         ox = pos[o, 0]
         oy = pos[o, 1]
         d, qx, qy, inside = _polygon(
-            px, py, th, dpe, dpoff[q], dpoff[q + 1], ox, oy, ox, oy, dpbr[q],
-            best, range_max, cb, sb, a0, da, ranges,
-        )  # fmt: skip
+            px,
+            py,
+            th,
+            dpe,
+            dpoff[q],
+            dpoff[q + 1],
+            ox,
+            oy,
+            ox,
+            oy,
+            dpbr[q],
+            best,
+            range_max,
+            cb,
+            sb,
+            a0,
+            da,
+            ranges,
+        )
         inside_any = inside_any or inside
         if d < best:
             best = d
@@ -385,27 +506,253 @@ def scan_kernel(
 
 
 @_jit
-def step_kernel(
-    px: float, py: float, th: float, t: float, ux: np.ndarray, uy: np.ndarray, a0: float, da: float,
-    range_min: float, range_max: float,
-    seg: np.ndarray, pe: np.ndarray, poff: np.ndarray, pbc: np.ndarray, circ: np.ndarray,
-    dpe: np.ndarray, dpoff: np.ndarray, dpbr: np.ndarray, dpowner: np.ndarray,
-    dcirc: np.ndarray, dcowner: np.ndarray,
-    speed: np.ndarray, path_pts: np.ndarray, path_cum: np.ndarray, path_off: np.ndarray,
-    path_len: np.ndarray, s0: np.ndarray,
-    pos: np.ndarray, vel: np.ndarray, ranges: np.ndarray, info: np.ndarray,
-) -> None:  # fmt: skip
-    """Move dynamic obstacles to time ``t`` (into ``pos``, ``vel``), then :func:`scan_kernel`."""
+def _rows(buf: np.ndarray, lo: int, hi: int, width: int) -> np.ndarray:
+    return buf[lo:hi].reshape(((hi - lo) // width, width))
+
+
+@_jit
+def _unpack(fbuf: np.ndarray, ibuf: np.ndarray) -> tuple:  # type: ignore[type-arg]
+    """Views of the sections of the packed buffers (layout: ``scene.F_SECTIONS``, ``scene.I_SECTIONS``)."""
+    nf = 15
+    fo = ibuf[0 : nf + 1]
+    io = ibuf[nf + 1 : nf + 7]
+    return (
+        _rows(fbuf, fo[0], fo[1], 4),  # seg
+        _rows(fbuf, fo[1], fo[2], 4),  # pe
+        _rows(fbuf, fo[2], fo[3], 3),  # pbc
+        _rows(fbuf, fo[3], fo[4], 3),  # circ
+        _rows(fbuf, fo[4], fo[5], 4),  # dpe
+        fbuf[fo[5] : fo[6]],  # dpbr
+        _rows(fbuf, fo[6], fo[7], 3),  # dcirc
+        fbuf[fo[7] : fo[8]],  # speed
+        _rows(fbuf, fo[8], fo[9], 2),  # path_pts
+        fbuf[fo[9] : fo[10]],  # path_cum
+        fbuf[fo[10] : fo[11]],  # path_len
+        fbuf[fo[11] : fo[12]],  # s0
+        fbuf[fo[12] : fo[13]],  # ux
+        fbuf[fo[13] : fo[14]],  # uy
+        fbuf[fo[14] : fo[15]],  # params
+        ibuf[io[0] : io[1]],  # poff
+        ibuf[io[1] : io[2]],  # dpoff
+        ibuf[io[2] : io[3]],  # dpowner
+        ibuf[io[3] : io[4]],  # dcowner
+        ibuf[io[4] : io[5]],  # path_off
+    )
+
+
+@_jit
+def wrap(a: float) -> float:
+    """Angle wrapped to (-pi, pi] [rad] (same as ``geometry.wrap_angle``)."""
+    r = (a + math.pi) % TWO_PI
+    if r <= 0.0:
+        r += TWO_PI
+    return r - math.pi
+
+
+@_jit
+def integrate(x: float, y: float, th: float, v: float, w: float, dt: float) -> tuple[float, float, float]:
+    """Exact unicycle step (same closed form as ``robot.integrate_unicycle``)."""
+    half = 0.5 * w * dt
+    sinc = math.sin(half) / half if abs(half) > 1e-6 else 1.0 - half * half / 6.0
+    chord = v * dt * sinc
+    thm = th + half
+    return x + chord * math.cos(thm), y + chord * math.sin(thm), wrap(th + 2.0 * half)
+
+
+@_jit
+def _clip(x: float, lo: float, hi: float) -> float:
+    return lo if x < lo else hi if x > hi else x
+
+
+@_jit
+def limit(
+    v_cmd: float, w_cmd: float, v_prev: float, w_prev: float, params: np.ndarray
+) -> tuple[float, float]:
+    """Command limits (same rules as ``robot.limit_command``)."""
+    if not (math.isfinite(v_cmd) and math.isfinite(w_cmd)):
+        v_cmd = 0.0
+        w_cmd = 0.0
+    dt = params[P_DT]
+    v = _clip(v_cmd, params[P_VMIN], params[P_VMAX])
+    w = _clip(w_cmd, -params[P_WMAX], params[P_WMAX])
+    if math.isfinite(params[P_ACC_LIN]):
+        dv = params[P_ACC_LIN] * dt
+        v = _clip(v, v_prev - dv, v_prev + dv)
+    if math.isfinite(params[P_ACC_ANG]):
+        dw = params[P_ACC_ANG] * dt
+        w = _clip(w, w_prev - dw, w_prev + dw)
+    return v, w
+
+
+@_jit
+def _observe(
+    x: float,
+    y: float,
+    th: float,
+    t: float,
+    fbuf: np.ndarray,
+    ibuf: np.ndarray,
+    ranges: np.ndarray,
+    info: np.ndarray,
+    pos: np.ndarray,
+    vel: np.ndarray,
+) -> None:
+    (
+        seg,
+        pe,
+        pbc,
+        circ,
+        dpe,
+        dpbr,
+        dcirc,
+        speed,
+        path_pts,
+        path_cum,
+        path_len,
+        s0,
+        ux,
+        uy,
+        params,
+        poff,
+        dpoff,
+        dpowner,
+        dcowner,
+        path_off,
+    ) = _unpack(fbuf, ibuf)
     _place_dynamic(t, speed, path_pts, path_cum, path_off, path_len, s0, pos, vel)
     scan_kernel(
-        px, py, th, ux, uy, a0, da, range_min, range_max, seg, pe, poff, pbc, circ,
-        dpe, dpoff, dpbr, dpowner, dcirc, dcowner, pos, ranges, info,
-    )  # fmt: skip
+        x,
+        y,
+        th,
+        ux,
+        uy,
+        params[P_A0],
+        params[P_DA],
+        params[P_RANGE_MIN],
+        params[P_RANGE_MAX],
+        seg,
+        pe,
+        poff,
+        pbc,
+        circ,
+        dpe,
+        dpoff,
+        dpbr,
+        dpowner,
+        dcirc,
+        dcowner,
+        pos,
+        ranges,
+        info,
+    )
+
+
+@_jit
+def observe_kernel(
+    state: np.ndarray,
+    fbuf: np.ndarray,
+    ibuf: np.ndarray,
+    ranges: np.ndarray,
+    info: np.ndarray,
+    pos: np.ndarray,
+    vel: np.ndarray,
+) -> None:
+    """Dynamic obstacles at ``state[S_T]``, scan and nearest obstacle at the pose in ``state``."""
+    _observe(state[S_X], state[S_Y], state[S_TH], state[S_T], fbuf, ibuf, ranges, info, pos, vel)
+
+
+@_jit
+def _static_distance(x: float, y: float, fbuf: np.ndarray, ibuf: np.ndarray) -> float:
+    u = _unpack(fbuf, ibuf)
+    return nearest_static_kernel(x, y, u[0], u[1], u[15], u[2], u[3])
+
+
+@_jit
+def contact_fraction(
+    x: float, y: float, th: float, v: float, w: float, step_len: float, fbuf: np.ndarray, ibuf: np.ndarray
+) -> float:
+    """Largest fraction of a step's motion that keeps the footprint out of static obstacles.
+
+    The arc is checked at sub-steps no longer than half the radius (no tunnelling
+    through thin walls), then the first contact is bisected to 2^-24 of the step.
+    A robot already in contact may move only where the distance does not shrink.
+    """
+    params = _unpack(fbuf, ibuf)[14]
+    radius = params[P_RADIUS]
+    dt = params[P_DT]
+    n_sub = max(1, math.ceil(step_len / (0.5 * radius)))
+    lo = 0.0
+    d_lo = _static_distance(x, y, fbuf, ibuf)
+    for i in range(1, n_sub + 1):
+        f = i / n_sub
+        xi, yi, _ = integrate(x, y, th, v, w, dt * f)
+        d = _static_distance(xi, yi, fbuf, ibuf)
+        if d < radius and d < d_lo:
+            if d_lo < radius:
+                return lo
+            hi = f
+            for _ in range(24):
+                mid = 0.5 * (lo + hi)
+                xm, ym, _ = integrate(x, y, th, v, w, dt * mid)
+                if _static_distance(xm, ym, fbuf, ibuf) >= radius:
+                    lo = mid
+                else:
+                    hi = mid
+            return lo
+        lo = f
+        d_lo = d
+    return 1.0
+
+
+@_jit
+def step_kernel(
+    state: np.ndarray,
+    fbuf: np.ndarray,
+    ibuf: np.ndarray,
+    ranges: np.ndarray,
+    info: np.ndarray,
+    pos: np.ndarray,
+    vel: np.ndarray,
+) -> None:
+    """One full simulator step, in place on ``state``: limits, kinematics, obstacles, scan, contact."""
+    params = _unpack(fbuf, ibuf)[14]
+    x0 = state[S_X]
+    y0 = state[S_Y]
+    th0 = state[S_TH]
+    dt = params[P_DT]
+    radius = params[P_RADIUS]
+    v, w = limit(state[S_VCMD], state[S_WCMD], state[S_V], state[S_W], params)
+    x, y, th = integrate(x0, y0, th0, v, w, dt)
+    t = state[S_T] + dt
+    _observe(x, y, th, t, fbuf, ibuf, ranges, info, pos, vel)
+    blocked = 0.0
+    step_len = abs(v) * dt
+    if info[INFO_D_STATIC] < radius or step_len > 0.5 * radius:
+        f = contact_fraction(x0, y0, th0, v, w, step_len, fbuf, ibuf)
+        if f < 1.0:
+            x, y, th = integrate(x0, y0, th0, v, w, dt * f)
+            v = 0.0
+            w = 0.0
+            blocked = 1.0
+            _observe(x, y, th, t, fbuf, ibuf, ranges, info, pos, vel)
+    state[S_X] = x
+    state[S_Y] = y
+    state[S_TH] = th
+    state[S_T] = t
+    state[S_V] = v
+    state[S_W] = w
+    state[S_BLOCKED] = blocked
 
 
 @_jit
 def nearest_static_kernel(
-    px: float, py: float, seg: np.ndarray, pe: np.ndarray, poff: np.ndarray, pbc: np.ndarray, circ: np.ndarray,
+    px: float,
+    py: float,
+    seg: np.ndarray,
+    pe: np.ndarray,
+    poff: np.ndarray,
+    pbc: np.ndarray,
+    circ: np.ndarray,
 ) -> float:
     """Signed distance [m] from (px, py) to the nearest static surface (negative inside)."""
     best = math.inf
@@ -446,9 +793,14 @@ def nearest_static_kernel(
 
 @_jit
 def nearest_static_many(
-    xy: np.ndarray, seg: np.ndarray, pe: np.ndarray, poff: np.ndarray, pbc: np.ndarray, circ: np.ndarray,
+    xy: np.ndarray,
+    seg: np.ndarray,
+    pe: np.ndarray,
+    poff: np.ndarray,
+    pbc: np.ndarray,
+    circ: np.ndarray,
     out: np.ndarray,
-) -> None:  # fmt: skip
+) -> None:
     """:func:`nearest_static_kernel` for every row of ``xy`` (N, 2)."""
     for i in range(xy.shape[0]):
         out[i] = nearest_static_kernel(xy[i, 0], xy[i, 1], seg, pe, poff, pbc, circ)

@@ -67,9 +67,15 @@ def load_world(name_or_path: str | Path) -> WorldSpec:
     if suffix in (".yaml", ".yml"):
         return load_ros_map(path)
     if path.exists():
-        raise input_error(path, None, f"unknown world file type '{path.suffix}'",
-                          "use a .toml world file or a ROS map .yaml")  # fmt: skip
+        raise input_error(
+            path,
+            None,
+            f"unknown world file type '{path.suffix}'",
+            "use a .toml world file or a ROS map .yaml",
+        )
     raise input_error(
-        None, None, f"unknown world '{name_or_path}': not a built-in world and no such file",
+        None,
+        None,
+        f"unknown world '{name_or_path}': not a built-in world and no such file",
         f"use one of {', '.join(BUILTIN_WORLDS)}, a .toml world file or a ROS map .yaml",
-    )  # fmt: skip
+    )

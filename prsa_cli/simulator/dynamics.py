@@ -40,6 +40,7 @@ from prsa_cli.simulator.scene import DynamicArrays, PathArrays
 
 CONTACT_MARGIN = 0.02  # [m] gap kept between a dynamic obstacle and what it reverses at
 
+
 class PathError(ValueError):
     """A dynamic obstacle whose path is invalid; ``index`` is its position in ``world.dynamic``."""
 
@@ -55,7 +56,9 @@ def _local_vertices(shape: Box | Circle, center: Vec2) -> list[Vec2]:
     return list(Box(center, shape.size, shape.angle).vertices())
 
 
-def _bounds_limit(shape: Box | Circle, center: Vec2, u: Vec2, bounds: tuple[float, float, float, float]) -> float:
+def _bounds_limit(
+    shape: Box | Circle, center: Vec2, u: Vec2, bounds: tuple[float, float, float, float]
+) -> float:
     """How far [m] the shape can translate along unit ``u`` and stay inside ``bounds``."""
     if isinstance(shape, Circle):
         r = shape.radius
@@ -154,8 +157,10 @@ def _moving_polygon_vs(verts: list[Vec2], u: Vec2, obstacle: StaticShape) -> flo
     return best
 
 
-def sweep_distance(statics: tuple[StaticShape, ...], shape: Box | Circle, center: Vec2, u: Vec2, max_dist: float) -> float:
-    """Exact distance [m] the shape at ``center`` can translate along unit ``u`` before touching a static shape.
+def sweep_distance(
+    statics: tuple[StaticShape, ...], shape: Box | Circle, center: Vec2, u: Vec2, max_dist: float
+) -> float:
+    """Exact distance [m] the shape at ``center`` can move along unit ``u`` before touching a static shape.
 
     Continuous collision by ray casts against Minkowski sums: for convex shapes the
     first contact is a vertex of one meeting an edge of the other (discs: a ray
@@ -166,8 +171,12 @@ def sweep_distance(statics: tuple[StaticShape, ...], shape: Box | Circle, center
         return 0.0
     if isinstance(shape, Circle):
         r = shape.radius
-        reach = (min(center[0], center[0] + u[0] * max_dist) - r, min(center[1], center[1] + u[1] * max_dist) - r,
-                 max(center[0], center[0] + u[0] * max_dist) + r, max(center[1], center[1] + u[1] * max_dist) + r)  # fmt: skip
+        reach = (
+            min(center[0], center[0] + u[0] * max_dist) - r,
+            min(center[1], center[1] + u[1] * max_dist) - r,
+            max(center[0], center[0] + u[0] * max_dist) + r,
+            max(center[1], center[1] + u[1] * max_dist) + r,
+        )
     else:
         verts0 = _local_vertices(shape, center)
         xs = [v[0] for v in verts0] + [v[0] + u[0] * max_dist for v in verts0]
@@ -213,7 +222,9 @@ def _check_inside(k: int, obs: DynamicObstacle, center: Vec2, world: WorldSpec, 
     else:
         pts = _local_vertices(obs.shape, center)
     if any(not (x0 <= px <= x1 and y0 <= py <= y1) for px, py in pts):
-        raise PathError(k, field, f"the obstacle at ({center[0]:g}, {center[1]:g}) sticks out of the world bounds")
+        raise PathError(
+            k, field, f"the obstacle at ({center[0]:g}, {center[1]:g}) sticks out of the world bounds"
+        )
 
 
 def _path_for(
@@ -222,7 +233,9 @@ def _path_for(
     c = obs.shape.center
     _check_inside(k, obs, c, world, "center")
     if overlaps(space, obs.shape, c, STATIC_FILTER):
-        raise PathError(k, "center", f"the obstacle at ({c[0]:g}, {c[1]:g}) overlaps a wall or static obstacle")
+        raise PathError(
+            k, "center", f"the obstacle at ({c[0]:g}, {c[1]:g}) overlaps a wall or static obstacle"
+        )
     if obs.direction is not None:
         u = obs.direction
         back = (-u[0], -u[1])

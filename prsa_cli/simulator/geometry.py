@@ -164,7 +164,8 @@ class Region:
             raise ValueError("region corners must be finite")
         if not (self.xmin < self.xmax and self.ymin < self.ymax):
             raise ValueError(
-                f"region needs xmin < xmax and ymin < ymax, got ({self.xmin}, {self.ymin}, {self.xmax}, {self.ymax})"
+                "region needs xmin < xmax and ymin < ymax, "
+                f"got ({self.xmin}, {self.ymin}, {self.xmax}, {self.ymax})"
             )
 
     @property
@@ -313,10 +314,10 @@ def translate(shape: Box | Circle, center: Vec2) -> Box | Circle:
 
 def wrap_angle(a: float) -> float:
     """Wrap an angle to (-pi, pi] [rad]."""
-    a = math.fmod(a + math.pi, 2.0 * math.pi)
-    if a <= 0.0:
-        a += 2.0 * math.pi
-    return a - math.pi
+    r = (a + math.pi) % (2.0 * math.pi)
+    if r <= 0.0:
+        r += 2.0 * math.pi
+    return r - math.pi
 
 
 def shape_kind(shape: StaticShape) -> str:

@@ -8,7 +8,7 @@ Scanners, all with the same semantics (pymunk's ``segment_query_first``):
 
 * ``numba`` (default, :mod:`prsa_cli.simulator._kernels`): one compiled call per step
   with range and angular culling;
-* ``numpy`` (:func:`scan_numpy`): vectorised over beams x candidate edges, with range
+* ``numpy`` (:class:`NumpyScanner`): vectorised over beams x candidate edges, with range
   culling; the fallback when numba is unavailable;
 * ``pymunk`` (:func:`scan_pymunk`): one ``segment_query_first`` per beam, the oracle
   and the naive reference of ``prsa bench sim``.
@@ -23,6 +23,7 @@ import pymunk
 from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from prsa_cli.simulator.geometry import Pose
 from prsa_cli.simulator.scene import (
     INFO_BEARING,
     INFO_D,
@@ -30,14 +31,13 @@ from prsa_cli.simulator.scene import (
     INFO_INSIDE,
     INFO_QX,
     INFO_QY,
-    INFO_SIZE,
+    DynamicArrays,
+    StaticArrays,
 )
-from prsa_cli.simulator.geometry import Pose
-from prsa_cli.simulator.scene import DynamicArrays, StaticArrays  # noqa: I001
 
 F64 = NDArray[np.float64]
 
-__all__ = ["LidarConfig", "apply_noise", "beam_angles", "scan_numpy", "scan_pymunk"]
+__all__ = ["LidarConfig", "NumpyScanner", "apply_noise", "beam_angles", "scan_pymunk"]
 
 
 class LidarConfig(BaseModel):
@@ -99,129 +99,182 @@ def apply_noise(ranges: F64, cfg: LidarConfig, rng: np.random.Generator) -> None
 # --------------------------------------------------------------------------- numpy
 
 
-def place_dynamic_numpy(dyn: DynamicArrays, pos: F64) -> tuple[F64, F64, F64]:
-    """World-frame dynamic polygon edges, bounding circles and circles for positions ``pos``."""
-    off = pos[dyn.powner]  # (Q, 2)
-    counts = np.diff(dyn.poff)
-    edge_off = np.repeat(off, counts, axis=0)
-    pe = dyn.pe + np.hstack([edge_off, edge_off])
-    pbc = np.column_stack([off, dyn.pbr]) if dyn.pbr.size else np.zeros((0, 3))
-    circ = dyn.circ.copy()
-    if circ.size:
-        circ[:, :2] += pos[dyn.cowner]
-    return pe, pbc, circ
+class NumpyScanner:
+    """Vectorised scanner with the kernels' semantics (the fallback and the bench's middle ground).
 
-
-def _seg_dist(px: float, py: float, s: F64) -> tuple[F64, F64, F64]:
-    ax, ay, bx, by = s[:, 0], s[:, 1], s[:, 2], s[:, 3]
-    ex, ey = bx - ax, by - ay
-    l2 = ex * ex + ey * ey
-    u = np.clip(((px - ax) * ex + (py - ay) * ey) / np.where(l2 > 0.0, l2, 1.0), 0.0, 1.0)
-    qx, qy = ax + u * ex, ay + u * ey
-    return np.hypot(px - qx, py - qy), qx, qy
-
-
-def _group(
-    px: float, py: float, rmax: float, seg: F64, pe: F64, poff: NDArray[np.int64], circ: F64
-) -> tuple[float, tuple[float, float], bool, F64, F64]:
-    """Nearest surface of one group of shapes, and its beam candidates (range-culled)."""
-    best = math.inf
-    q = (px, py)
-    inside_any = False
-    cand = [np.zeros((0, 4))]
-    cand_circ = np.zeros((0, 3))
-    if seg.shape[0]:
-        d, qx, qy = _seg_dist(px, py, seg)
-        k = int(np.argmin(d))
-        best, q = float(d[k]), (float(qx[k]), float(qy[k]))
-        cand.append(seg[d < rmax])
-    if pe.shape[0]:
-        d, qx, qy = _seg_dist(px, py, pe)
-        cross = (pe[:, 2] - pe[:, 0]) * (py - pe[:, 1]) - (pe[:, 3] - pe[:, 1]) * (px - pe[:, 0])
-        starts = poff[:-1]
-        dmin = np.minimum.reduceat(d, starts)
-        inside = np.logical_and.reduceat(cross > 0.0, starts)
-        signed = np.where(inside, -dmin, dmin)
-        inside_any = bool(inside.any())
-        k = int(np.argmin(signed))
-        if signed[k] < best:
-            e = int(starts[k] + np.argmin(d[starts[k] : poff[k + 1]]))
-            best, q = float(signed[k]), (float(qx[e]), float(qy[e]))
-        cand.append(pe[(cross <= 0.0) & (d < rmax)])  # one-sided edges
-    if circ.shape[0]:
-        ox, oy = circ[:, 0] - px, circ[:, 1] - py
-        dc = np.hypot(ox, oy)
-        d = dc - circ[:, 2]
-        inside_any = inside_any or bool((d <= 0.0).any())
-        k = int(np.argmin(d))
-        if d[k] < best:
-            s = circ[k, 2] / dc[k] if dc[k] > 0.0 else 0.0
-            best, q = float(d[k]), (float(circ[k, 0] - ox[k] * s), float(circ[k, 1] - oy[k] * s))
-        cand_circ = circ[(d > 0.0) & (d < rmax)]
-    return best, q, inside_any, np.vstack(cand), cand_circ
-
-
-def scan_numpy(
-    pose: Pose,
-    cfg: LidarConfig,
-    static: StaticArrays,
-    dyn_pe: F64,
-    dyn_poff: NDArray[np.int64],
-    dyn_pbc: F64,
-    dyn_circ: F64,
-    angles: F64 | None = None,
-) -> tuple[F64, F64]:
-    """Vectorised scan: returns (ranges (n,), info (INFO_SIZE,)) with the kernels' semantics.
-
-    ``dyn_*`` are world-frame dynamic shapes (see :func:`place_dynamic_numpy`);
-    ``dyn_pbc`` is accepted for symmetry with the kernel and not needed here.
+    Range culling only: beams x candidate edges are intersected as dense matrices,
+    which is what numpy does well; angular culling per edge would be a Python loop.
+    Constant arrays are prepared once per world so that a call is ~40 numpy calls.
     """
-    px, py, th = pose
-    ang = (beam_angles(cfg) if angles is None else angles) + th
-    dx, dy = np.cos(ang), np.sin(ang)
-    rmax = cfg.range_max
-    s_best, s_q, s_in, s_seg, s_circ = _group(px, py, rmax, static.seg, static.pe, static.poff, static.circ)
-    d_best, d_q, d_in, d_seg, d_circ = _group(px, py, rmax, np.zeros((0, 4)), dyn_pe, dyn_poff, dyn_circ)
-    best, qbest = (s_best, s_q) if s_best <= d_best else (d_best, d_q)
-    segs = np.vstack([s_seg, d_seg])
-    circs = np.vstack([s_circ, d_circ])
-    ranges = np.full(cfg.n_beams, rmax)
-    if segs.shape[0]:
-        ex, ey = segs[:, 2] - segs[:, 0], segs[:, 3] - segs[:, 1]
-        wx, wy = segs[:, 0] - px, segs[:, 1] - py
-        den = dx[:, None] * ey[None, :] - dy[:, None] * ex[None, :]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            t = (wx * ey - wy * ex)[None, :] / den
-            s = (wx[None, :] * dy[:, None] - wy[None, :] * dx[:, None]) / den
-        ok = (den != 0.0) & (t >= 0.0) & (s >= 0.0) & (s <= 1.0)
-        ranges = np.minimum(ranges, np.where(ok, t, np.inf).min(axis=1))
-    if circs.shape[0]:
-        ox, oy = circs[:, 0] - px, circs[:, 1] - py
-        b = dx[:, None] * ox[None, :] + dy[:, None] * oy[None, :]
-        c = ox * ox + oy * oy - circs[:, 2] ** 2
-        disc = b * b - c[None, :]
-        t = b - np.sqrt(np.maximum(disc, 0.0))
-        t = np.where((disc >= 0.0) & (b > 0.0) & (t >= 0.0), t, np.inf)
-        ranges = np.minimum(ranges, t.min(axis=1))
-    if s_in or d_in:  # pymunk: a query that starts inside a shape hits it at distance 0
-        ranges[:] = 0.0
-    np.maximum(ranges, cfg.range_min, out=ranges)
-    info = np.zeros(INFO_SIZE)
-    info[INFO_D] = best
-    info[INFO_D_STATIC] = s_best
-    info[INFO_QX], info[INFO_QY] = qbest
-    info[INFO_INSIDE] = 1.0 if (s_in or d_in) else 0.0
-    if math.isfinite(best):
-        bearing = math.atan2(qbest[1] - py, qbest[0] - px) - th
-        info[INFO_BEARING] = (bearing + math.pi) % (2.0 * math.pi) - math.pi
-    return ranges, info
+
+    def __init__(self, static: StaticArrays, dyn: DynamicArrays, speed: F64, cfg: LidarConfig) -> None:
+        self.cfg = cfg
+        angles = beam_angles(cfg)
+        self._cu, self._su = np.cos(angles), np.sin(angles)
+        self._n_seg = static.seg.shape[0]
+        self._static_edges = np.vstack([static.seg, static.pe])  # two-sided first, then polygon edges
+        self._n_static_poly = static.poff.shape[0] - 1
+        self._poff = np.concatenate([static.poff, static.poff[-1] + dyn.poff[1:]])
+        self._starts = self._poff[:-1]
+        self._static_circ = static.circ
+        self._dyn = dyn
+        self._speed = speed
+        self._edge_owner = np.repeat(dyn.powner, np.diff(dyn.poff))
+        # vectorised path lookup: every path's arc lengths shifted onto one increasing axis
+        d = dyn.count
+        self._base = np.zeros(d)
+        if d:
+            lengths = np.maximum(dyn.path_len, 0.0)
+            self._base[1:] = np.cumsum(lengths[:-1] + 1.0)
+            counts = np.diff(dyn.path_off)
+            self._gcum = dyn.path_cum + np.repeat(self._base, counts)
+            self._lo = dyn.path_off[:-1]
+            self._hi = np.maximum(dyn.path_off[1:] - 2, self._lo)
+            self._single = counts == 1
+
+    def positions(self, t: float) -> tuple[F64, F64]:
+        """Centres (D, 2) [m] and velocities (D, 2) [m/s] of the dynamic obstacles at time ``t`` [s]."""
+        dyn = self._dyn
+        if dyn.count == 0:
+            return np.zeros((0, 2)), np.zeros((0, 2))
+        length = dyn.path_len
+        period = np.where(length > 0.0, 2.0 * length, 1.0)
+        q = np.mod(dyn.s0 + self._speed * t, period)
+        back = q > length
+        sarc = np.where(back, 2.0 * length - q, q)
+        j = np.searchsorted(self._gcum, sarc + self._base, side="left") - 1
+        j = np.minimum(np.maximum(j, self._lo), self._hi)
+        pts, cum = dyn.path_pts, dyn.path_cum
+        j1 = np.where(self._single, j, j + 1)
+        seg_len = cum[j1] - cum[j]
+        f = np.where(seg_len > 0.0, (sarc - cum[j]) / np.where(seg_len > 0.0, seg_len, 1.0), 0.0)
+        delta = pts[j1] - pts[j]
+        pos = pts[j] + f[:, None] * delta
+        moving = (self._speed > 0.0) & (seg_len > 0.0) & ~self._single
+        scale = np.where(
+            moving, np.where(back, -1.0, 1.0) * self._speed / np.where(moving, seg_len, 1.0), 0.0
+        )
+        return pos, delta * scale[:, None]
+
+    def static_distance(self, x: float, y: float) -> float:
+        """Signed distance [m] from (x, y) to the nearest static surface."""
+        return self._nearest(x, y, self._static_edges, self._static_circ, static_only=True)[0]
+
+    def _nearest(
+        self, px: float, py: float, edges: F64, circ: F64, static_only: bool = False
+    ) -> tuple[float, float, float, float, bool, F64, F64]:
+        """(best, d_static, qx, qy, inside, candidate edges, candidate circles) for the given shapes."""
+        rmax = self.cfg.range_max
+        ax, ay, bx, by = edges[:, 0], edges[:, 1], edges[:, 2], edges[:, 3]
+        ex, ey = bx - ax, by - ay
+        wx, wy = px - ax, py - ay
+        u = np.minimum(np.maximum((wx * ex + wy * ey) / (ex * ex + ey * ey), 0.0), 1.0)
+        qx, qy = ax + u * ex, ay + u * ey
+        d = np.hypot(px - qx, py - qy)
+        n_seg = self._n_seg
+        signed = d.copy()
+        front = np.ones(d.shape[0], dtype=bool)
+        inside_any = False
+        n_poly = self._n_static_poly if static_only else self._starts.shape[0]
+        if n_poly:
+            pd = d[n_seg:]
+            cross = ex[n_seg:] * wy[n_seg:] - ey[n_seg:] * wx[n_seg:]
+            starts = self._starts[:n_poly]
+            inside = np.logical_and.reduceat(cross > 0.0, starts)
+            if inside.any():  # rare: the centre is inside a polygon
+                inside_any = True
+                for q in np.flatnonzero(inside).tolist():
+                    lo, hi = int(self._poff[q]), int(self._poff[q + 1])
+                    e = lo + int(np.argmin(pd[lo:hi]))
+                    signed[n_seg + lo : n_seg + hi] = math.inf
+                    signed[n_seg + e] = -pd[e]  # minus the distance to its boundary
+            front[n_seg:] = cross <= 0.0  # one-sided polygon edges
+        k = int(np.argmin(signed)) if signed.size else -1
+        best, bqx, bqy = (float(signed[k]), float(qx[k]), float(qy[k])) if k >= 0 else (math.inf, px, py)
+        n_static = self._static_edges.shape[0]
+        d_static = float(signed[:n_static].min()) if n_static else math.inf
+        cand = edges[front & (d < rmax)]
+        cand_circ = np.zeros((0, 3))
+        if circ.shape[0]:
+            ox, oy = circ[:, 0] - px, circ[:, 1] - py
+            dc = np.hypot(ox, oy)
+            dd = dc - circ[:, 2]
+            inside_any = inside_any or bool((dd <= 0.0).any())
+            kc = int(np.argmin(dd))
+            n_sc = self._static_circ.shape[0]
+            if n_sc:
+                d_static = min(d_static, float(dd[:n_sc].min()))
+            if dd[kc] < best:
+                sc = circ[kc, 2] / dc[kc] if dc[kc] > 0.0 else 0.0
+                best, bqx, bqy = (
+                    float(dd[kc]),
+                    float(circ[kc, 0] - ox[kc] * sc),
+                    float(circ[kc, 1] - oy[kc] * sc),
+                )
+            cand_circ = circ[(dd > 0.0) & (dd < rmax)]
+        return best, d_static, bqx, bqy, inside_any, cand, cand_circ
+
+    def scan(self, pose: Pose, t: float, ranges: F64, info: F64) -> tuple[F64, F64]:
+        """Scan at ``pose`` with obstacles at time ``t`` into ``ranges``/``info``; returns (pos, vel)."""
+        px, py, th = pose
+        cfg = self.cfg
+        pos, vel = self.positions(t)
+        edges, circ = self._static_edges, self._static_circ
+        dyn = self._dyn
+        if dyn.count:
+            off = pos[self._edge_owner]
+            edges = np.vstack([edges, dyn.pe + np.hstack([off, off])])
+            if dyn.circ.shape[0]:
+                dc = dyn.circ.copy()
+                dc[:, :2] += pos[dyn.cowner]
+                circ = np.vstack([circ, dc])
+        best, d_static, qx, qy, inside, segs, circs = self._nearest(px, py, edges, circ)
+        c, s = math.cos(th), math.sin(th)
+        dx = c * self._cu - s * self._su
+        dy = s * self._cu + c * self._su
+        out = np.full(cfg.n_beams, cfg.range_max)
+        if segs.shape[0]:
+            ex, ey = segs[:, 2] - segs[:, 0], segs[:, 3] - segs[:, 1]
+            wx, wy = segs[:, 0] - px, segs[:, 1] - py
+            den = np.multiply.outer(dx, ey) - np.multiply.outer(dy, ex)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                inv = 1.0 / den
+                tt = (wx * ey - wy * ex) * inv
+                ss = (np.multiply.outer(dy, wx) - np.multiply.outer(dx, wy)) * inv
+            ok = (tt >= 0.0) & (ss >= 0.0) & (ss <= 1.0)
+            np.minimum(out, np.where(ok, tt, np.inf).min(axis=1), out=out)
+        if circs.shape[0]:
+            ox, oy = circs[:, 0] - px, circs[:, 1] - py
+            b = np.multiply.outer(dx, ox) + np.multiply.outer(dy, oy)
+            disc = b * b - (ox * ox + oy * oy - circs[:, 2] ** 2)
+            tt = b - np.sqrt(np.maximum(disc, 0.0))
+            np.minimum(
+                out, np.where((disc >= 0.0) & (b > 0.0) & (tt >= 0.0), tt, np.inf).min(axis=1), out=out
+            )
+        if inside:  # pymunk: a query that starts inside a shape hits it at distance 0
+            out[:] = 0.0
+        np.maximum(out, cfg.range_min, out=ranges)
+        info[INFO_D] = best
+        info[INFO_D_STATIC] = d_static
+        info[INFO_QX] = qx
+        info[INFO_QY] = qy
+        info[INFO_INSIDE] = 1.0 if inside else 0.0
+        info[INFO_BEARING] = 0.0
+        if math.isfinite(best):
+            bearing = math.atan2(qy - py, qx - px) - th
+            info[INFO_BEARING] = (bearing + math.pi) % (2.0 * math.pi) - math.pi
+        return pos, vel
 
 
 # --------------------------------------------------------------------------- pymunk
 
 
 def scan_pymunk(
-    space: pymunk.Space, pose: Pose, cfg: LidarConfig, shape_filter: pymunk.ShapeFilter, angles: F64 | None = None
+    space: pymunk.Space,
+    pose: Pose,
+    cfg: LidarConfig,
+    shape_filter: pymunk.ShapeFilter,
+    angles: F64 | None = None,
 ) -> F64:
     """Naive reference scan: one ``space.segment_query_first`` per beam, clipped like the kernels."""
     px, py, th = pose

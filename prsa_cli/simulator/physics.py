@@ -95,7 +95,9 @@ def probe_shape(shape: Box | Circle, center: Vec2) -> pymunk.Shape:
     return make_local_shape(body, shape)
 
 
-def overlaps(space: pymunk.Space, shape: Box | Circle, center: Vec2, shape_filter: pymunk.ShapeFilter) -> bool:
+def overlaps(
+    space: pymunk.Space, shape: Box | Circle, center: Vec2, shape_filter: pymunk.ShapeFilter
+) -> bool:
     """True when ``shape`` placed at ``center`` overlaps anything ``shape_filter`` selects."""
     probe = probe_shape(shape, center)
     # the probe must pass the other shapes' masks: give it every category

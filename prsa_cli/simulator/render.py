@@ -7,6 +7,7 @@ cached on the world, so a frame costs only the moving parts.
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Sequence
 
@@ -75,7 +76,9 @@ def _background(world: WorldSpec, f: _Frame, regions: bool, paths: bool) -> Imag
     x0, y0, x1, y1 = world.bounds
     d.rectangle((*f.p(x0, y1), *f.p(x1, y0)), fill=BACKGROUND)
     if regions:
-        for reg, color in [(r, GOAL_REGION) for r in world.goal_regions] + [(r, SPAWN) for r in world.spawn_regions]:
+        for reg, color in [(r, GOAL_REGION) for r in world.goal_regions] + [
+            (r, SPAWN) for r in world.spawn_regions
+        ]:
             d.rectangle((*f.p(reg.xmin, reg.ymax), *f.p(reg.xmax, reg.ymin)), fill=(*color, 110))
     line = max(1, round(0.04 * f.s))
     for shape in world.obstacles:
@@ -85,13 +88,15 @@ def _background(world: WorldSpec, f: _Frame, regions: bool, paths: bool) -> Imag
             _disc(d, f, shape.center, shape.radius, fill=OBSTACLE, outline=OBSTACLE_EDGE)
         elif isinstance(shape, Box | Polygon):
             verts = shape.vertices() if isinstance(shape, Box) else shape.vertices
-            d.polygon(f.ps(verts), fill=OBSTACLE, outline=OBSTACLE_EDGE if len(world.obstacles) <= 60 else None)
+            d.polygon(
+                f.ps(verts), fill=OBSTACLE, outline=OBSTACLE_EDGE if len(world.obstacles) <= 60 else None
+            )
     if world.walls:
         for w in world.wall_segments():
             d.line(f.ps([w.a, w.b]), fill=WALL, width=max(3, 2 * line))
     else:  # open world: dashed outline of the bounds
         corners = [(x0, y0), (x1, y0), (x1, y1), (x0, y1), (x0, y0)]
-        for a, b in zip(corners[:-1], corners[1:], strict=True):
+        for a, b in itertools.pairwise(corners):
             n = max(2, int(math.dist(a, b) / 0.4))
             for k in range(0, n, 2):
                 p = (a[0] + (b[0] - a[0]) * k / n, a[1] + (b[1] - a[1]) * k / n)
@@ -137,16 +142,26 @@ def render(
     line = max(1, round(0.03 * s))
 
     for k, obs in enumerate(world.dynamic):
-        c = obs.shape.center if dynamic_positions is None else (float(dynamic_positions[k, 0]), float(dynamic_positions[k, 1]))
+        c = (
+            obs.shape.center
+            if dynamic_positions is None
+            else (float(dynamic_positions[k, 0]), float(dynamic_positions[k, 1]))
+        )
         if isinstance(obs.shape, Circle):
             _disc(d, f, c, obs.shape.radius, fill=DYNAMIC, outline=DYNAMIC_EDGE)
         else:
-            d.polygon(f.ps(Box(c, obs.shape.size, obs.shape.angle).vertices()), fill=DYNAMIC, outline=DYNAMIC_EDGE)
+            d.polygon(
+                f.ps(Box(c, obs.shape.size, obs.shape.angle).vertices()), fill=DYNAMIC, outline=DYNAMIC_EDGE
+            )
 
     for task in tasks:
         sx, sy, sth = task.start
         _disc(d, f, (sx, sy), 0.12, fill=(*TASK_START, 200))
-        d.line(f.ps([(sx, sy), (sx + 0.3 * math.cos(sth), sy + 0.3 * math.sin(sth))]), fill=TASK_START, width=line)
+        d.line(
+            f.ps([(sx, sy), (sx + 0.3 * math.cos(sth), sy + 0.3 * math.sin(sth))]),
+            fill=TASK_START,
+            width=line,
+        )
         gx, gy = task.goal
         r = 0.12
         d.line(f.ps([(gx - r, gy - r), (gx + r, gy + r)]), fill=GOAL, width=max(2, line))
@@ -183,8 +198,9 @@ def render(
         _disc(d, f, (x, y), robot_radius, fill=ROBOT, outline=ROBOT_EDGE, width=max(1, line))
         d.line(
             f.ps([(x, y), (x + robot_radius * math.cos(th), y + robot_radius * math.sin(th))]),
-            fill=(255, 255, 255), width=max(2, 2 * line),
-        )  # fmt: skip
+            fill=(255, 255, 255),
+            width=max(2, 2 * line),
+        )
     return np.asarray(img, dtype=np.uint8).copy()
 
 

@@ -71,9 +71,8 @@ def integrate_unicycle(pose: Pose, v: float, w: float, dt: float) -> Pose:
     """
     x, y, th = pose
     half = 0.5 * w * dt
-    if abs(half) > 1e-6:
-        chord = v * dt * math.sin(half) / half
-    else:  # sinc series; the next term is O(half^4) < 1e-24
-        chord = v * dt * (1.0 - half * half / 6.0)
+    # sinc(half); below 1e-6 its series, whose next term is O(half^4) < 1e-24
+    sinc = math.sin(half) / half if abs(half) > 1e-6 else 1.0 - half * half / 6.0
+    chord = v * dt * sinc
     thm = th + half
     return Pose(x + chord * math.cos(thm), y + chord * math.sin(thm), wrap_angle(th + 2.0 * half))

@@ -13,12 +13,12 @@ The YAML keys follow map_server: ``image`` (relative to the YAML file), ``resolu
 
 Occupied cells, and unknown cells unless ``unknown_is_free``, are merged into few
 axis-aligned boxes (greedy maximal rectangles). The world is walled on the map's
-extent; starts and goals are drawn from its free space.
+extent; starts and goals are drawn from its free space. A non-zero origin yaw is
+rejected with a clear error (rotate the image instead).
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
@@ -28,7 +28,7 @@ from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from prsa_cli.errors import InputError, input_error
-from prsa_cli.simulator.geometry import Box, Segment, StaticShape, WorldSpec
+from prsa_cli.simulator.geometry import Box, StaticShape, WorldSpec
 
 ROS_MAP_KEYS = ("image", "resolution", "origin", "negate", "occupied_thresh", "free_thresh", "mode")
 
@@ -96,34 +96,49 @@ def read_ros_map(path: str | Path) -> RosMap:
     except FileNotFoundError:
         raise input_error(path, None, "no such map file", "check the path to the map's YAML file") from None
     except (OSError, UnicodeDecodeError) as exc:
-        raise input_error(path, None, f"cannot read the file ({exc})", "pass a readable map_server YAML file") from None
+        raise input_error(
+            path, None, f"cannot read the file ({exc})", "pass a readable map_server YAML file"
+        ) from None
     if not text.strip():
-        raise input_error(path, None, "the map file is empty", f"write the map_server keys {', '.join(ROS_MAP_KEYS)}")
+        raise input_error(
+            path, None, "the map file is empty", f"write the map_server keys {', '.join(ROS_MAP_KEYS)}"
+        )
     try:
         doc = yaml.safe_load(text)
     except yaml.YAMLError as exc:
         raise input_error(path, None, f"invalid YAML ({exc})", "fix the YAML syntax") from None
     if not isinstance(doc, dict):
-        raise input_error(path, None, "the map file must be a YAML mapping", f"use the keys {', '.join(ROS_MAP_KEYS)}")
+        raise input_error(
+            path, None, "the map file must be a YAML mapping", f"use the keys {', '.join(ROS_MAP_KEYS)}"
+        )
     try:
         meta = RosMapYaml.model_validate(doc)
     except ValidationError as exc:
         raise _yaml_error(path, exc) from None
-    if meta.origin[2] != 0.0 and not math.isfinite(meta.origin[2]):  # pragma: no cover - pydantic rejects
-        raise input_error(path, "origin", "yaw must be finite")
+    if meta.origin[2] != 0.0:
+        raise input_error(
+            path,
+            "origin",
+            f"a rotated map (yaw = {meta.origin[2]:g} rad) is not supported",
+            "rotate the image instead and set the yaw to 0 (map_server users mostly ignore yaw too)",
+        )
 
     image_path = (path.parent / meta.image) if not Path(meta.image).is_absolute() else Path(meta.image)
     if not image_path.is_file():
         raise input_error(
-            path, "image", f"the image '{meta.image}' does not exist (looked for {image_path})",
+            path,
+            "image",
+            f"the image '{meta.image}' does not exist (looked for {image_path})",
             "put the PGM/PNG next to the YAML file or fix the 'image' path",
-        )  # fmt: skip
+        )
     try:
         with Image.open(image_path) as img:
             img.load()
             arr, alpha = _pixels(img)
     except (UnidentifiedImageError, OSError, ValueError) as exc:
-        raise input_error(path, "image", f"cannot decode '{meta.image}' ({exc})", "use an 8-bit PGM or PNG") from None
+        raise input_error(
+            path, "image", f"cannot decode '{meta.image}' ({exc})", "use an 8-bit PGM or PNG"
+        ) from None
     if arr.size == 0:
         raise input_error(path, "image", f"'{meta.image}' has no pixels", "use a non-empty image")
 
@@ -177,34 +192,26 @@ def load_ros_map(path: str | Path, unknown_is_free: bool = False, name: str | No
     if not free.any():
         what = "occupied" if unknown_is_free else "occupied or unknown"
         raise input_error(
-            m.source, "image", f"the map has no free space (all {blocked.size} cells are {what})",
+            m.source,
+            "image",
+            f"the map has no free space (all {blocked.size} cells are {what})",
             "check 'negate', 'free_thresh' and 'occupied_thresh' against the image's grey values",
-        )  # fmt: skip
+        )
     rects = map_rectangles(blocked)
     res = m.resolution
-    ox, oy, yaw = m.origin
+    ox, oy, _ = m.origin
     rows, cols = blocked.shape
-    c, s = math.cos(yaw), math.sin(yaw)
-
-    def to_world(lx: float, ly: float) -> tuple[float, float]:
-        return (ox + c * lx - s * ly, oy + s * lx + c * ly)
-
-    obstacles: list[StaticShape] = []
-    for r0, c0, r1, c1 in rects.tolist():
-        lx = (c0 + c1 + 1) * 0.5 * res
-        ly = (r0 + r1 + 1) * 0.5 * res
-        obstacles.append(Box(to_world(lx, ly), ((c1 - c0 + 1) * res, (r1 - r0 + 1) * res), yaw))
-    w, h = cols * res, rows * res
-    corners = [to_world(0.0, 0.0), to_world(w, 0.0), to_world(w, h), to_world(0.0, h)]
-    walls = yaw == 0.0
-    if not walls:  # a rotated map: its border as explicit segments, bounds = bounding box
-        obstacles.extend(Segment(corners[i], corners[(i + 1) % 4]) for i in range(4))
-    xs = [p[0] for p in corners]
-    ys = [p[1] for p in corners]
+    obstacles: list[StaticShape] = [
+        Box(
+            (ox + (c0 + c1 + 1) * 0.5 * res, oy + (r0 + r1 + 1) * 0.5 * res),
+            ((c1 - c0 + 1) * res, (r1 - r0 + 1) * res),
+        )
+        for r0, c0, r1, c1 in rects.tolist()
+    ]
     world = WorldSpec(
         name=name or m.source.parent.name or m.source.stem,
-        bounds=(min(xs), min(ys), max(xs), max(ys)),
-        walls=walls,
+        bounds=(ox, oy, ox + cols * res, oy + rows * res),
+        walls=True,
         obstacles=tuple(obstacles),
         source=str(m.source),
         description=f"ROS map {m.source.name}: {cols}x{rows} cells at {res:g} m, {len(rects)} merged boxes",

@@ -35,6 +35,51 @@ INFO_QY = 4
 INFO_INSIDE = 5  # 1.0 when the centre is inside a polygon or circle
 INFO_SIZE = 6
 
+# ---- packed buffers of the one-call kernels (few arguments: numba's dispatch cost grows with each)
+# float sections of ``fbuf``, in this order; int sections of ``ibuf`` after its offset header
+F_SECTIONS = (
+    "seg",
+    "pe",
+    "pbc",
+    "circ",
+    "dpe",
+    "dpbr",
+    "dcirc",
+    "speed",
+    "path_pts",
+    "path_cum",
+    "path_len",
+    "s0",
+    "ux",
+    "uy",
+    "params",
+)
+I_SECTIONS = ("poff", "dpoff", "dpowner", "dcowner", "path_off")
+# params section
+P_RANGE_MIN = 0  # [m]
+P_RANGE_MAX = 1  # [m]
+P_A0 = 2  # angle of beam 0 in the robot frame [rad]
+P_DA = 3  # beam spacing [rad]
+P_DT = 4  # control period [s]
+P_RADIUS = 5  # robot footprint radius [m]
+P_VMIN = 6  # [m/s]
+P_VMAX = 7  # [m/s]
+P_WMAX = 8  # [rad/s]
+P_ACC_LIN = 9  # [m/s^2], inf when unlimited
+P_ACC_ANG = 10  # [rad/s^2], inf when unlimited
+N_PARAMS = 11
+# state vector shared by Python and the kernels (in/out)
+S_X = 0  # [m]
+S_Y = 1  # [m]
+S_TH = 2  # [rad]
+S_T = 3  # [s]
+S_V = 4  # applied linear velocity [m/s]
+S_W = 5  # applied angular velocity [rad/s]
+S_VCMD = 6  # commanded linear velocity [m/s]
+S_WCMD = 7  # commanded angular velocity [rad/s]
+S_BLOCKED = 8  # 1.0 when the last step stopped at contact
+STATE_SIZE = 9
+
 
 @dataclass(frozen=True)
 class StaticArrays:
@@ -171,6 +216,45 @@ def compile_dynamic(obstacles: tuple[DynamicObstacle, ...], paths: list[PathArra
         path_len=np.array(path_len, dtype=np.float64),
         s0=np.array(s0, dtype=np.float64),
     )
+
+
+def pack(
+    static: StaticArrays, dyn: DynamicArrays, speed: F64, ux: F64, uy: F64, params: F64
+) -> tuple[F64, I64]:
+    """Concatenate everything a kernel reads into one float64 and one int64 buffer."""
+    floats = {
+        "seg": static.seg,
+        "pe": static.pe,
+        "pbc": static.pbc,
+        "circ": static.circ,
+        "dpe": dyn.pe,
+        "dpbr": dyn.pbr,
+        "dcirc": dyn.circ,
+        "speed": speed,
+        "path_pts": dyn.path_pts,
+        "path_cum": dyn.path_cum,
+        "path_len": dyn.path_len,
+        "s0": dyn.s0,
+        "ux": ux,
+        "uy": uy,
+        "params": params,
+    }
+    ints = {
+        "poff": static.poff,
+        "dpoff": dyn.poff,
+        "dpowner": dyn.powner,
+        "dcowner": dyn.cowner,
+        "path_off": dyn.path_off,
+    }
+    assert params.shape == (N_PARAMS,)
+    fparts = [np.ascontiguousarray(floats[k], dtype=np.float64).ravel() for k in F_SECTIONS]
+    iparts = [np.ascontiguousarray(ints[k], dtype=np.int64).ravel() for k in I_SECTIONS]
+    foff = np.concatenate([[0], np.cumsum([p.size for p in fparts])])
+    header = len(F_SECTIONS) + 1 + len(I_SECTIONS) + 1
+    ioff = header + np.concatenate([[0], np.cumsum([p.size for p in iparts])])
+    fbuf = np.concatenate(fparts) if fparts else np.zeros(0)
+    ibuf = np.concatenate([foff, ioff, *iparts]).astype(np.int64)
+    return np.ascontiguousarray(fbuf), np.ascontiguousarray(ibuf)
 
 
 def empty_dynamic() -> DynamicArrays:

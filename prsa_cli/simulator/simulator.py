@@ -34,17 +34,37 @@ from numpy.typing import NDArray
 from prsa_cli.simulator import physics
 from prsa_cli.simulator.dynamics import compute_paths
 from prsa_cli.simulator.geometry import Pose, Vec2, WorldSpec, wrap_angle
-from prsa_cli.simulator.lidar import LidarConfig, apply_noise, beam_angles, place_dynamic_numpy, scan_numpy
+from prsa_cli.simulator.lidar import LidarConfig, NumpyScanner, apply_noise, beam_angles
 from prsa_cli.simulator.robot import RobotConfig, integrate_unicycle, limit_command
 from prsa_cli.simulator.scene import (
     INFO_BEARING,
     INFO_D,
     INFO_D_STATIC,
     INFO_SIZE,
+    N_PARAMS,
+    P_A0,
+    P_ACC_ANG,
+    P_ACC_LIN,
+    P_DA,
+    P_DT,
+    P_RADIUS,
+    P_RANGE_MAX,
+    P_RANGE_MIN,
+    P_VMAX,
+    P_VMIN,
+    P_WMAX,
+    S_T,
+    S_TH,
+    S_VCMD,
+    S_WCMD,
+    S_X,
+    S_Y,
+    STATE_SIZE,
     DynamicArrays,
     StaticArrays,
     compile_dynamic,
     compile_static,
+    pack,
 )
 
 D_COLL = 0.35  # [m] collision distance of the paper (section 5.2, eq. (25))
@@ -54,7 +74,7 @@ F64 = NDArray[np.float64]
 
 __all__ = ["D_COLL", "Simulator", "static_arrays"]
 
-_BISECT_ITERS = 24  # contact search to 2^-24 of a step (< 1e-8 m at 0.05 m per step)
+_BISECT_ITERS = 24  # contact search to 2^-24 of a step (< 1e-8 m at 0.05 m per step), as the kernel
 
 
 def static_arrays(world: WorldSpec) -> StaticArrays:
@@ -71,7 +91,9 @@ def _load_kernels() -> Any | None:
     try:
         from prsa_cli.simulator import _kernels
     except ImportError as exc:  # numba missing or broken: the numpy scanner still works
-        warnings.warn(f"numba kernels unavailable ({exc}); using the numpy scanner", RuntimeWarning, stacklevel=3)
+        warnings.warn(
+            f"numba kernels unavailable ({exc}); using the numpy scanner", RuntimeWarning, stacklevel=3
+        )
         return None
     return _kernels
 
@@ -129,8 +151,22 @@ class Simulator:
         n_dyn = self._dyn.count
         self._pos = np.zeros((n_dyn, 2))
         self._vel = np.zeros((n_dyn, 2))
-        self._dpe_world = np.zeros_like(self._dyn.pe)
         self._info = np.zeros(INFO_SIZE)
+        params = np.zeros(N_PARAMS)
+        params[P_RANGE_MIN] = self.lidar.range_min
+        params[P_RANGE_MAX] = self.lidar.range_max
+        params[P_A0] = self._a0
+        params[P_DA] = self._da
+        params[P_DT] = self.dt
+        params[P_RADIUS] = self.robot.radius
+        params[P_VMIN] = self.robot.v_min
+        params[P_VMAX] = self.robot.v_max
+        params[P_WMAX] = self.robot.w_max
+        params[P_ACC_LIN] = math.inf if self.robot.accel_lin is None else self.robot.accel_lin
+        params[P_ACC_ANG] = math.inf if self.robot.accel_ang is None else self.robot.accel_ang
+        self._fbuf, self._ibuf = pack(self._static, self._dyn, self._speed, self._ux, self._uy, params)
+        self._state = np.zeros(STATE_SIZE)  # the numba kernels' in/out state
+        self._numpy = NumpyScanner(self._static, self._dyn, self._speed, self.lidar)
         self._ranges = np.full(self.lidar.n_beams, self.lidar.range_max)
         self._pose = Pose(0.0, 0.0, 0.0)
         self._v = 0.0
@@ -290,31 +326,49 @@ class Simulator:
         """Advance by ``dt``: command (v [m/s], w [rad/s]) -> kinematics, obstacles, scan, collision."""
         if self._rng is None:
             raise RuntimeError("call reset(pose, rng) before step()")
-        v, w = limit_command(float(v_cmd), float(w_cmd), self._v, self._w, self.robot, self.dt)
+        ranges = np.empty(self.lidar.n_beams)
+        if self._kernels is not None:  # the whole step in one compiled call
+            st = self._state
+            st[S_VCMD] = v_cmd
+            st[S_WCMD] = w_cmd
+            self._kernels.step_kernel(st, self._fbuf, self._ibuf, ranges, self._info, self._pos, self._vel)
+            x, y, th, t, v, w, _, _, blocked = st.tolist()
+            self._pose = Pose(x, y, th)
+            self._time = t
+            self._v = v
+            self._w = w
+            self._blocked = blocked != 0.0
+        else:
+            self._step_python(float(v_cmd), float(w_cmd), ranges)
+        if self._noisy:
+            apply_noise(ranges, self.lidar, self._rng)
+        self._ranges = ranges
+        self._trajectory.append((self._pose.x, self._pose.y))
+
+    def _step_python(self, v_cmd: float, w_cmd: float, ranges: F64) -> None:
+        """The numpy backend's step: the same algorithm as ``_kernels.step_kernel``, in Python."""
+        v, w = limit_command(v_cmd, w_cmd, self._v, self._w, self.robot, self.dt)
         start = self._pose
-        new = integrate_unicycle(start, v, w, self.dt)
+        self._pose = integrate_unicycle(start, v, w, self.dt)
         self._time += self.dt
         self._blocked = False
         step_len = abs(v) * self.dt
         radius = self.robot.radius
-        self._pose = new
-        ranges = np.empty(self.lidar.n_beams)
-        self._scan(new, self._time, ranges, self._info)
+        self._scan_numpy(self._pose, self._time, ranges, self._info)
         if self._info[INFO_D_STATIC] < radius or step_len > 0.5 * radius:
             frac = self._contact_fraction(start, v, w, step_len)
             if frac < 1.0:
                 self._pose = integrate_unicycle(start, v, w, self.dt * frac)
                 self._blocked = True
                 v, w = 0.0, 0.0
-                self._scan(self._pose, self._time, ranges, self._info)
-        if self._noisy:
-            apply_noise(ranges, self.lidar, self._rng)
-        self._ranges = ranges
+                self._scan_numpy(self._pose, self._time, ranges, self._info)
         self._v = v
         self._w = w
-        self._trajectory.append((self._pose.x, self._pose.y))
 
     def _observe(self) -> None:
+        """Scan at the current pose and time (after reset / teleport), with sensor noise."""
+        x, y, th = self._pose
+        self._state[:] = (x, y, th, self._time, self._v, self._w, 0.0, 0.0, 0.0)
         ranges = np.empty(self.lidar.n_beams)
         self._scan(self._pose, self._time, ranges, self._info)
         if self._noisy:
@@ -323,39 +377,24 @@ class Simulator:
         self._ranges = ranges
 
     def _scan_numba(self, pose: Pose, t: float, ranges: F64, info: F64) -> None:
-        s, d = self._static, self._dyn
+        state = np.zeros(STATE_SIZE)
+        state[S_X], state[S_Y], state[S_TH], state[S_T] = pose[0], pose[1], pose[2], t
         assert self._kernels is not None
-        self._kernels.step_kernel(
-            pose[0], pose[1], pose[2], t, self._ux, self._uy, self._a0, self._da,
-            self.lidar.range_min, self.lidar.range_max,
-            s.seg, s.pe, s.poff, s.pbc, s.circ,
-            d.pe, d.poff, d.pbr, d.powner, d.circ, d.cowner,
-            self._speed, d.path_pts, d.path_cum, d.path_off, d.path_len, d.s0,
-            self._pos, self._vel, ranges, info,
-        )  # fmt: skip
+        self._kernels.observe_kernel(state, self._fbuf, self._ibuf, ranges, info, self._pos, self._vel)
 
     def _scan_numpy(self, pose: Pose, t: float, ranges: F64, info: F64) -> None:
-        from prsa_cli.simulator.dynamics import positions_at
-
-        pos, vel = positions_at(self._dyn, self._speed, t)
+        pos, vel = self._numpy.scan(pose, t, ranges, info)
         self._pos[:] = pos
         self._vel[:] = vel
-        pe, pbc, circ = place_dynamic_numpy(self._dyn, pos)
-        r, inf = scan_numpy(pose, self.lidar, self._static, pe, self._dyn.poff, pbc, circ, self._angles)
-        ranges[:] = r
-        info[:] = inf
 
     def _static_distance(self, x: float, y: float) -> float:
-        if self._kernels is not None:
-            s = self._static
-            return float(self._kernels.nearest_static_kernel(x, y, s.seg, s.pe, s.poff, s.pbc, s.circ))
-        from prsa_cli.simulator.lidar import _group
-
-        s = self._static
-        return _group(x, y, math.inf, s.seg, s.pe, s.poff, s.circ)[0]
+        return self._numpy.static_distance(x, y)
 
     def _contact_fraction(self, start: Pose, v: float, w: float, step_len: float) -> float:
-        """Largest fraction of this step's motion that keeps the footprint out of static obstacles."""
+        """Largest fraction of this step's motion that keeps the footprint out of static obstacles.
+
+        Python twin of ``_kernels.contact_fraction`` (used by the numpy backend).
+        """
         radius = self.robot.radius
 
         def dist(f: float) -> float:
@@ -428,9 +467,7 @@ class Simulator:
 
     def dynamic_positions_at(self, t: float) -> F64:
         """Centres (n_dynamic, 2) [m] of the dynamic obstacles at time ``t`` [s]."""
-        from prsa_cli.simulator.dynamics import positions_at
-
-        return positions_at(self._dyn, self._speed, t)[0]
+        return self._numpy.positions(t)[0]
 
     def render(
         self,

@@ -12,6 +12,7 @@ never run over, and the task list is the same whatever the obstacles' speed).
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass
 
@@ -53,10 +54,12 @@ def static_distance(world: WorldSpec, xy: NDArray[np.float64]) -> NDArray[np.flo
     try:
         from prsa_cli.simulator._kernels import nearest_static_many
     except ImportError:  # pragma: no cover - numba missing
-        from prsa_cli.simulator.lidar import _group
+        from prsa_cli.simulator.lidar import LidarConfig, NumpyScanner
+        from prsa_cli.simulator.scene import empty_dynamic
 
+        scanner = NumpyScanner(s, empty_dynamic(), np.zeros(0), LidarConfig())
         for i, (x, y) in enumerate(pts):
-            out[i] = _group(float(x), float(y), math.inf, s.seg, s.pe, s.poff, s.circ)[0]
+            out[i] = scanner.static_distance(float(x), float(y))
         return out
     nearest_static_many(pts, s.seg, s.pe, s.poff, s.pbc, s.circ, out)
     return out
@@ -89,7 +92,10 @@ def _outline(shape: Box | Circle, center: Vec2) -> list[Vec2]:
         return list(Box(center, shape.size, shape.angle).vertices())
     n = 16
     r = shape.radius / math.cos(math.pi / n)  # circumscribed: contains the disc
-    return [(center[0] + r * math.cos(2 * math.pi * k / n), center[1] + r * math.sin(2 * math.pi * k / n)) for k in range(n)]
+    return [
+        (center[0] + r * math.cos(2 * math.pi * k / n), center[1] + r * math.sin(2 * math.pi * k / n))
+        for k in range(n)
+    ]
 
 
 def dynamic_lanes(world: WorldSpec) -> list[Polygon]:
@@ -99,7 +105,7 @@ def dynamic_lanes(world: WorldSpec) -> list[Polygon]:
     lanes: list[Polygon] = []
     for obs, path in zip(world.dynamic, compute_paths(world), strict=True):
         pts = path.points
-        legs = list(zip(pts[:-1], pts[1:], strict=True)) if len(pts) > 1 else [(pts[0], pts[0])]
+        legs = list(itertools.pairwise(pts)) if len(pts) > 1 else [(pts[0], pts[0])]
         for a, b in legs:
             lanes.append(Polygon(_hull(_outline(obs.shape, a) + _outline(obs.shape, b))))
     return lanes
@@ -179,6 +185,22 @@ class TaskSampler:
         self.min_distance = float(min_distance)
         reach = reachability(world, resolution)
         self._reach = reach
+        key = f"sampler:{clearance!r}:{resolution!r}"
+        cached = world._cache.get(key)
+        if not isinstance(cached, tuple):
+            cached = self._candidates(world, reach, clearance)
+            world._cache[key] = cached
+        spawn, goal, goal_lo, goal_hi = cached
+        self._spawn: NDArray[np.int64] = spawn
+        self._goal: NDArray[np.int64] = goal
+        self._goal_lo: NDArray[np.int64] = goal_lo
+        self._goal_hi: NDArray[np.int64] = goal_hi
+
+    @staticmethod
+    def _candidates(
+        world: WorldSpec, reach: Reachability, clearance: float
+    ) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.int64], NDArray[np.int64]]:
+        """Flat indices of spawn cells, goal cells grouped by component, and each component's slice."""
         grid = reach.grid
         clear = ~grid.inflate(max(clearance, PATH_CLEARANCE)).data
         if world.dynamic:
@@ -192,19 +214,17 @@ class TaskSampler:
         spawn &= has_goal[labels]
         if not spawn.any():
             raise input_error(
-                world.source, "spawn_regions/goal_regions",
+                world.source,
+                "spawn_regions/goal_regions",
                 f"no reachable start/goal pair: no free cell of a spawn region (clearance {clearance:g} m) "
                 f"connects to a goal region with paths keeping {PATH_CLEARANCE:g} m from obstacles",
                 "widen the passages, move obstacles apart, or enlarge the spawn and goal regions",
-            )  # fmt: skip
-        self._spawn = np.flatnonzero(spawn)
+            )
         gidx = np.flatnonzero(goal)
         glab = labels.ravel()[gidx]
         order = np.argsort(glab, kind="stable")
-        self._goal = gidx[order]
         bounds = np.searchsorted(glab[order], np.arange(n_lab + 1))
-        self._goal_lo = bounds[:-1]
-        self._goal_hi = bounds[1:]
+        return np.flatnonzero(spawn), gidx[order], bounds[:-1], bounds[1:]
 
     def _point(self, flat: int, rng: np.random.Generator) -> Vec2:
         g = self._reach.grid
@@ -234,10 +254,11 @@ class TaskSampler:
                 heading = float(rng.uniform(-math.pi, math.pi))
                 return Task(Pose(start[0], start[1], heading), goal)
         raise input_error(
-            self.world.source, "spawn_regions/goal_regions",
+            self.world.source,
+            "spawn_regions/goal_regions",
             "could not draw a start/goal pair with the required clearance",
             "enlarge the free space of the spawn and goal regions or lower the clearance",
-        )  # fmt: skip
+        )
 
 
 def _sampler(world: WorldSpec) -> TaskSampler:
@@ -271,24 +292,35 @@ def check_fixed_tasks(world: WorldSpec) -> None:
         for end, (x, y) in (("start", task.start[:2]), ("goal", task.goal)):
             field = f"tasks[{i}].{end}"
             if not (x0 <= x <= x1 and y0 <= y <= y1):
-                raise input_error(world.source, field, f"({x:g}, {y:g}) lies outside the world bounds",
-                                  "move it inside 'bounds'")  # fmt: skip
+                raise input_error(
+                    world.source,
+                    field,
+                    f"({x:g}, {y:g}) lies outside the world bounds",
+                    "move it inside 'bounds'",
+                )
             d = float(static_distance(world, np.array([x, y]))[0])
             if d <= 0.0:
-                raise input_error(world.source, field, f"({x:g}, {y:g}) lies inside an obstacle",
-                                  f"move it into free space at least {D_COLL} m (D_COLL) from obstacles")  # fmt: skip
+                raise input_error(
+                    world.source,
+                    field,
+                    f"({x:g}, {y:g}) lies inside an obstacle",
+                    f"move it into free space at least {D_COLL} m (D_COLL) from obstacles",
+                )
             if d <= D_COLL:
                 raise input_error(
-                    world.source, field,
-                    f"({x:g}, {y:g}) is only {d:.3f} m from an obstacle: the robot would be in collision there",
+                    world.source,
+                    field,
+                    f"({x:g}, {y:g}) is only {d:.3f} m from an obstacle: "
+                    "the robot would be in collision there",
                     f"move it at least {D_COLL} m (D_COLL) from obstacles",
-                )  # fmt: skip
+                )
         ls = reach.label_at(task.start[0], task.start[1])
         lg = reach.label_at(*task.goal)
         if ls == 0 or ls != lg:
             raise input_error(
-                world.source, f"tasks[{i}].goal",
+                world.source,
+                f"tasks[{i}].goal",
                 f"the goal ({task.goal[0]:g}, {task.goal[1]:g}) is not reachable from the start "
                 f"({task.start[0]:g}, {task.start[1]:g}) with {PATH_CLEARANCE:g} m clearance",
                 "move the goal into the start's free area or widen the passage between them",
-            )  # fmt: skip
+            )

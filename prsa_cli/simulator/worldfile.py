@@ -133,7 +133,9 @@ class WorldFile(_Strict):
         if self.bounds is not None and self.size is not None:
             raise ValueError("give 'bounds' or 'size', not both")
         if self.bounds is None and self.size is None and self.map is None:
-            raise ValueError("the world needs an extent: give 'bounds' = [xmin, ymin, xmax, ymax] or 'size' = [w, h]")
+            raise ValueError(
+                "the world needs an extent: give 'bounds' = [xmin, ymin, xmax, ymax] or 'size' = [w, h]"
+            )
         if self.bounds is not None:
             x0, y0, x1, y1 = self.bounds
             if not (x0 < x1 and y0 < y1):
@@ -216,7 +218,9 @@ def validation_error(
     elif kind == "value_error":
         problem = str(err.get("ctx", {}).get("error", err["msg"]))
     else:
-        problem = f"{err['msg']}" + (f", got {value!r}" if value is not None and not isinstance(value, dict) else "")
+        problem = f"{err['msg']}" + (
+            f", got {value!r}" if value is not None and not isinstance(value, dict) else ""
+        )
     more = len(errors) - 1
     if more:
         problem += f" (and {more} more problem{'s' if more > 1 else ''})"
@@ -230,16 +234,22 @@ def read_toml(path: Path) -> dict[str, Any]:
     except FileNotFoundError:
         raise input_error(path, None, "no such world file", "check the path") from None
     except OSError as exc:
-        raise input_error(path, None, f"cannot read the file ({exc})", "pass a readable TOML world file") from None
+        raise input_error(
+            path, None, f"cannot read the file ({exc})", "pass a readable TOML world file"
+        ) from None
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError:
-        raise input_error(path, None, "the file is not UTF-8 text", "save the world file as UTF-8 TOML") from None
+        raise input_error(
+            path, None, "the file is not UTF-8 text", "save the world file as UTF-8 TOML"
+        ) from None
     if not text.strip() or all(not ln.strip() or ln.lstrip().startswith("#") for ln in text.splitlines()):
         raise input_error(
-            path, None, "the world file is empty",
+            path,
+            None,
+            "the world file is empty",
             "describe the world: at least bounds = [xmin, ymin, xmax, ymax] (see docs/simulator.md)",
-        )  # fmt: skip
+        )
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
@@ -257,7 +267,9 @@ def load_world_file(path: str | Path) -> WorldSpec:
     return build_world(spec, path)
 
 
-def _shape(source: Path, field: str, model: SegmentModel | BoxModel | PolygonModel | CircleModel) -> StaticShape:
+def _shape(
+    source: Path, field: str, model: SegmentModel | BoxModel | PolygonModel | CircleModel
+) -> StaticShape:
     try:
         if isinstance(model, SegmentModel):
             return Segment(model.a, model.b)
@@ -278,9 +290,11 @@ def _region(source: Path, field: str, rect: Rect, bounds: Rect) -> Region:
     x0, y0, x1, y1 = bounds
     if region.xmin < x0 or region.ymin < y0 or region.xmax > x1 or region.ymax > y1:
         raise input_error(
-            source, field, f"the region {list(rect)} extends outside the world bounds {list(bounds)}",
+            source,
+            field,
+            f"the region {list(rect)} extends outside the world bounds {list(bounds)}",
             "shrink the region to lie within 'bounds'",
-        )  # fmt: skip
+        )
     return region
 
 
@@ -294,8 +308,12 @@ def build_world(spec: WorldFile, path: Path) -> WorldSpec:
 
         map_path = Path(spec.map) if Path(spec.map).is_absolute() else path.parent / spec.map
         if not map_path.is_file():
-            raise input_error(path, "map", f"the map '{spec.map}' does not exist (looked for {map_path})",
-                              "fix the path; it is relative to the world file")  # fmt: skip
+            raise input_error(
+                path,
+                "map",
+                f"the map '{spec.map}' does not exist (looked for {map_path})",
+                "fix the path; it is relative to the world file",
+            )
         base = load_ros_map(map_path, unknown_is_free=spec.unknown_is_free)
     if spec.bounds is not None:
         bounds = spec.bounds
@@ -327,7 +345,8 @@ def build_world(spec: WorldFile, path: Path) -> WorldSpec:
     spawn = tuple(_region(path, f"spawn_regions[{i}]", r, bounds) for i, r in enumerate(spec.spawn_regions))
     goal = tuple(_region(path, f"goal_regions[{i}]", r, bounds) for i, r in enumerate(spec.goal_regions))
     tasks = tuple(
-        Task(Pose(t.start[0], t.start[1], wrap_angle(math.radians(t.heading_deg))), t.goal) for t in spec.tasks
+        Task(Pose(t.start[0], t.start[1], wrap_angle(math.radians(t.heading_deg))), t.goal)
+        for t in spec.tasks
     )
     walls = spec.walls
     world = WorldSpec(
@@ -346,9 +365,11 @@ def build_world(spec: WorldFile, path: Path) -> WorldSpec:
         compute_paths(world)
     except PathError as exc:
         raise input_error(
-            path, f"dynamic[{exc.index}].{exc.field}", str(exc),
+            path,
+            f"dynamic[{exc.index}].{exc.field}",
+            str(exc),
             "move the obstacle or its waypoints into free space inside the bounds",
-        ) from None  # fmt: skip
+        ) from None
     if tasks:
         from prsa_cli.simulator.tasks import check_fixed_tasks
 

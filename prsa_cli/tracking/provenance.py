@@ -13,7 +13,11 @@ PACKAGES = ("prsa", "torch", "numpy", "gymnasium", "pymunk", "numba", "pydantic"
 
 
 def git_state(start: Path | None = None) -> tuple[str, bool | None]:
-    """``(commit, dirty)`` of the repository holding the prsa sources, or ``("unknown", None)``."""
+    """``(commit, dirty)`` of the repository holding the prsa sources.
+
+    Without git or a repository, ``$PRSA_GIT_COMMIT`` (set by the Docker build) or
+    ``"unknown"``, and dirty ``None``.
+    """
     where = start or Path(__file__).resolve().parents[2]
     try:
         commit = subprocess.run(
@@ -28,7 +32,8 @@ def git_state(start: Path | None = None) -> tuple[str, bool | None]:
             check=True,
         ).stdout
     except (OSError, subprocess.SubprocessError):
-        return "unknown", None
+        # no git or no repository (a Docker image): the commit baked in at build time, if any
+        return os.environ.get("PRSA_GIT_COMMIT", "unknown") or "unknown", None
     return commit or "unknown", bool(status.strip())
 
 

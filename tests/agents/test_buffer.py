@@ -94,3 +94,8 @@ def test_prioritized_sampling_follows_priorities() -> None:
             {0: 1.0, 1: 1.0, 2: 0.5, 3: 0.25}[i] / max({0: 1.0, 1: 1.0, 2: 0.5, 3: 0.25}[j] for j in w),
             rel=1e-5,
         )
+
+
+def test_memory_of_one_million_prsa_transitions_is_as_documented() -> None:
+    buf = ReplayBuffer(44, 2, 1000, seed=0)
+    assert buf.nbytes / 1000 == 372  # docs/agents.md: 1M transitions take 372 MB

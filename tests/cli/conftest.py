@@ -22,10 +22,28 @@ version = 1
 description = "tiny pipeline test"
 seeds = [0, 1]
 env = { world = "train", max_episode_steps = 80 }
-algorithm = { kind = "irsac", actor_hidden = [32, 32], critic_hidden = [32, 32], batch_size = 32, learning_starts = 100, icm_feature_hidden = [32], icm_feature_dim = 16, icm_inverse_hidden = 32, icm_forward_hidden = 32, log_every = 50 }
-training = { total_steps = 300, eval_every = 150, eval_envs = ["train"], eval_episodes = 2, checkpoint_every = 150, milestones = [150] }
 evaluation = { envs = ["train", "senv0"], episodes = 3 }
 report = { metrics = ["SR", "CR", "LR", "MNR", "MNS"], per_env = true, bootstrap = 200 }
+
+[experiments.tiny.algorithm]
+kind = "irsac"
+actor_hidden = [32, 32]
+critic_hidden = [32, 32]
+batch_size = 32
+learning_starts = 100
+icm_feature_hidden = [32]
+icm_feature_dim = 16
+icm_inverse_hidden = 32
+icm_forward_hidden = 32
+log_every = 50
+
+[experiments.tiny.training]
+total_steps = 300
+eval_every = 150
+eval_envs = ["train"]
+eval_episodes = 2
+checkpoint_every = 150
+milestones = [150]
 
 [[experiments.tiny.configurations]]
 name = "irsac"
@@ -44,16 +62,52 @@ version = 1
 [experiments.fast]
 seeds = [0]
 env = {{ world = "train", max_episode_steps = 100 }}
-algorithm = {{ kind = "sac", actor_hidden = [16], critic_hidden = [16], batch_size = 16, learning_starts = {steps}, buffer_size = 5000 }}
-training = {{ total_steps = {steps}, eval_every = 0, checkpoint_every = {checkpoint_every}, milestones = [] }}
 evaluation = {{ envs = ["train"], episodes = 2 }}
+training = {{ total_steps = {steps}, eval_every = 0, checkpoint_every = {checkpoint_every}, milestones = [] }}
+
+[experiments.fast.algorithm]
+kind = "sac"
+actor_hidden = [16]
+critic_hidden = [16]
+batch_size = 16
+learning_starts = {steps}
+buffer_size = 5000
 """
 
 
+def _memory_tmp() -> Path | None:
+    """A tmpfs folder (``/dev/shm``) when there is one: SQLite's fsyncs cost nothing there.
+
+    On a busy disk each MLflow write transaction waits for an fsync (milliseconds each), which
+    made these tests several times slower; the behaviour under test does not depend on it.
+    """
+    shm = Path("/dev/shm")
+    if shm.is_dir() and os.access(shm, os.W_OK):
+        return shm
+    return None
+
+
 @pytest.fixture
-def store_dir(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Iterator[Path]:
+def fast_tmp(tmp_path: Path) -> Iterator[Path]:
+    """A temporary folder on tmpfs if available (else ``tmp_path``), removed afterwards."""
+    import shutil
+    import tempfile
+
+    base = _memory_tmp()
+    if base is None:
+        yield tmp_path
+        return
+    folder = Path(tempfile.mkdtemp(prefix="prsa-test-", dir=base))
+    try:
+        yield folder
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+@pytest.fixture
+def store_dir(fast_tmp: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Iterator[Path]:
     """An empty, isolated runs folder (``PRSA_RUNS_DIR``); the cwd is a temporary folder too."""
-    runs = tmp_path / "runs"
+    runs = fast_tmp / "runs"
     monkeypatch.setenv("PRSA_RUNS_DIR", str(runs))
     monkeypatch.delenv("MLFLOW_TRACKING_URI", raising=False)
     work = tmp_path / "work"
@@ -82,19 +136,28 @@ def subprocess_env(runs: Path, **extra: str) -> dict[str, str]:
 
 
 @pytest.fixture(scope="session")
-def store_template(tmp_path_factory: pytest.TempPathFactory) -> Path:
+def store_template(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Path]:
     """A freshly migrated, empty MLflow SQLite store, made once per session.
 
     Creating an MLflow schema runs ~50 migrations with an fsync each (seconds to tens of
     seconds on a busy disk); tests that only need *a* store copy this file instead.
     """
+    import shutil
     import subprocess
     import sys
+    import tempfile
 
-    folder = tmp_path_factory.mktemp("store-template")
+    base = _memory_tmp()
+    folder = (
+        Path(tempfile.mkdtemp(prefix="prsa-template-", dir=base)) if base else tmp_path_factory.mktemp("t")
+    )
     code = "from prsa_cli.tracking.store import Store; Store.open(create=True)"
-    subprocess.run([sys.executable, "-c", code], env=subprocess_env(folder), check=True, timeout=300)
-    return folder / "mlflow.db"
+    try:
+        subprocess.run([sys.executable, "-c", code], env=subprocess_env(folder), check=True, timeout=300)
+        yield folder / "mlflow.db"
+    finally:
+        if base is not None:
+            shutil.rmtree(folder, ignore_errors=True)
 
 
 @pytest.fixture

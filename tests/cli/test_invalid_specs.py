@@ -63,7 +63,10 @@ def test_invalid_spec_is_rejected(path: Path, store_dir: Path, project_runs: dic
         (["--exp", "tiny", "--config", "nope"], "no configuration named nope"),
         (["--exp", "tiny", "--set", "training.total_steps"], "expected KEY.PATH=VALUE"),
         (["--exp", "tiny", "--set", "training..x=1"], "is not a dotted key path"),
-        (["--exp", "tiny", "--set", "training.total_steps=-1"], "--set training.total_steps=-1: Input should be"),
+        (
+            ["--exp", "tiny", "--set", "training.total_steps=-1"],
+            "--set training.total_steps=-1: Input should be",
+        ),
         (["--exp", "tiny", "--set", "training.totl_steps=5"], "--set training.totl_steps=5: unknown key"),
         (["--exp", "tiny", "--set", "reward.kind=r9"], "unknown reward 'r9'"),
         (["--exp", "tiny", "--set", "env.goal_radius=nan"], "must be a finite number"),

@@ -50,9 +50,11 @@ def test_train_eval_table(seeded_store: Path, tiny_spec: Path, tmp_path: Path) -
     rows = json.loads(_invoke("runs", "--json"))
     assert len(rows) == 4 and {r["status"] for r in rows} == {"FINISHED"}
     assert {(r["configuration"], r["seed"], r["mode"]) for r in rows} == {
-        ("irsac", "0", "trained"), ("irsac", "1", "trained"), ("apf", "0", "evaluation-only"),
+        ("irsac", "0", "trained"),
+        ("irsac", "1", "trained"),
+        ("apf", "0", "evaluation-only"),
         ("apf", "1", "evaluation-only"),
-    }  # fmt: skip
+    }
     everything = json.loads(_invoke("runs", "--json", "--all"))
     parents = [r for r in everything if r["run_type"] == "config"]
     assert len(parents) == 2
@@ -115,7 +117,9 @@ def test_train_eval_table(seeded_store: Path, tiny_spec: Path, tmp_path: Path) -
             mean = float(row["mean"])
             expected = float(np.mean(values[row["configuration"], row["env"], row["metric"]]))
             assert mean == pytest.approx(expected, abs=1e-12) or (math.isnan(mean) and math.isnan(expected))
-    assert "IRSAC" in (table_dir / "tiny.md").read_text() and "\\toprule" in (table_dir / "tiny.tex").read_text()
+    assert (
+        "IRSAC" in (table_dir / "tiny.md").read_text() and "\\toprule" in (table_dir / "tiny.tex").read_text()
+    )
 
     # the evaluation runs logged their tables and trajectory figures
     ev = evals[0]
@@ -126,8 +130,13 @@ def test_train_eval_table(seeded_store: Path, tiny_spec: Path, tmp_path: Path) -
     # figures from the same runs
     from prsa_cli.experiments import figures
 
-    for draw in (figures.draw_figure7, figures.draw_figure8, figures.draw_figure9, figures.draw_figure10,
-                 figures.draw_figure11):  # fmt: skip
+    for draw in (
+        figures.draw_figure7,
+        figures.draw_figure8,
+        figures.draw_figure9,
+        figures.draw_figure10,
+        figures.draw_figure11,
+    ):
         png = draw(tmp_path / f"{draw.__name__}.png", which="tiny")
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
@@ -155,8 +164,9 @@ def test_eval_on_a_map_and_on_named_envs(seeded_store: Path, tiny_spec: Path, tm
     out = _invoke("eval", "--run", row["run_id"][:10], "--envs", "train,denv0@0.2", "--episodes", "2")
     assert "denv0@0.2" in out
     client = _client(seeded_store)
-    evals = client.search_runs([client.get_experiment_by_name("tiny").experiment_id],
-                               "tags.`prsa.run_type` = 'eval'")  # fmt: skip
+    evals = client.search_runs(
+        [client.get_experiment_by_name("tiny").experiment_id], "tags.`prsa.run_type` = 'eval'"
+    )
     assert sorted(json.loads(e.data.tags["prsa.envs"])[0] for e in evals) == ["room", "train"]
 
 
@@ -171,8 +181,9 @@ def test_eval_on_a_map_and_on_named_envs(seeded_store: Path, tiny_spec: Path, tm
         (["table", "nothing"], 1, "no MLflow experiment 'nothing'"),
     ],
 )
-def test_bad_eval_table_resume_requests(args: list[str], code: int, expect: str, seeded_store: Path,
-                                        tiny_spec: Path) -> None:  # fmt: skip
+def test_bad_eval_table_resume_requests(
+    args: list[str], code: int, expect: str, seeded_store: Path, tiny_spec: Path
+) -> None:
     _invoke("train", str(tiny_spec), "--exp", "tiny", "--seed", "0", "--config", "apf")
     result = CliRunner().invoke(app, args)
     assert result.exit_code == code, result.output

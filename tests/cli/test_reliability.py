@@ -31,9 +31,12 @@ def _client(runs: Path):  # type: ignore[no-untyped-def]
 
 def _start(runs: Path, spec: Path, *extra: str) -> subprocess.Popen[str]:
     return subprocess.Popen(
-        [*PRSA, "train", str(spec), *extra], env=subprocess_env(runs), stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT, text=True,
-    )  # fmt: skip
+        [*PRSA, "train", str(spec), *extra],
+        env=subprocess_env(runs),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
 
 
 def _wait_for_checkpoint(runs: Path, proc: subprocess.Popen[str], timeout: float = 180.0) -> Path:
@@ -110,7 +113,9 @@ def test_sigkill_leaves_a_stale_run_that_resumes(seeded_store: Path, tmp_path: P
     assert resumed.info.status == "FINISHED"
     assert resumed.data.tags["prsa.step"] == str(total)
     assert resumed.data.tags["prsa.resumes"] == "1"
-    assert "model/final.pt" in {a.path for a in _client(seeded_store).list_artifacts(run.info.run_id, "model")}
+    assert "model/final.pt" in {
+        a.path for a in _client(seeded_store).list_artifacts(run.info.run_id, "model")
+    }
 
     result = CliRunner().invoke(app, ["resume", "--run", run.info.run_id])
     assert result.exit_code == 2 and "nothing to resume" in result.output

@@ -60,11 +60,12 @@ def test_gymnasium_env_checker_passes_with_warnings_as_errors():
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         for observation, reward in (("prsa", "r1"), ("raw", "r3"), ("rec", "sacsp")):
-            check_env(MaplessNavEnv("senv1", observation, reward), skip_render_check=False)
+            # made through gymnasium.make so the checker can also try the render modes
+            env = gymnasium.make(ENV_ID, world="senv1", observation=observation, reward=reward)
+            check_env(env.unwrapped, skip_render_check=False)
 
 
 def test_stable_baselines3_env_checker_passes_with_warnings_as_errors():
-    pytest.importorskip("stable_baselines3")
     from stable_baselines3.common.env_checker import check_env
 
     with warnings.catch_warnings():
@@ -211,14 +212,14 @@ def test_a_bad_action_raises_and_leaves_the_state_untouched(bad):
 
 def test_success_terminates_with_the_terminal_reward():
     env = MaplessNavEnv(open_room(), seed=0, goal_radius=0.3)
-    env.reset(options={"task": Task(Pose(5.0, 5.0, 0.0), (5.5, 5.0)), "task_id": 4})
+    env.reset(options={"task": Task(Pose(5.0, 5.0, 0.0), (5.49, 5.0)), "task_id": 4})
     outcomes = []
     for _ in range(10):
         _, reward, terminated, truncated, info = env.step(np.array([1.0, 0.0], np.float32))
         outcomes.append(info["outcome"])
         if terminated:
             break
-    # 0.05 m per step: d_g = 0.5 − 0.05·k <= 0.3 first at k = 4
+    # 0.05 m per step: d_g = 0.49 − 0.05·k <= 0.3 first at k = 4 (0.29; no float tie)
     assert outcomes == ["running"] * 3 + ["success"]
     assert terminated and not truncated and reward == 100.0 and info["is_success"]
     record = info["episode_record"]
@@ -231,8 +232,8 @@ def test_success_terminates_with_the_terminal_reward():
 
 
 def test_collision_terminates_and_scores_100_risk():
-    # a box whose face is 0.6 m ahead of the robot centre
-    world = open_room(obstacles=(Box((6.6, 5.0), (1.0, 1.0)),))
+    # a box whose face is 0.595 m ahead of the robot centre (no float tie at 0.35 m)
+    world = open_room(obstacles=(Box((6.595, 5.0), (1.0, 1.0)),))
     env = MaplessNavEnv(world, seed=0)
     env.reset(options={"task": Task(Pose(5.5, 5.0, 0.0), (5.5, 8.0))})
     risks, steps = [], 0
@@ -244,9 +245,9 @@ def test_collision_terminates_and_scores_100_risk():
             break
     assert info["outcome"] == "collision" and terminated and not truncated and reward == -100.0
     assert info["d_min"] <= 0.35 and risks[-1] == 100.0
-    # d_o = 0.55, 0.50, 0.45, 0.40 before the crash: R_I = (d_o − 0.6)/(0.35 − 0.6)
-    assert risks[:-1] == pytest.approx([0.2, 0.4, 0.6, 0.8])
-    assert info["episode_record"].risk_total == pytest.approx(102.0)
+    # d_o = 0.545, 0.495, 0.445, 0.395 before the crash: R_I = (d_o − 0.6)/(0.35 − 0.6)
+    assert risks[:-1] == pytest.approx([0.22, 0.42, 0.62, 0.82])
+    assert info["episode_record"].risk_total == pytest.approx(102.08)
 
 
 def test_time_limit_is_a_truncation_called_lost():

@@ -304,5 +304,10 @@ def test_the_compiled_observation_equals_the_numpy_reference(config, n_beams):
     rng = np.random.default_rng(n_beams)
     for _ in range(20):
         ranges = rng.uniform(0.15, 8.0, n_beams)
-        args = (rng.uniform(0, 15), rng.uniform(-math.pi, math.pi), rng.uniform(0, 0.5), rng.uniform(-0.8, 0.8))
+        args = (
+            rng.uniform(0, 15),
+            rng.uniform(-math.pi, math.pi),
+            rng.uniform(0, 0.5),
+            rng.uniform(-0.8, 0.8),
+        )
         np.testing.assert_allclose(fast.observe(ranges, *args), reference.observe(ranges, *args), rtol=2e-7)

@@ -117,7 +117,11 @@ def test_errors_point_into_the_file(layered: Path, tmp_path: Path) -> None:
 
 def test_all_problems_are_reported_at_once(layered: Path, tmp_path: Path) -> None:
     bad = tmp_path / "bad.toml"
-    bad.write_text(LAYERED.replace("episodes = 4", "episodes = 0").replace('kind = "apf", k_att = 0.9', 'kind = "apf", k_att = -1'))
+    bad.write_text(
+        LAYERED.replace("episodes = 4", "episodes = 0").replace(
+            'kind = "apf", k_att = 0.9', 'kind = "apf", k_att = -1'
+        )
+    )
     with pytest.raises(SpecError) as err:
         load_experiment(bad, "base")
     keys = {p.key for p in err.value.problems}
@@ -176,7 +180,21 @@ def test_flatten_for_mlflow_params() -> None:
 def test_schema_describes_every_strategy() -> None:
     schema = spec_json_schema()
     text = json.dumps(schema)
-    for kind in ("irsac", "sac", "td3", "apf", "movebase", "prsa", "raw", "ln", "rec", "r1", "r2", "r3", "sacsp"):
+    for kind in (
+        "irsac",
+        "sac",
+        "td3",
+        "apf",
+        "movebase",
+        "prsa",
+        "raw",
+        "ln",
+        "rec",
+        "r1",
+        "r2",
+        "r3",
+        "sacsp",
+    ):
         assert f'"{kind}"' in text
     assert schema["properties"]["seeds"]["type"] == "array"
     assert "additionalProperties" in json.dumps(schema["$defs"]["TrainingSpec"])
@@ -224,8 +242,9 @@ def test_fig10_compares_six_methods_on_three_speeds() -> None:
     ]
 
 
-@pytest.mark.parametrize(("figure", "source"), [("fig7", "table3"), ("fig8", "table4"), ("fig9", "table4"),
-                                                 ("fig11", "fig10")])  # fmt: skip
+@pytest.mark.parametrize(
+    ("figure", "source"), [("fig7", "table3"), ("fig8", "table4"), ("fig9", "table4"), ("fig11", "fig10")]
+)
 def test_figures_share_the_runs_of_their_experiment(figure: str, source: str) -> None:
     fig = load_experiment(EXPERIMENTS, figure)
     src = load_experiment(EXPERIMENTS, source)

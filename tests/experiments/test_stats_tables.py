@@ -52,13 +52,30 @@ def test_summarize_by_hand() -> None:
     assert (one.mean, one.std, one.iqm) == (0.25, 0.0, 0.25)
 
 
-def _record(outcome: str, steps: int = 10, path: float = 2.0, risk: float = 1.0, ret: float = 5.0,
-            score: float | None = None) -> EpisodeRecord:  # fmt: skip
+def _record(
+    outcome: str,
+    steps: int = 10,
+    path: float = 2.0,
+    risk: float = 1.0,
+    ret: float = 5.0,
+    score: float | None = None,
+) -> EpisodeRecord:
     if score is None:
         score = 1.0 - path / 25.0 if outcome == "success" else -1.0
     return EpisodeRecord(
-        world="w", task_id=0, start_x=0.0, start_y=0.0, start_theta=0.0, goal_x=1.0, goal_y=1.0,
-        outcome=outcome, steps=steps, path_length=path, time=steps * 0.1, risk_total=risk, return_ex=ret,
+        world="w",
+        task_id=0,
+        start_x=0.0,
+        start_y=0.0,
+        start_theta=0.0,
+        goal_x=1.0,
+        goal_y=1.0,
+        outcome=outcome,
+        steps=steps,
+        path_length=path,
+        time=steps * 0.1,
+        risk_total=risk,
+        return_ex=ret,
         score=score,
     )  # type: ignore[arg-type]
 
@@ -76,8 +93,9 @@ def _sets() -> list[EvalSet]:
 
 
 def test_table_pooled_over_envs() -> None:
-    table = build_table(_sets(), ReportSpec(metrics=["SR", "CR", "LR", "MNR"], bootstrap=200),
-                        title="t", experiment="x")  # fmt: skip
+    table = build_table(
+        _sets(), ReportSpec(metrics=["SR", "CR", "LR", "MNR"], bootstrap=200), title="t", experiment="x"
+    )
     a, b = table.rows
     assert (a.configuration, a.env, a.seeds) == ("A", "all", (0, 1))
     # per seed: mean over envs of SR in %: seed 0 (50 + 100)/2 = 75, seed 1 (0 + 100)/2 = 50
@@ -92,8 +110,12 @@ def test_table_pooled_over_envs() -> None:
 
 
 def test_table_per_env_and_renderings() -> None:
-    table = build_table(_sets(), ReportSpec(metrics=["SR", "MNS"], per_env=True, bootstrap=200),
-                        title="Table X", experiment="x")  # fmt: skip
+    table = build_table(
+        _sets(),
+        ReportSpec(metrics=["SR", "MNS"], per_env=True, bootstrap=200),
+        title="Table X",
+        experiment="x",
+    )
     rows = {(r.configuration, r.env): r for r in table.rows}
     assert set(rows) == {("A", "e1"), ("A", "e2"), ("B", "e1")}
     assert rows["A", "e1"].cells["SR"].per_seed == (50.0, 0.0)
@@ -103,6 +125,8 @@ def test_table_per_env_and_renderings() -> None:
     tex = table.to_latex()
     assert "\\begin{tabular}" in tex and "$25.0 \\pm 35.4$" in tex
     parsed = list(csv.DictReader(io.StringIO(table.to_csv())))
-    sr_a_e1 = next(r for r in parsed if r["configuration"] == "A" and r["env"] == "e1" and r["metric"] == "SR")
+    sr_a_e1 = next(
+        r for r in parsed if r["configuration"] == "A" and r["env"] == "e1" and r["metric"] == "SR"
+    )
     assert float(sr_a_e1["mean"]) == 25.0 and sr_a_e1["n_seeds"] == "2"
     assert table.as_json()["rows"][0]["cells"]["SR"]["per_seed"] == [50.0, 0.0]

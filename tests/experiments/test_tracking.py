@@ -21,8 +21,8 @@ from prsa_cli.tracking.store import Store, runs_dir, sqlite_path, tracking_uri
 
 
 @pytest.fixture
-def runs(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
-    folder = tmp_path / "runs"
+def runs(fast_tmp: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
+    folder = fast_tmp / "runs"
     monkeypatch.setenv("PRSA_RUNS_DIR", str(folder))
     monkeypatch.delenv("MLFLOW_TRACKING_URI", raising=False)
     return folder
@@ -42,8 +42,9 @@ def test_reading_a_missing_store_creates_nothing(runs: Path) -> None:
     assert not runs.exists()
 
 
-def test_experiment_artifacts_live_under_runs_and_survive_a_move(runs: Path, tmp_path: Path,
-                                                                 monkeypatch: pytest.MonkeyPatch) -> None:  # fmt: skip
+def test_experiment_artifacts_live_under_runs_and_survive_a_move(
+    runs: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     store = Store.open(create=True)
     exp_id = store.ensure_experiment("demo")
     assert store.ensure_experiment("demo") == exp_id
@@ -101,7 +102,10 @@ def _fake_run(status: str, **run_tags: str) -> Any:
 
 def test_stale_detection_same_host() -> None:
     me = str(os.getpid())
-    alive = _fake_run("RUNNING", **{tags.HOST: hostname(), tags.PID: me, tags.PID_START: process_start_ticks(os.getpid()) or ""})
+    alive = _fake_run(
+        "RUNNING",
+        **{tags.HOST: hostname(), tags.PID: me, tags.PID_START: process_start_ticks(os.getpid()) or ""},
+    )
     assert tags.display_status(alive) == "RUNNING"
     proc = subprocess.Popen([sys.executable, "-c", "pass"])
     proc.wait()

@@ -46,7 +46,7 @@ def test_scan_obstacles_split_at_gaps_and_range_jumps():
 def test_a_wall_pushes_once_from_its_closest_point():
     # a wall 0.8 m ahead, perpendicular to the heading: ranges 0.8 / cos(angle) within +-60 deg
     wall = np.where(np.abs(ANGLES) < math.radians(60), 0.8 / np.cos(ANGLES), RANGE_MAX)
-    force = repulsive_force(wall, ANGLES, RANGE_MAX, 0.3, APFConfig(k_rep=0.01))
+    force = repulsive_force(wall, ANGLES, RANGE_MAX, 0.3, APFConfig(k_rep=0.01, rho0=1.0))
     closest = 0.8 / math.cos(math.radians(0.5))  # the two centre beams sit at +-0.5 deg
     rho = closest - 0.3
     expected = 0.01 * (1 / rho - 1) / rho**2
@@ -56,7 +56,8 @@ def test_a_wall_pushes_once_from_its_closest_point():
 
 def test_beams_beyond_the_influence_distance_push_nothing():
     ranges = np.full(190, 1.31)  # clearance 1.01 m > rho0 = 1 m
-    np.testing.assert_array_equal(repulsive_force(ranges, ANGLES, RANGE_MAX, 0.3, APFConfig()), [0.0, 0.0])
+    cfg = APFConfig(rho0=1.0)
+    np.testing.assert_array_equal(repulsive_force(ranges, ANGLES, RANGE_MAX, 0.3, cfg), [0.0, 0.0])
 
 
 def test_a_centred_corridor_pushes_nothing_sideways():

@@ -18,7 +18,9 @@ def random_convex(rng: np.random.Generator, cx: float, cy: float, r: float) -> P
     k = int(rng.integers(3, 8))
     angles = np.sort(rng.uniform(0, 2 * math.pi, k))
     radii = rng.uniform(0.4 * r, r, k)
-    pts = [(cx + float(a) * math.cos(t), cy + float(a) * math.sin(t)) for a, t in zip(radii, angles, strict=True)]
+    pts = [
+        (cx + float(a) * math.cos(t), cy + float(a) * math.sin(t)) for a, t in zip(radii, angles, strict=True)
+    ]
     from prsa_cli.simulator.tasks import _hull
 
     hull = _hull(pts)
@@ -27,7 +29,9 @@ def random_convex(rng: np.random.Generator, cx: float, cy: float, r: float) -> P
     return Polygon(hull)
 
 
-def random_world(seed: int, n_static: int | None = None, n_dynamic: int | None = None, walls: bool | None = None) -> WorldSpec:
+def random_world(
+    seed: int, n_static: int | None = None, n_dynamic: int | None = None, walls: bool | None = None
+) -> WorldSpec:
     """A random world of every shape type; dynamic obstacles only where their start is free."""
     rng = np.random.default_rng(seed)
     w, h = rng.uniform(4.0, 14.0, 2)
@@ -38,7 +42,9 @@ def random_world(seed: int, n_static: int | None = None, n_dynamic: int | None =
         cx, cy = rng.uniform(bounds[0], bounds[2]), rng.uniform(bounds[1], bounds[3])
         kind = rng.integers(4)
         if kind == 0:
-            shapes.append(Box((cx, cy), tuple(rng.uniform(0.1, 2.0, 2)), float(rng.uniform(-math.pi, math.pi))))
+            shapes.append(
+                Box((cx, cy), tuple(rng.uniform(0.1, 2.0, 2)), float(rng.uniform(-math.pi, math.pi)))
+            )
         elif kind == 1:
             shapes.append(Circle((cx, cy), float(rng.uniform(0.1, 1.0))))
         elif kind == 2:
@@ -47,11 +53,13 @@ def random_world(seed: int, n_static: int | None = None, n_dynamic: int | None =
             a = float(rng.uniform(-math.pi, math.pi))
             length = float(rng.uniform(0.3, 4.0))
             shapes.append(Segment((cx, cy), (cx + length * math.cos(a), cy + length * math.sin(a))))
-    base = WorldSpec(f"random{seed}", bounds, walls, tuple(shapes))
     dyn: list[DynamicObstacle] = []
     for _ in range(int(rng.integers(0, 4)) if n_dynamic is None else n_dynamic):
         for _try in range(20):
-            cx, cy = rng.uniform(bounds[0] + 0.6, bounds[2] - 0.6), rng.uniform(bounds[1] + 0.6, bounds[3] - 0.6)
+            cx, cy = (
+                rng.uniform(bounds[0] + 0.6, bounds[2] - 0.6),
+                rng.uniform(bounds[1] + 0.6, bounds[3] - 0.6),
+            )
             shape: Box | Circle
             if rng.random() < 0.5:
                 shape = Circle((cx, cy), float(rng.uniform(0.15, 0.5)))
@@ -63,7 +71,8 @@ def random_world(seed: int, n_static: int | None = None, n_dynamic: int | None =
                 cand = DynamicObstacle(shape, speed, direction=(math.cos(a), math.sin(a)))
             else:
                 wps = tuple(
-                    (cx + float(dx), cy + float(dy)) for dx, dy in rng.uniform(-1.5, 1.5, (int(rng.integers(1, 4)), 2))
+                    (cx + float(dx), cy + float(dy))
+                    for dx, dy in rng.uniform(-1.5, 1.5, (int(rng.integers(1, 4)), 2))
                 )
                 cand = DynamicObstacle(shape, speed, waypoints=wps)
             trial = WorldSpec("trial", bounds, walls, tuple(shapes), (*dyn, cand))
@@ -84,8 +93,13 @@ def shared_maps() -> list[Path]:
     return maps
 
 
-def follow_path(sim: object, path: list[tuple[float, float]], goal_tol: float = 0.25, max_steps: int = 3000,
-                check: object = None) -> bool:  # fmt: skip
+def follow_path(
+    sim: object,
+    path: list[tuple[float, float]],
+    goal_tol: float = 0.25,
+    max_steps: int = 3000,
+    check: object = None,
+) -> bool:
     """Scripted robot: pure pursuit along ``path`` (lookahead 0.5 m); True when the goal is reached.
 
     ``check(sim)`` is called after every step.

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import subprocess
 import sys
@@ -21,16 +22,16 @@ runner = CliRunner()
 def run(*args: str) -> tuple[int, str]:
     res = runner.invoke(app, list(args))
     text = res.stdout
-    try:
+    with contextlib.suppress(ValueError):  # stderr mixed into stdout
         text += res.stderr
-    except ValueError:  # stderr mixed into stdout
-        pass
     return res.exit_code, text
 
 
 def test_cli_modules_stay_light() -> None:
     """``prsa --help`` must not import the simulator's heavy dependencies."""
-    code = "import sys, prsa_cli.cli.app; bad = {'pymunk', 'numba', 'PIL', 'numpy'} & set(sys.modules); print(sorted(bad))"
+    code = (
+        "import sys, prsa_cli.cli.app; print(sorted({'pymunk', 'numba', 'PIL', 'numpy'} & set(sys.modules)))"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]"
 
@@ -100,8 +101,15 @@ def _map(tmp: Path, pixels: np.ndarray | None = None, **meta: object) -> Path:
     if pixels is None:
         pixels = np.full((40, 40), 254, dtype=np.uint8)
     Image.fromarray(pixels.astype(np.uint8), mode="L").save(tmp / "m.pgm")
-    doc = {"image": "m.pgm", "resolution": 0.05, "origin": [0.0, 0.0, 0.0], "negate": 0,
-           "occupied_thresh": 0.65, "free_thresh": 0.196, **meta}  # fmt: skip
+    doc = {
+        "image": "m.pgm",
+        "resolution": 0.05,
+        "origin": [0.0, 0.0, 0.0],
+        "negate": 0,
+        "occupied_thresh": 0.65,
+        "free_thresh": 0.196,
+        **meta,
+    }
     (tmp / "m.yaml").write_text(yaml.safe_dump(doc))
     return tmp / "m.yaml"
 
@@ -131,44 +139,85 @@ b = [5.0, 4.0]
 BAD_CASES = {
     # case: (builder, command, words the message must contain)
     "missing image": (lambda t: _map(t, image="nowhere.pgm"), "show", ["m.yaml", "image", "does not exist"]),
-    "zero resolution": (lambda t: _map(t, resolution=0.0), "show", ["m.yaml", "resolution", "greater than 0"]),
+    "zero resolution": (
+        lambda t: _map(t, resolution=0.0),
+        "show",
+        ["m.yaml", "resolution", "greater than 0"],
+    ),
     "negative resolution": (lambda t: _map(t, resolution=-0.05), "show", ["resolution", "greater than 0"]),
-    "occupied_thresh > 1": (lambda t: _map(t, occupied_thresh=1.5), "show", ["occupied_thresh", "less than or equal to 1"]),
+    "occupied_thresh > 1": (
+        lambda t: _map(t, occupied_thresh=1.5),
+        "show",
+        ["occupied_thresh", "less than or equal to 1"],
+    ),
     "free_thresh >= occupied": (lambda t: _map(t, free_thresh=0.8), "show", ["free_thresh", "must be below"]),
     "no free space": (lambda t: _map(t, np.zeros((30, 30))), "show", ["m.yaml", "image", "no free space"]),
     "unknown map mode": (lambda t: _map(t, mode="fancy"), "show", ["mode", "trinary"]),
     "empty map file": (lambda t: _file(t, "e.yaml", ""), "show", ["e.yaml", "empty"]),
-    "no reachable pair": (lambda t: _world(t, WALLED_ROOM), "check", ["w.toml", "spawn_regions", "no reachable"]),
+    "no reachable pair": (
+        lambda t: _world(t, WALLED_ROOM),
+        "check",
+        ["w.toml", "spawn_regions", "no reachable"],
+    ),
     "start inside an obstacle": (
-        lambda t: _world(t, GOOD.replace("start = [1.0, 5.0]", "start = [4.1, 3.2]")), "show",
+        lambda t: _world(t, GOOD.replace("start = [1.0, 5.0]", "start = [4.1, 3.2]")),
+        "show",
         ["w.toml", "tasks[0].start", "inside an obstacle"],
     ),
     "start in collision distance": (
-        lambda t: _world(t, GOOD.replace("start = [1.0, 5.0]", "start = [4.7, 3.0]")), "show",
+        lambda t: _world(t, GOOD.replace("start = [1.0, 5.0]", "start = [4.7, 3.0]")),
+        "show",
         ["tasks[0].start", "collision"],
     ),
     "unreachable goal": (
-        lambda t: _world(t, WALLED_ROOM + "[[tasks]]\nstart = [1.0, 1.0]\ngoal = [8.0, 2.0]\n"), "show",
+        lambda t: _world(t, WALLED_ROOM + "[[tasks]]\nstart = [1.0, 1.0]\ngoal = [8.0, 2.0]\n"),
+        "show",
         ["tasks[0].goal", "not reachable"],
     ),
-    "NaN coordinate": (lambda t: _world(t, GOOD.replace("center = [4.0, 3.0]", "center = [nan, 3.0]")), "show",
-                       ["w.toml", "obstacles[0].center[0]", "finite"]),
-    "inf coordinate": (lambda t: _world(t, GOOD.replace("bounds = [0.0, 0.0, 8.0, 6.0]", "bounds = [0.0, 0.0, inf, 6.0]")),
-                       "show", ["bounds[2]", "finite"]),
-    "NaN in a map origin": (lambda t: _map(t, origin=[float("nan"), 0.0, 0.0]), "show", ["origin[0]", "finite"]),
-    "unknown obstacle type": (lambda t: _world(t, GOOD.replace('type = "box"', 'type = "triangle"')), "show",
-                              ["w.toml", "obstacles[0].type", "unknown obstacle type 'triangle'", "segment, box"]),
-    "empty world file": (lambda t: _world(t, "# nothing here\n\n"), "show", ["w.toml", "empty"]),
-    "unknown field": (lambda t: _world(t, GOOD.replace("radius = 0.3", "radios = 0.3")), "show",
-                      ["dynamic[0]", "radios"]),
-    "non-positive size": (lambda t: _world(t, GOOD.replace("size = [1.0, 1.0]", "size = [0.0, 1.0]")), "show",
-                          ["obstacles[0].size[0]", "greater than 0"]),
-    "non-convex polygon": (
-        lambda t: _world(t, GOOD + '[[obstacles]]\ntype = "polygon"\nvertices = [[0,0],[2,0],[1,0.2],[2,2],[0,2]]\n'),
-        "show", ["obstacles[1]", "not convex"],
+    "NaN coordinate": (
+        lambda t: _world(t, GOOD.replace("center = [4.0, 3.0]", "center = [nan, 3.0]")),
+        "show",
+        ["w.toml", "obstacles[0].center[0]", "finite"],
     ),
-    "dynamic obstacle in a wall": (lambda t: _world(t, GOOD.replace("center = [2.0, 1.0]", "center = [4.0, 3.0]")),
-                                   "show", ["dynamic[0].center", "overlaps"]),
+    "inf coordinate": (
+        lambda t: _world(t, GOOD.replace("bounds = [0.0, 0.0, 8.0, 6.0]", "bounds = [0.0, 0.0, inf, 6.0]")),
+        "show",
+        ["bounds[2]", "finite"],
+    ),
+    "NaN in a map origin": (
+        lambda t: _map(t, origin=[float("nan"), 0.0, 0.0]),
+        "show",
+        ["origin[0]", "finite"],
+    ),
+    "rotated map": (lambda t: _map(t, origin=[0.0, 0.0, 0.5]), "show", ["m.yaml", "origin", "rotated map"]),
+    "unknown obstacle type": (
+        lambda t: _world(t, GOOD.replace('type = "box"', 'type = "triangle"')),
+        "show",
+        ["w.toml", "obstacles[0].type", "unknown obstacle type 'triangle'", "segment, box"],
+    ),
+    "empty world file": (lambda t: _world(t, "# nothing here\n\n"), "show", ["w.toml", "empty"]),
+    "unknown field": (
+        lambda t: _world(t, GOOD.replace("radius = 0.3", "radios = 0.3")),
+        "show",
+        ["dynamic[0]", "radios"],
+    ),
+    "non-positive size": (
+        lambda t: _world(t, GOOD.replace("size = [1.0, 1.0]", "size = [0.0, 1.0]")),
+        "show",
+        ["obstacles[0].size[0]", "greater than 0"],
+    ),
+    "non-convex polygon": (
+        lambda t: _world(
+            t, GOOD + '[[obstacles]]\ntype = "polygon"\nvertices = [[0,0],[2,0],[1,0.2],[2,2],[0,2]]\n'
+        ),
+        "show",
+        ["obstacles[1]", "not convex"],
+    ),
+    "dynamic obstacle in a wall": (
+        lambda t: _world(t, GOOD.replace("center = [2.0, 1.0]", "center = [4.0, 3.0]")),
+        "show",
+        ["dynamic[0].center", "overlaps"],
+    ),
     "TOML syntax": (lambda t: _world(t, "bounds = [0, 0, 1"), "show", ["w.toml", "invalid TOML"]),
     "no such world": (lambda t: t / "nope.toml", "show", ["nope.toml", "no such world file"]),
     "unknown name": (lambda t: Path("senv9"), "show", ["unknown world 'senv9'", "train"]),

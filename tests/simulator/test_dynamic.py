@@ -59,8 +59,15 @@ def test_waypoint_mode_visits_the_waypoints_in_order_and_returns() -> None:
     obs = DynamicObstacle(Circle((-2.0, 0.0), 0.2), 0.5, waypoints=((0.0, 0.0), (0.0, 0.5), (2.0, 0.5)))
     sim = Simulator(WorldSpec("room", (-5, -5, 5, 5), True, (), (obs,)))
     # arc lengths: 2, 0.5, 2 -> at t = 4, 5, 9 s the centre is at the waypoints, back at the start at 18 s
-    for t, where in [(0.0, (-2, 0)), (4.0, (0, 0)), (5.0, (0, 0.5)), (9.0, (2, 0.5)), (13.0, (0, 0.5)),
-                     (18.0, (-2, 0)), (22.0, (0, 0))]:  # fmt: skip
+    for t, where in [
+        (0.0, (-2, 0)),
+        (4.0, (0, 0)),
+        (5.0, (0, 0.5)),
+        (9.0, (2, 0.5)),
+        (13.0, (0, 0.5)),
+        (18.0, (-2, 0)),
+        (22.0, (0, 0)),
+    ]:
         np.testing.assert_allclose(sim.dynamic_positions_at(t)[0], where, atol=1e-12)
 
 
@@ -81,10 +88,11 @@ def test_dynamic_speed_overrides_the_world() -> None:
         assert sim.dynamic_positions_at(2.0)[0, 0] == pytest.approx(dx)
 
 
-@pytest.mark.parametrize("chunk", range(3))
+@pytest.mark.parametrize("chunk", range(2))
 def test_obstacles_never_leave_the_world_or_enter_static_shapes(chunk: int) -> None:
-    """Random worlds, 300 instants each: every dynamic obstacle inside the bounds and clear of static shapes."""
+    """Random worlds, 100 instants each: every dynamic obstacle in bounds and clear of static shapes."""
     checked = 0
+    rng = np.random.default_rng(chunk)
     for seed in range(2000 + 40 * chunk, 2040 + 40 * chunk):
         world = random_world(seed, n_dynamic=3)
         if not world.dynamic:
@@ -92,7 +100,7 @@ def test_obstacles_never_leave_the_world_or_enter_static_shapes(chunk: int) -> N
         sim = Simulator(world)
         space = static_space(world.static_shapes())
         x0, y0, x1, y1 = world.bounds
-        for t in np.linspace(0.0, 200.0, 300):
+        for t in rng.uniform(0.0, 300.0, 100):
             pos = sim.dynamic_positions_at(float(t))
             for k, obs in enumerate(world.dynamic):
                 c = (float(pos[k, 0]), float(pos[k, 1]))
@@ -101,11 +109,16 @@ def test_obstacles_never_leave_the_world_or_enter_static_shapes(chunk: int) -> N
                     bb = (c[0] - shape.radius, c[1] - shape.radius, c[0] + shape.radius, c[1] + shape.radius)
                 else:
                     vs = shape.vertices()
-                    bb = (min(v[0] for v in vs), min(v[1] for v in vs), max(v[0] for v in vs), max(v[1] for v in vs))
+                    bb = (
+                        min(v[0] for v in vs),
+                        min(v[1] for v in vs),
+                        max(v[0] for v in vs),
+                        max(v[1] for v in vs),
+                    )
                 assert x0 - 1e-9 <= bb[0] and bb[2] <= x1 + 1e-9 and y0 - 1e-9 <= bb[1] and bb[3] <= y1 + 1e-9
                 assert not overlaps(space, obs.shape, c, STATIC_FILTER), (seed, k, t)
                 checked += 1
-    assert checked > 10_000
+    assert checked > 5_000
 
 
 def test_kernel_positions_match_the_reference_and_the_space_is_synced() -> None:

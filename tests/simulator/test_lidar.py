@@ -37,7 +37,9 @@ def _oracle_check(sim: Simulator, rng: np.random.Generator, n_poses: int) -> int
     x0, y0, x1, y1 = sim.world.bounds
     checked = 0
     for _ in range(n_poses):
-        pose = Pose(float(rng.uniform(x0, x1)), float(rng.uniform(y0, y1)), float(rng.uniform(-math.pi, math.pi)))
+        pose = Pose(
+            float(rng.uniform(x0, x1)), float(rng.uniform(y0, y1)), float(rng.uniform(-math.pi, math.pi))
+        )
         sim.teleport(pose, float(rng.uniform(0.0, 60.0)))
         space = sim.space
         ref = scan_pymunk(space, pose, sim.lidar, OBSTACLE_FILTER, sim.beam_angles)
@@ -53,7 +55,9 @@ def _oracle_check(sim: Simulator, rng: np.random.Generator, n_poses: int) -> int
             if abs(q.distance - D_COLL) > 1e-6:
                 probe = pymunk.Circle(pymunk.Body(body_type=pymunk.Body.KINEMATIC), D_COLL)
                 probe.body.position = (pose.x, pose.y)
-                probe.filter = pymunk.ShapeFilter(categories=pymunk.ShapeFilter.ALL_CATEGORIES(), mask=OBSTACLE_FILTER.mask)
+                probe.filter = pymunk.ShapeFilter(
+                    categories=pymunk.ShapeFilter.ALL_CATEGORIES(), mask=OBSTACLE_FILTER.mask
+                )
                 assert sim.collided == bool(space.shape_query(probe))
         else:
             assert sim.nearest_distance == math.inf
@@ -84,8 +88,14 @@ def test_numpy_scan_matches_pymunk_on_random_worlds() -> None:
         _oracle_check(sim, rng, 3)
 
 
-@pytest.mark.parametrize("cfg", [LidarConfig(n_beams=730), LidarConfig(n_beams=360, fov_deg=360.0, range_max=3.0),
-                                 LidarConfig(n_beams=7, fov_deg=30.0, range_min=0.5)])  # fmt: skip
+@pytest.mark.parametrize(
+    "cfg",
+    [
+        LidarConfig(n_beams=730),
+        LidarConfig(n_beams=360, fov_deg=360.0, range_max=3.0),
+        LidarConfig(n_beams=7, fov_deg=30.0, range_min=0.5),
+    ],
+)
 def test_other_sensor_layouts_match_pymunk(cfg: LidarConfig) -> None:
     rng = np.random.default_rng(3)
     for seed in range(900, 910):
@@ -97,10 +107,15 @@ def test_other_sensor_layouts_match_pymunk(cfg: LidarConfig) -> None:
 @settings(max_examples=80, deadline=None)
 @given(
     kind=st.sampled_from(["box", "circle", "segment", "polygon"]),
-    x=st.floats(-3, 3), y=st.floats(-3, 3), size=st.floats(0.05, 2.0), angle=st.floats(-4, 4),
+    x=st.floats(-3, 3),
+    y=st.floats(-3, 3),
+    size=st.floats(0.05, 2.0),
+    angle=st.floats(-4, 4),
     th=st.floats(-4, 4),
-)  # fmt: skip
-def test_single_shape_anywhere_matches_pymunk(kind: str, x: float, y: float, size: float, angle: float, th: float) -> None:
+)
+def test_single_shape_anywhere_matches_pymunk(
+    kind: str, x: float, y: float, size: float, angle: float, th: float
+) -> None:
     """One shape at any place, size and angle around a robot at the origin (including the robot inside it)."""
     shape = {
         "box": Box((x, y), (size, 0.5 * size + 0.05), angle),
@@ -128,7 +143,7 @@ def test_hand_worked_scan_in_a_square_room() -> None:
 
 
 def test_range_limits() -> None:
-    """No hit reads range_max; hits closer than range_min read range_min; inside an obstacle reads range_min."""
+    """No hit reads range_max; closer than range_min reads range_min, as does a start inside an obstacle."""
     cfg = LidarConfig(range_min=0.15, range_max=8.0)
     empty = Simulator(WorldSpec("void", (-50, -50, 50, 50), False), lidar=cfg)
     empty.reset(Pose(0, 0, 0), np.random.default_rng(0))

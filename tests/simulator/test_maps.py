@@ -48,7 +48,10 @@ def test_every_shared_map_can_be_driven_without_passing_through_walls(shared_map
 
             def check(s: Simulator) -> None:
                 space = s.space
-                assert footprint_penetration(space, s.pose.x, s.pose.y, s.robot.radius, STATIC_FILTER.mask) < 1e-6
+                assert (
+                    footprint_penetration(space, s.pose.x, s.pose.y, s.robot.radius, STATIC_FILTER.mask)
+                    < 1e-6
+                )
                 near = space.point_query_nearest(tuple(s.pose[:2]), 1e9, STATIC_FILTER)
                 assert abs(near.distance - s.nearest_distance) < 1e-6
                 assert s.collided == (near.distance <= D_COLL)
@@ -61,8 +64,15 @@ def test_every_shared_map_can_be_driven_without_passing_through_walls(shared_map
 
 def _write_map(tmp: Path, pixels: np.ndarray, **meta: object) -> Path:
     Image.fromarray(pixels.astype(np.uint8), mode="L").save(tmp / "m.pgm")
-    doc = {"image": "m.pgm", "resolution": 0.1, "origin": [-1.0, -2.0, 0.0], "negate": 0,
-           "occupied_thresh": 0.65, "free_thresh": 0.196, **meta}  # fmt: skip
+    doc = {
+        "image": "m.pgm",
+        "resolution": 0.1,
+        "origin": [-1.0, -2.0, 0.0],
+        "negate": 0,
+        "occupied_thresh": 0.65,
+        "free_thresh": 0.196,
+        **meta,
+    }
     import yaml
 
     (tmp / "m.yaml").write_text(yaml.safe_dump(doc))

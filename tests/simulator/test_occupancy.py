@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections import deque
 
@@ -26,8 +27,12 @@ def test_axis_aligned_box_on_the_grid_marks_exactly_its_cells() -> None:
 
 @pytest.mark.parametrize(
     "shape",
-    [Box((2.03, 1.97), (1.3, 0.7), 0.6), Circle((2.11, 2.04), 0.77), Segment((0.3, 0.41), (3.6, 2.93)),
-     Polygon(((0.5, 0.5), (3.1, 1.0), (1.7, 3.4)))],  # fmt: skip
+    [
+        Box((2.03, 1.97), (1.3, 0.7), 0.6),
+        Circle((2.11, 2.04), 0.77),
+        Segment((0.3, 0.41), (3.6, 2.93)),
+        Polygon(((0.5, 0.5), (3.1, 1.0), (1.7, 3.4))),
+    ],
 )
 def test_rasterisation_is_exact_at_the_cell_level(shape: object) -> None:
     """Occupied iff the shape meets the cell interior: checked by dense point sampling inside each cell."""
@@ -43,7 +48,9 @@ def test_rasterisation_is_exact_at_the_cell_level(shape: object) -> None:
             xs, ys = np.meshgrid(x0 + offs, y0 + offs)
             d = static_distance(world, np.column_stack([xs.ravel(), ys.ravel()]))
             # a sample within half a sample spacing of the shape: the cell certainly meets it
-            certainly = bool((d <= 0.0).any()) if not isinstance(shape, Segment) else bool((d < 0.2 / k / 2).any())
+            certainly = (
+                bool((d <= 0.0).any()) if not isinstance(shape, Segment) else bool((d < 0.2 / k / 2).any())
+            )
             possibly = bool((d < 0.2 / k * 0.75).any())
             if certainly:
                 assert g.data[r, c], (r, c)
@@ -52,8 +59,11 @@ def test_rasterisation_is_exact_at_the_cell_level(shape: object) -> None:
 
 
 @settings(max_examples=40, deadline=None)
-@given(mask=arrays(np.bool_, st.tuples(st.integers(1, 25), st.integers(1, 25)), elements=st.booleans()),
-       radius=st.floats(0.0, 4.5), border=st.booleans())  # fmt: skip
+@given(
+    mask=arrays(np.bool_, st.tuples(st.integers(1, 25), st.integers(1, 25)), elements=st.booleans()),
+    radius=st.floats(0.0, 4.5),
+    border=st.booleans(),
+)
 def test_inflation_matches_brute_force(mask: np.ndarray, radius: float, border: bool) -> None:
     out = _dilate(mask, radius, border)
     rows, cols = mask.shape
@@ -99,7 +109,13 @@ def _bfs_components(free: np.ndarray) -> int:
                 for dr in (-1, 0, 1):
                     for dc in (-1, 0, 1):
                         rr, cc = r + dr, c + dc
-                        if (dr or dc) and 0 <= rr < rows and 0 <= cc < cols and free[rr, cc] and not seen[rr, cc]:
+                        if (
+                            (dr or dc)
+                            and 0 <= rr < rows
+                            and 0 <= cc < cols
+                            and free[rr, cc]
+                            and not seen[rr, cc]
+                        ):
                             if dr and dc and not (free[r + dr, c] or free[r, c + dc]):
                                 continue
                             seen[rr, cc] = True
@@ -123,5 +139,5 @@ def test_components_and_paths_match_a_python_reference(mask: np.ndarray) -> None
         if path is not None:
             cells = [g.cell_of(x, y) for x, y in path]
             assert cells[0] == (r0, c0) and cells[-1] == (r1, c1)
-            for (ra, ca), (rb, cb) in zip(cells[:-1], cells[1:], strict=True):
+            for (ra, ca), (rb, cb) in itertools.pairwise(cells):
                 assert max(abs(ra - rb), abs(ca - cb)) == 1 and not mask[rb, cb]

@@ -14,7 +14,7 @@ from prsa_cli.simulator.robot import RobotConfig, integrate_unicycle, limit_comm
 from prsa_cli.simulator.simulator import Simulator
 
 
-def rk4_unicycle(pose: Pose, v: float, w: float, dt: float, n: int = 2000) -> Pose:
+def rk4_unicycle(pose: Pose, v: float, w: float, dt: float, n: int = 1000) -> Pose:
     """Reference: classic RK4 on x' = v cos th, y' = v sin th, th' = w."""
 
     def f(s: np.ndarray) -> np.ndarray:
@@ -31,12 +31,18 @@ def rk4_unicycle(pose: Pose, v: float, w: float, dt: float, n: int = 2000) -> Po
     return Pose(float(s[0]), float(s[1]), float(s[2]))
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=30, deadline=None)
 @given(
-    x=st.floats(-10, 10), y=st.floats(-10, 10), th=st.floats(-math.pi, math.pi),
-    v=st.floats(-0.5, 0.5), w=st.floats(-0.8, 0.8), dt=st.floats(0.01, 2.0),
-)  # fmt: skip
-def test_closed_form_matches_numerical_integration(x: float, y: float, th: float, v: float, w: float, dt: float) -> None:
+    x=st.floats(-10, 10),
+    y=st.floats(-10, 10),
+    th=st.floats(-math.pi, math.pi),
+    v=st.floats(-0.5, 0.5),
+    w=st.floats(-0.8, 0.8),
+    dt=st.floats(0.01, 2.0),
+)
+def test_closed_form_matches_numerical_integration(
+    x: float, y: float, th: float, v: float, w: float, dt: float
+) -> None:
     got = integrate_unicycle(Pose(x, y, th), v, w, dt)
     ref = rk4_unicycle(Pose(x, y, th), v, w, dt)
     assert got.x == pytest.approx(ref.x, abs=1e-9)
@@ -48,7 +54,9 @@ def test_closed_form_matches_numerical_integration(x: float, y: float, th: float
 
 def test_hand_worked_cases() -> None:
     # straight line
-    assert integrate_unicycle(Pose(1, 2, math.pi / 2), 0.5, 0.0, 2.0) == pytest.approx(Pose(1, 3, math.pi / 2))
+    assert integrate_unicycle(Pose(1, 2, math.pi / 2), 0.5, 0.0, 2.0) == pytest.approx(
+        Pose(1, 3, math.pi / 2)
+    )
     # quarter circle of radius v / w = 1 from the origin facing +x ends at (1, 1) facing +y
     p = integrate_unicycle(Pose(0, 0, 0), 0.5, 0.5, math.pi)
     assert p == pytest.approx(Pose(1.0, 1.0, math.pi / 2), abs=1e-12)

@@ -137,3 +137,24 @@ def test_reset_builds_a_fresh_space_and_checks_its_arguments() -> None:
         Simulator(load_world("train")).step(0.1, 0.0)
     with pytest.raises(ValueError):
         Simulator(load_world("train"), dt=0.0)
+
+
+def test_kernels_compile_in_memory_when_the_numba_cache_is_unavailable(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """numba refuses cache=True without a writable cache directory; the kernels must still compile."""
+    import numba
+
+    from prsa_cli.simulator._kernels import _jit
+
+    real = numba.njit
+
+    def njit(*args: object, cache: bool = False, **kw: object) -> object:
+        if cache:
+            raise RuntimeError("cannot cache function 'f': no locator available for file '/ro/f.py'")
+        return real(*args, **kw)
+
+    monkeypatch.setattr(numba, "njit", njit)
+    with pytest.warns(RuntimeWarning, match="numba cache unavailable"):
+        f = _jit(lambda x: 2 * x + 1)
+    assert f(20) == 41

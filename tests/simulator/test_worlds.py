@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 
 import numpy as np
@@ -13,7 +14,13 @@ from prsa_cli.simulator.geometry import Box
 from prsa_cli.simulator.physics import OBSTACLE_FILTER, STATIC_FILTER, static_space
 from prsa_cli.simulator.render import OBSTACLE, ROBOT, render
 from prsa_cli.simulator.simulator import D_COLL, Simulator
-from prsa_cli.simulator.tasks import DEFAULT_CLEARANCE, PATH_CLEARANCE, dynamic_lanes, evaluation_tasks, reachability
+from prsa_cli.simulator.tasks import (
+    DEFAULT_CLEARANCE,
+    PATH_CLEARANCE,
+    dynamic_lanes,
+    evaluation_tasks,
+    reachability,
+)
 from tests.simulator.conftest import follow_path
 from tests.simulator.test_simulator import footprint_penetration
 
@@ -48,9 +55,14 @@ def test_world_matches_the_paper_description(name: str) -> None:
     if name == "denv0":
         assert len(world.dynamic) >= 4
         # narrow passages: doorways in the partitions between 1.0 and 1.7 m
-        walls_y2 = sorted((o for o in world.obstacles if isinstance(o, Box) and abs(o.center[1] - 2) < 1e-9),
-                          key=lambda b: b.center[0])  # fmt: skip
-        gaps = [b.center[0] - b.size[0] / 2 - (a.center[0] + a.size[0] / 2) for a, b in zip(walls_y2, walls_y2[1:], strict=False)]
+        walls_y2 = sorted(
+            (o for o in world.obstacles if isinstance(o, Box) and abs(o.center[1] - 2) < 1e-9),
+            key=lambda b: b.center[0],
+        )
+        gaps = [
+            b.center[0] - b.size[0] / 2 - (a.center[0] + a.size[0] / 2)
+            for a, b in itertools.pairwise(walls_y2)
+        ]
         assert gaps and all(1.0 <= g <= 1.7 for g in gaps)
 
 
@@ -65,7 +77,7 @@ def test_world_renders(name: str) -> None:
     img = sim.render(goal=task.goal)
     assert img.dtype == np.uint8 and img.ndim == 3 and img.shape[2] == 3
     assert img.shape[0] == pytest.approx(800, abs=2) or img.shape[1] == pytest.approx(800, abs=2)
-    colors = {tuple(c) for c in img.reshape(-1, 3)[:: 7].tolist()}
+    colors = {tuple(c) for c in img.reshape(-1, 3)[::7].tolist()}
     assert ROBOT in colors
     assert (OBSTACLE in colors) == bool(world.obstacles)
     # the robot is drawn where it is: 0.15 m behind its centre (off the heading mark) is robot-coloured
@@ -94,7 +106,10 @@ def test_evaluation_tasks_are_fixed_clear_and_reachable(name: str) -> None:
             assert q.distance >= DEFAULT_CLEARANCE - 1e-9  # pymunk: clear of static obstacles
             for lane in lanes:  # and of the dynamic obstacles' lanes
                 lane_space = static_space((lane,))
-                assert lane_space.point_query_nearest(p, 1e9, OBSTACLE_FILTER).distance >= DEFAULT_CLEARANCE - 1e-9
+                assert (
+                    lane_space.point_query_nearest(p, 1e9, OBSTACLE_FILTER).distance
+                    >= DEFAULT_CLEARANCE - 1e-9
+                )
         assert reach.label_at(*t.start[:2]) == reach.label_at(*t.goal) > 0
         assert math.dist(t.start[:2], t.goal) >= 0.5
         assert any(r.contains(*t.start[:2]) for r in world.spawn_regions)

@@ -1,0 +1,108 @@
+"""The pipeline against a real ``mlflow server`` on 127.0.0.1 (a random free port).
+
+The server proxies artifacts (``mlflow-artifacts:/``), so this also exercises the
+download path of ``prsa eval`` and ``prsa table``. The local training state
+(checkpoints with the replay buffer) still goes to ``PRSA_RUNS_DIR``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import time
+import urllib.request
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+from typer.testing import CliRunner
+
+from prsa_cli.cli.app import app
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+@pytest.fixture
+def mlflow_server(fast_tmp: Path, store_template: Path) -> Iterator[str]:
+    tmp_path = fast_tmp
+    db = tmp_path / "server.db"
+    shutil.copyfile(store_template, db)  # an already migrated schema: the server starts in seconds
+    port = _free_port()
+    url = f"http://127.0.0.1:{port}"
+    env = {k: v for k, v in os.environ.items() if k != "MLFLOW_TRACKING_URI"}
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "mlflow",
+            "server",
+            "--backend-store-uri",
+            f"sqlite:///{db}",
+            "--artifacts-destination",
+            str(tmp_path / "server-artifacts"),
+            "--host",
+            "127.0.0.1",
+            "--port",
+            str(port),
+            "--workers",
+            "1",
+        ],
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
+    )
+    try:
+        deadline = time.monotonic() + 180
+        while True:
+            try:
+                with urllib.request.urlopen(f"{url}/health", timeout=2) as response:
+                    if response.status == 200:
+                        break
+            except OSError:
+                pass
+            if proc.poll() is not None or time.monotonic() > deadline:
+                raise RuntimeError("mlflow server did not start")
+            time.sleep(0.5)
+        yield url
+    finally:
+        os.killpg(proc.pid, signal.SIGTERM)
+        try:
+            proc.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+
+
+def test_pipeline_on_a_tracking_server(
+    mlflow_server: str, store_dir: Path, tiny_spec: Path, monkeypatch: pytest.MonkeyPatch, tmp_path: Path
+) -> None:
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", mlflow_server)
+    runner = CliRunner()
+    for args in (
+        ["train", str(tiny_spec), "--exp", "tiny", "--seed", "0"],
+        ["eval", "--exp", "tiny"],
+        ["table", "tiny", "--spec", str(tiny_spec), "--out", str(tmp_path / "out")],
+    ):
+        result = runner.invoke(app, args)
+        assert result.exit_code == 0, result.output
+    rows = json.loads(runner.invoke(app, ["runs", "--json"]).output)
+    assert {(r["configuration"], r["status"]) for r in rows} == {("irsac", "FINISHED"), ("apf", "FINISHED")}
+
+    from mlflow.tracking import MlflowClient
+
+    client = MlflowClient(tracking_uri=mlflow_server)
+    run = client.get_run(next(r["run_id"] for r in rows if r["configuration"] == "irsac"))
+    assert run.info.artifact_uri.startswith("mlflow-artifacts:")
+    assert "model/final.pt" in {a.path for a in client.list_artifacts(run.info.run_id, "model")}
+    assert (tmp_path / "out" / "tiny.md").read_text().count("IRSAC") == 2  # train and senv0 rows
+    assert not (store_dir / "mlflow.db").exists()  # nothing went to the embedded store
+    assert (store_dir / "local" / run.info.run_id / "checkpoints").is_dir()

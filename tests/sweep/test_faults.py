@@ -1,0 +1,114 @@
+"""Faults on the local pool: a worker killed mid-job is retried from its checkpoint, and an
+interrupted sweep continues with `--resume` without training anything finished again."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from tests.sweep.conftest import assert_same_metrics, histories, open_store, subprocess_env, train_runs
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def _first_checkpoint(runs: Path, exclude: set[str], deadline: float) -> tuple[str, Path]:
+    """(run id, checkpoint file) of the first run not in ``exclude`` that has written a checkpoint."""
+    while time.monotonic() < deadline:
+        for ckpt in sorted((runs / "local").glob("*/checkpoints/ckpt_*.pt")):
+            run_id = ckpt.parents[1].name
+            if run_id not in exclude:
+                return run_id, ckpt
+        time.sleep(0.05)
+    pytest.fail("no checkpoint appeared in time")
+
+
+def test_killed_worker_is_retried_from_its_checkpoint(
+    store_dir: Path, spec_file: Path, reference: Any
+) -> None:
+    """SIGKILL the worker after its first checkpoint: `prsa sweep` retries the job, the retry
+    resumes the same run from that checkpoint, and the final metrics equal an uninterrupted run."""
+    cmd = [sys.executable, "-m", "prsa_cli.cli.app", "sweep", str(spec_file), "-c", "r1", "-s", "0"]
+    proc = subprocess.Popen(
+        [*cmd, "--retries", "1"],
+        cwd=store_dir.parent,
+        env=subprocess_env(store_dir),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+    try:
+        run_id, ckpt = _first_checkpoint(store_dir, set(), time.monotonic() + 150)
+        step = int(ckpt.stem.split("_")[1])
+        pid = int(open_store().client.get_run(run_id).data.tags["prsa.pid"])
+        assert pid != proc.pid  # the worker, not the driver
+        os.kill(pid, signal.SIGKILL)
+        out, _ = proc.communicate(timeout=240)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0, out
+    assert "died (killed by signal 9)" in out
+    store = open_store()
+    (run,) = train_runs(store, "tiny")  # resumed in place: no second run
+    assert run.info.run_id == run_id
+    assert run.info.status == "FINISHED"
+    assert run.data.tags["prsa.resumes"] == "1"
+    assert run.data.tags["prsa.sweep.attempts"] == "2"
+    assert "killed by signal 9" in run.data.tags["prsa.sweep.worker_died"]
+    assert step < 400 and run.data.tags["prsa.step"] == "400"
+    assert_same_metrics(histories(store, run_id), reference, resumed_at=step)
+
+
+def test_resume_skips_finished_jobs_and_continues_unfinished_ones(store_dir: Path, spec_file: Path) -> None:
+    """Seed 0 is trained first (by `prsa train`'s function); a sweep of seeds 0 and 1 skips it and
+    is stopped (as by Ctrl-C) while seed 1 trains; `--resume` continues seed 1's run from its
+    checkpoint and leaves seed 0 alone."""
+    from prsa_cli.experiments.runner import train_experiment
+    from prsa_cli.experiments.spec import load_experiment
+    from prsa_cli.experiments.sweep import SweepOptions, run_sweep
+
+    (first,) = train_experiment(load_experiment(spec_file, "tiny", seeds=[0], configurations=["r1"]))
+    spec = load_experiment(spec_file, "tiny", configurations=["r1"])
+    stop = threading.Event()
+    out: dict[str, Any] = {}
+    sweep = threading.Thread(target=lambda: out.update(r=run_sweep(spec, SweepOptions(), stop=stop)))
+    sweep.start()
+    try:
+        run_id, _ = _first_checkpoint(store_dir, {first.run_id}, time.monotonic() + 150)
+    finally:
+        stop.set()
+        sweep.join(180)
+    interrupted = out["r"]
+    assert interrupted.interrupted
+    assert [(s.job.seed, s.status) for s in interrupted.jobs] == [(0, "skipped"), (1, "KILLED")]
+    store = open_store()
+    killed = store.client.get_run(run_id)
+    assert killed.info.status == "KILLED"
+    stopped_at = int(killed.data.tags["prsa.step"])
+    assert 0 < stopped_at < 400
+
+    resumed = run_sweep(spec, SweepOptions(resume=True))
+    assert not resumed.interrupted
+    assert [(s.job.seed, s.status, s.run_id) for s in resumed.jobs] == [
+        (0, "skipped", first.run_id),
+        (1, "FINISHED", run_id),
+    ]
+    runs = {r.info.run_id: r for r in train_runs(store, "tiny")}
+    assert set(runs) == {first.run_id, run_id}  # nothing trained twice, no new run
+    assert runs[first.run_id].info.end_time == store.client.get_run(first.run_id).info.end_time
+    assert "prsa.resumes" not in runs[first.run_id].data.tags
+    again = runs[run_id]
+    assert again.info.status == "FINISHED" and again.data.tags["prsa.resumes"] == "1"
+    assert again.data.tags["prsa.step"] == "400"
+    # continued from the checkpoint, not from step 0: no episode before the stop is logged twice
+    steps = [m.step for m in store.client.get_metric_history(run_id, "charts/episodic_return")]
+    assert len(steps) == len(set(steps))
+    assert any(s <= stopped_at for s in steps) and max(steps) > stopped_at
