@@ -16,6 +16,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from itertools import pairwise
+from typing import Any
 
 import torch
 import torch.nn.functional as F  # noqa: N812 (the usual alias)
@@ -234,6 +235,63 @@ class EnsembleCritic(nn.Module):
             if i < last:
                 x = F.relu(x)
         return x.squeeze(-1)
+
+    def frozen_min(self, obs: Tensor, act: Tensor) -> Tensor:
+        """min_k Q_k(s, a), shape (B,), with the critics' weights frozen: the gradient reaches
+        ``act`` only. Same value and gradient as ``forward(obs, act, frozen=True).min(0)``,
+        but the backward runs through the minimising member of each sample only (the other
+        member's path carries zero gradient), which halves the actor step's critic work.
+        """
+        n, B = self.n, obs.shape[0]
+        with torch.no_grad():
+            feats = obs.unsqueeze(0).expand(n, B, -1) if self.encoder is None else self.encoder(obs)
+        params: list[Tensor] = []
+        for layer in self.layers:
+            assert isinstance(layer, EnsembleLinear)
+            params += [layer.weight.detach(), layer.bias.detach()]
+        out: Tensor = _FrozenEnsembleMin.apply(act, feats, *params)  # type: ignore[no-untyped-call]
+        return out
+
+
+class _FrozenEnsembleMin(torch.autograd.Function):
+    """min over an ensemble of ReLU MLPs with frozen weights; gradient w.r.t. the action
+    (the last input columns) through each sample's minimising member only."""
+
+    @staticmethod
+    def forward(ctx: Any, act: Tensor, feats: Tensor, *params: Tensor) -> Tensor:
+        n, B, _ = feats.shape
+        weights, biases = params[0::2], params[1::2]
+        x = torch.cat([feats, act.unsqueeze(0).expand(n, B, -1)], dim=-1)
+        masks = []
+        for i, (w, b) in enumerate(zip(weights, biases, strict=True)):
+            x = torch.baddbmm(b, x, w)
+            if i < len(weights) - 1:
+                x = F.relu(x)
+                masks.append(x > 0)
+        q_min, member = x.squeeze(-1).min(dim=0)
+        ctx.act_dim = act.shape[1]
+        ctx.save_for_backward(member, *masks, *weights)
+        return q_min
+
+    @staticmethod
+    def backward(ctx: Any, *grad_outputs: Tensor) -> tuple[Tensor | None, ...]:
+        grad = grad_outputs[0]
+        saved = ctx.saved_tensors
+        member, n_layers = saved[0], len(saved) // 2  # saved: member, L-1 masks, L weights
+        masks, weights = saved[1:n_layers], saved[n_layers:]
+        n, A = weights[0].shape[0], ctx.act_dim
+        d_act = grad.new_zeros(grad.shape[0], A)
+        for k in range(n):
+            rows = (member == k).nonzero().squeeze(1)
+            if rows.numel() == 0:
+                continue
+            dh = grad[rows].unsqueeze(1) * weights[-1][k, :, 0]  # d/d(last hidden)
+            for i in range(n_layers - 2, -1, -1):
+                dh = dh * masks[i][k, rows]  # ReLU'
+                w_in = weights[i][k] if i > 0 else weights[0][k, -A:]  # layer 0: action rows only
+                dh = dh @ w_in.t()
+            d_act[rows] = dh
+        return (d_act, None, *([None] * (2 * n_layers)))
 
 
 def make_encoder(

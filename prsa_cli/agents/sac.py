@@ -47,9 +47,9 @@ def sac_critic_loss(q: Tensor, target: Tensor) -> Tensor:
     return 0.5 * (q - target.unsqueeze(0)).pow(2).mean(dim=1).sum()
 
 
-def sac_actor_loss(log_prob: Tensor, q_pi: Tensor, alpha: Tensor) -> Tensor:
-    """mean_B (α·log π(ã|s) - min_i Q_i(s, ã)), eq. (7); ``q_pi`` is (n, B)."""
-    return (alpha * log_prob - q_pi.min(dim=0).values).mean()
+def sac_actor_loss(log_prob: Tensor, min_q_pi: Tensor, alpha: Tensor) -> Tensor:
+    """mean_B (α·log π(ã|s) - min_i Q_i(s, ã)), eq. (7); ``min_q_pi`` is (B,)."""
+    return (alpha * log_prob - min_q_pi).mean()
 
 
 def sac_alpha_loss(log_alpha: Tensor, log_prob: Tensor, target_entropy: float) -> Tensor:
@@ -167,8 +167,8 @@ class SAC:
         self.critic_opt.step()
 
         action, log_prob = self._actor_fn(batch.obs, self._noise(B))
-        q_pi = self._critic_fn(batch.obs, action, frozen=True)  # gradients reach the action only
-        loss_pi = sac_actor_loss(log_prob, q_pi, alpha)
+        min_q_pi = self.critic.frozen_min(batch.obs, action)  # gradient reaches the action only
+        loss_pi = sac_actor_loss(log_prob, min_q_pi, alpha)
         check_finite("losses/actor", loss_pi, update_index)
         loss = loss_pi
         if c.autotune_alpha:

@@ -548,6 +548,7 @@ def _train(
             progress.update(trainer.global_step)
             result = trainer.run()
             steps = result.global_step
+            progress.update(steps)
             if result.status == "interrupted":
                 status = "KILLED"
                 logger.set_tags(

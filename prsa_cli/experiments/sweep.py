@@ -272,7 +272,6 @@ class JobState:
     eval_run: str | None = None
     started_at: float = 0.0  # [s] wall clock of the current attempt's start
     wall_s: float = 0.0
-    skip_training: bool = False
 
 
 @dataclass
@@ -327,8 +326,12 @@ def check_options(spec: ExperimentSpec, options: SweepOptions) -> int:
 
 
 def plan_jobs(store: Store | None, spec: ExperimentSpec, options: SweepOptions) -> list[JobState]:
-    """One job per (configuration, seed), classified from the store (read-only)."""
-    experiment = store.experiment(spec.tracking_name) if store is not None else None
+    """One job per (configuration, seed), classified from the store (read-only).
+
+    Finished jobs are "done" (status "skipped"), except that with ``evaluate`` one that has no
+    evaluation yet stays queued: its worker finds it finished and only evaluates it.
+    """
+    found = store.experiment(spec.tracking_name) if store is not None else None
     index = {c.name: i for i, c in enumerate(spec.configurations)}
     states: list[JobState] = []
     live: list[str] = []
@@ -346,19 +349,17 @@ def plan_jobs(store: Store | None, spec: ExperimentSpec, options: SweepOptions) 
             evaluate=options.evaluate,
         )
         state = JobState(job, 0 if config.evaluation_only else config.training.total_steps)
-        runs = runs_of(store, experiment.experiment_id, job.spec_hash) if store and experiment else []
-        done = next((r for r in runs if is_finished(store, r)), None) if store else None
+        states.append(state)
+        if store is None or found is None:
+            continue
+        exp_id = str(found.experiment_id)
+        runs = runs_of(store, exp_id, job.spec_hash)
+        done = next((r for r in runs if is_finished(store, r)), None)
         if done is not None:
             _adopt(state, done)
-            if options.evaluate and evaluation_of(store, experiment.experiment_id, done.info.run_id) is None:  # type: ignore[union-attr,arg-type]
-                state.skip_training = True  # queued: the worker finds it finished and only evaluates it
-            else:
+            state.eval_run = evaluation_of(store, exp_id, state.run_id or "") if options.evaluate else None
+            if state.eval_run is not None or not options.evaluate:
                 state.state, state.status = "done", "skipped"
-                state.eval_run = (
-                    evaluation_of(store, experiment.experiment_id, done.info.run_id)  # type: ignore[union-attr,arg-type]
-                    if options.evaluate
-                    else None
-                )
         elif runs:
             newest = runs[0]
             status = tags.display_status(newest)
@@ -370,7 +371,6 @@ def plan_jobs(store: Store | None, spec: ExperimentSpec, options: SweepOptions) 
             elif options.resume and status in ("KILLED", "FAILED", "stale"):
                 state.job = replace(job, resume_run_id=str(newest.info.run_id))
                 _adopt(state, newest)
-        states.append(state)
     if live:
         raise InputError(
             "these jobs are being trained right now: "
@@ -509,6 +509,8 @@ def _drive(
                     s.job = replace(s.job, resume_run_id=resume_id)
                     s.state, s.message = "queued", f"retry {s.attempts}: {event.reason}"
                     queue.insert(0, s)
+                elif stopping:  # killed on request (a second Ctrl-C): resumable like a stopped job
+                    s.state, s.status, s.message = "killed", "KILLED", event.reason
                 else:
                     s.state, s.status = "failed", "FAILED"
                     s.message = f"worker died {s.attempts} time(s); last: {event.reason}"

@@ -187,11 +187,15 @@ class LocalBackend:
         self._signal_busy(signal.SIGKILL)
 
     def close(self) -> None:
+        """Stop the workers; a job still running (the driver failed) is asked to checkpoint first."""
+        busy = any(w.ticket is not None for w in self._workers)
+        if busy:
+            self.interrupt()
         for w in self._workers:
             with contextlib.suppress(OSError):
                 w.conn.send(None)
         for w in self._workers:
-            w.process.join(30)
+            w.process.join(120 if busy else 30)
             if w.process.is_alive():
                 w.process.kill()
                 w.process.join(5)
@@ -223,7 +227,8 @@ class RayBackend:
     """Ray tasks on an existing cluster (``--address``) or on a local instance at 127.0.0.1."""
 
     def __init__(self, options: SweepOptions, cpus_per_job: int, slots_needed: int) -> None:
-        ray = _import_ray(local=options.address is None)
+        address = options.address or os.environ.get("RAY_ADDRESS") or None  # Ray's own variable
+        ray = _import_ray(local=address is None)
         self._ray = ray
         self._owned = False  # this sweep started the instance: stop it at the end
         self._connected = False  # this sweep connected: disconnect at the end
@@ -231,8 +236,8 @@ class RayBackend:
         try:
             if ray.is_initialized():  # a test or a notebook connected already
                 pass
-            elif options.address is not None:
-                ray.init(address=options.address, **quiet)
+            elif address is not None:
+                ray.init(address=address, **quiet)
                 self._connected = True
             else:
                 ray.init(
@@ -243,7 +248,7 @@ class RayBackend:
                 )
                 self._owned = self._connected = True
         except (ConnectionError, ValueError, RuntimeError) as exc:
-            where = options.address or "a local instance"
+            where = address or "a local instance"
             first = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
             raise InputError(
                 f"cannot connect to the Ray cluster at {where}: {first}. Fix: check the address"
@@ -259,7 +264,7 @@ class RayBackend:
         self.slots = min(self.slots, max(slots_needed, 1))
         self.cpus_per_job = cpus_per_job
         self.cluster_cpus = cluster_cpus
-        self.address = options.address or "a local Ray instance on 127.0.0.1"
+        self.address = address or "a local Ray instance on 127.0.0.1"
         self._task = ray.remote(run_job).options(
             num_cpus=cpus_per_job, num_gpus=options.gpus_per_job, max_retries=0, name="prsa-sweep-job"
         )
@@ -272,16 +277,28 @@ class RayBackend:
         )
 
     def check_store(self, tracking_uri: str) -> None:
-        """An embedded SQLite store is one machine's file: refuse it on a multi-machine cluster."""
+        """Refuse a store the workers cannot reach: a SQLite file, or a server at localhost.
+
+        Both work on a one-machine cluster only; SQLite does not work over a network file system.
+        """
+        from urllib.parse import urlparse
+
         from prsa_cli.tracking.store import is_embedded
 
-        if not is_embedded(tracking_uri):
-            return
         here = socket.gethostname()
         others = sorted(
             {str(n.get("NodeManagerHostname", "?")) for n in self._ray.nodes() if n.get("Alive")} - {here}
         )
-        if others:
+        if not others:
+            return
+        host = urlparse(tracking_uri).hostname or ""
+        if host in ("localhost", "127.0.0.1", "::1"):
+            raise InputError(
+                f"MLFLOW_TRACKING_URI is {tracking_uri}, but the Ray cluster has nodes on other machines "
+                f"({', '.join(others)}), where {host} is not this machine. Fix: give the tracking server's "
+                "address as the workers reach it (a private network address, never a public one)."
+            )
+        if is_embedded(tracking_uri):
             raise InputError(
                 f"the tracking store is the embedded SQLite file {tracking_uri}, but the Ray cluster has "
                 f"nodes on other machines ({', '.join(others)}); SQLite does not work over a network. "

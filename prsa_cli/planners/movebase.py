@@ -188,7 +188,7 @@ class MoveBase:
             t0 = time.perf_counter()
             self._replan()
             self.times = StepTimes(time.perf_counter() - t0, None, None)
-            if self.state is State.GAVE_UP:
+            if self.gave_up:
                 return 0.0, 0.0
             if self.path is None:
                 if self.time - self.last_valid_plan > self.cfg.recovery.planner_patience:

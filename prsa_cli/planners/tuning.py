@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import itertools
 import json
+from collections.abc import Callable
 from typing import Any
 
 from prsa_cli.planners.config import APFConfig, MoveBaseConfig
@@ -48,6 +49,7 @@ def sweep(
     world: str = "train",
     n_tasks: int = 50,
     seed: int = 0,
+    on_row: Callable[[dict[str, Any]], None] | None = None,
 ) -> list[dict[str, Any]]:
     """Evaluate every configuration of ``grid`` (default: the module's) on ``n_tasks`` tasks of ``world``."""
     from prsa_cli.env.nav_env import MaplessNavEnv
@@ -67,6 +69,8 @@ def sweep(
         counts = {o: sum(e.outcome == o for e in episodes) for o in ("success", "collision", "lost")}
         steps = sum(e.steps for e in episodes if e.outcome == "success") / max(counts["success"], 1)
         rows.append({**params, **counts, "mean_success_steps": round(steps, 1)})
+        if on_row is not None:
+            on_row(rows[-1])
     rows.sort(key=lambda r: (-r["success"], r["collision"], r["mean_success_steps"]))
     return rows
 
@@ -85,8 +89,14 @@ def main() -> None:
     )
     args = parser.parse_args()
     grid = {k: tuple(json.loads(v) for v in vs.split(",")) for k, vs in (g.split("=", 1) for g in args.grid)}
-    for row in sweep(args.kind, grid or None, args.world, args.tasks):
+
+    def show(row: dict[str, Any]) -> None:
         print(" ".join(f"{k}={v}" for k, v in row.items()), flush=True)
+
+    rows = sweep(args.kind, grid or None, args.world, args.tasks, on_row=show)
+    print("best first:")
+    for row in rows:
+        show(row)
 
 
 if __name__ == "__main__":

@@ -1,12 +1,14 @@
 """The simulator: one robot with a LiDAR in a world of static and dynamic obstacles.
 
-Per :meth:`Simulator.step` (the hot path, one compiled kernel call in the common case):
+Per :meth:`Simulator.step` (the hot path: one numba call, ``_kernels.step_kernel``):
 
 1. the command is clipped to the robot's limits (:func:`~prsa_cli.simulator.robot.limit_command`);
 2. the pose advances by the exact unicycle solution over ``dt``;
 3. dynamic obstacles move to ``time + dt`` (closed-form ping-pong paths);
 4. the LiDAR scan, the exact nearest-obstacle distance and bearing, and the collision
-   flag are computed.
+   flag are computed;
+5. a motion into a static obstacle is cut at contact (see below);
+6. seeded sensor noise is added (Python, from the ``rng`` given to :meth:`Simulator.reset`).
 
 The robot passes through nothing static: a motion that would make the footprint
 (``RobotConfig.radius``) penetrate a wall or static obstacle stops at contact

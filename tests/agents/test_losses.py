@@ -177,6 +177,30 @@ def test_ensemble_critic_equals_separate_networks() -> None:
     np.testing.assert_allclose(_np(q.detach()), ref, rtol=1e-5, atol=1e-6)
 
 
+@pytest.mark.parametrize("ipaprec", [False, True])
+def test_frozen_min_equals_autograd_of_the_min(ipaprec: bool) -> None:
+    """The hand-written backward of min_k Q_k (argmin member only) vs autograd."""
+    torch.manual_seed(5)
+    cfg = SACConfig(critic_hidden=(6, 5), batch_size=4, buffer_size=8, ipaprec=ipaprec, lidar_slice=(0, 2))
+    agent = SAC(cfg, OBS, ACT, seed=0)
+    obs = torch.randn(64, OBS).abs()
+    act1 = torch.rand(64, ACT).mul(2).sub(1).requires_grad_(True)
+    act2 = act1.detach().clone().requires_grad_(True)
+    with torch.no_grad():  # centre member 1 on member 0, so each is the min for some samples
+        both = agent.critic(obs, act1)
+        agent.critic.layers[-1].bias[1] += (both[0] - both[1]).mean()
+    q_ref = agent.critic(obs, act1, frozen=True).min(dim=0).values
+    (q_ref * torch.arange(64.0)).sum().backward()
+    q = agent.critic.frozen_min(obs, act2)
+    (q * torch.arange(64.0)).sum().backward()
+    torch.testing.assert_close(q, q_ref.detach())
+    assert act1.grad is not None and act2.grad is not None
+    torch.testing.assert_close(act2.grad, act1.grad, rtol=1e-5, atol=1e-6)
+    assert all(p.grad is None for p in agent.critic.parameters())
+    both = agent.critic(obs, act1.detach())
+    assert bool((both[0] < both[1]).any()) and bool((both[1] < both[0]).any())  # both members used
+
+
 def test_frozen_critic_passes_gradient_to_actions_only() -> None:
     agent = SAC(SACConfig(batch_size=4, buffer_size=8), OBS, ACT, seed=0)
     batch = _batch()

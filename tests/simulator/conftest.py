@@ -11,7 +11,9 @@ import pytest
 from prsa_cli.simulator.dynamics import PathError, compute_paths
 from prsa_cli.simulator.geometry import Box, Circle, DynamicObstacle, Polygon, Segment, StaticShape, WorldSpec
 
-SHARED_MAPS = Path(__file__).resolve().parents[2].parent / "shared" / "maps"
+# A copy of ../shared/maps (CC0 / Apache-2.0, licences alongside) is vendored, so the map
+# tests run on a clean clone too and never skip.
+SHARED_MAPS = Path(__file__).resolve().parents[1] / "data" / "maps"
 
 
 def random_convex(rng: np.random.Generator, cx: float, cy: float, r: float) -> Polygon:
@@ -88,8 +90,7 @@ def random_world(
 @pytest.fixture(scope="session")
 def shared_maps() -> list[Path]:
     maps = sorted(SHARED_MAPS.glob("*/*.yaml"))
-    if not maps:
-        pytest.skip(f"no shared maps at {SHARED_MAPS}")
+    assert len(maps) == 5, f"expected the 5 vendored maps under {SHARED_MAPS}, found {maps}"
     return maps
 
 

@@ -104,7 +104,7 @@ def test_other_sensor_layouts_match_pymunk(cfg: LidarConfig) -> None:
         _oracle_check(sim, rng, 3)
 
 
-@settings(max_examples=80, deadline=None)
+@settings(max_examples=80, deadline=None, derandomize=True)
 @given(
     kind=st.sampled_from(["box", "circle", "segment", "polygon"]),
     x=st.floats(-3, 3),
@@ -124,8 +124,9 @@ def test_single_shape_anywhere_matches_pymunk(
         "polygon": Polygon(((x, y), (x + size, y), (x + 0.3 * size, y + size * (1 + abs(angle))))),
     }[kind]
     world = WorldSpec("one", (-5, -5, 5, 5), False, (shape,))
-    # a robot centre exactly on a zero-thickness wall is degenerate (and unreachable: contact stops it)
-    assume(not isinstance(shape, Segment) or float(static_distance(world, np.zeros(2))[0]) > 1e-6)
+    # a robot centre exactly on a boundary (|distance| ~ 0) is degenerate for any ray caster,
+    # and unreachable in the simulator (contact stops the footprint 0.3 m away)
+    assume(abs(float(static_distance(world, np.zeros(2))[0])) > 1e-6)
     sim = Simulator(world)
     sim.reset(Pose(0.0, 0.0, th), np.random.default_rng(0))
     ref = scan_pymunk(sim.space, sim.pose, sim.lidar, OBSTACLE_FILTER, sim.beam_angles)

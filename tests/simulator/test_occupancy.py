@@ -58,7 +58,7 @@ def test_rasterisation_is_exact_at_the_cell_level(shape: object) -> None:
                 assert not g.data[r, c], (r, c)
 
 
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=40, deadline=None, derandomize=True)
 @given(
     mask=arrays(np.bool_, st.tuples(st.integers(1, 25), st.integers(1, 25)), elements=st.booleans()),
     radius=st.floats(0.0, 4.5),
@@ -82,7 +82,7 @@ def test_inflation_matches_brute_force(mask: np.ndarray, radius: float, border: 
     assert np.array_equal(out, ref)
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=60, deadline=None, derandomize=True)
 @given(mask=arrays(np.bool_, st.tuples(st.integers(1, 40), st.integers(1, 40)), elements=st.booleans()))
 def test_merged_rectangles_tile_the_mask_exactly(mask: np.ndarray) -> None:
     rects = map_rectangles(mask)
@@ -123,7 +123,7 @@ def _bfs_components(free: np.ndarray) -> int:
     return k
 
 
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=40, deadline=None, derandomize=True)
 @given(mask=arrays(np.bool_, st.tuples(st.integers(2, 20), st.integers(2, 20)), elements=st.booleans()))
 def test_components_and_paths_match_a_python_reference(mask: np.ndarray) -> None:
     g = OccupancyGrid(mask, 1.0, (0.0, 0.0))

@@ -31,7 +31,7 @@ def rk4_unicycle(pose: Pose, v: float, w: float, dt: float, n: int = 1000) -> Po
     return Pose(float(s[0]), float(s[1]), float(s[2]))
 
 
-@settings(max_examples=30, deadline=None)
+@settings(max_examples=30, deadline=None, derandomize=True)
 @given(
     x=st.floats(-10, 10),
     y=st.floats(-10, 10),

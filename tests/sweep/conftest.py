@@ -22,10 +22,25 @@ version = 1
 description = "sweep test"
 seeds = [0, 1]
 env = { world = "train", max_episode_steps = 50 }
-algorithm = { kind = "sac", actor_hidden = [32], critic_hidden = [32], batch_size = 32, learning_starts = 100, buffer_size = 5000, log_every = 50 }
-training = { total_steps = 400, eval_every = 200, eval_envs = ["train"], eval_episodes = 2, checkpoint_every = 100, milestones = [] }
 evaluation = { envs = ["train"], episodes = 2 }
 report = { metrics = ["SR", "CR", "LR"], bootstrap = 200 }
+
+[experiments.tiny.algorithm]
+kind = "sac"
+actor_hidden = [32]
+critic_hidden = [32]
+batch_size = 32
+learning_starts = 100
+buffer_size = 5000
+log_every = 50
+
+[experiments.tiny.training]
+total_steps = 300
+eval_every = 150
+eval_envs = ["train"]
+eval_episodes = 2
+checkpoint_every = 100
+milestones = []
 
 [[experiments.tiny.configurations]]
 name = "r1"

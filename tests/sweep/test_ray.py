@@ -63,7 +63,7 @@ def test_one_parent_per_configuration_one_child_per_seed(ray_sweep: Any) -> None
     children: dict[str, list[str]] = {}
     for run in runs:
         assert run.info.status == "FINISHED"
-        assert run.data.tags["prsa.step"] == "400"
+        assert run.data.tags["prsa.step"] == "300"
         parent = parents[run.data.tags["mlflow.parentRunId"]]
         assert parent.data.tags["prsa.configuration"] == run.data.tags["prsa.configuration"]
         children.setdefault(parent.data.tags["prsa.configuration"], []).append(run.data.tags["prsa.seed"])
@@ -84,14 +84,17 @@ def test_prsa_table_reads_back_the_sweep(ray_sweep: Any) -> None:
     evals = store.client.search_runs(
         [store.experiment("tiny").experiment_id], "tags.`prsa.run_type` = 'eval'"
     )
-    assert sorted(e.data.tags["prsa.source_run"] for e in evals) == sorted(r.info.run_id for r in ray_sweep["runs"])
+    sources = sorted(e.data.tags["prsa.source_run"] for e in evals)
+    assert sources == sorted(r.info.run_id for r in ray_sweep["runs"])
     for run in evals:
         assert run.info.status == "FINISHED"
 
 
 def test_ray_job_metrics_equal_in_process_training(ray_sweep: Any, reference: Any) -> None:
     (run,) = [
-        r for r in ray_sweep["runs"] if r.data.tags["prsa.configuration"] == "r1" and r.data.tags["prsa.seed"] == "0"
+        r
+        for r in ray_sweep["runs"]
+        if (r.data.tags["prsa.configuration"], r.data.tags["prsa.seed"]) == ("r1", "0")
     ]
     assert_same_metrics(histories(ray_sweep["store"], run.info.run_id), reference)
 
