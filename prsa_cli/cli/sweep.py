@@ -18,6 +18,16 @@ import typer
 
 from prsa_cli.cli.common import friendly_errors
 
+HELP = (
+    "Train every configuration × seed of an experiment as parallel jobs, tracked in MLflow.\n\n"
+    "The spec is validated first; the MLflow experiment and one parent run per configuration are "
+    "created before any job starts. Finished jobs (same spec hash) are skipped. A job whose worker "
+    "dies is retried from its last checkpoint. Ctrl-C checkpoints the running jobs (a second Ctrl-C "
+    "kills them); continue with --resume.\n\n"
+    "Workers log to MLFLOW_TRACKING_URI: across machines, a real `mlflow server`. docs/sweep.md "
+    "says how to run on a Ray cluster and keep it closed."
+)
+
 
 class BackendChoice(StrEnum):
     local = "local"
@@ -101,14 +111,7 @@ def sweep(
         typer.Option("--set", help="Override a spec value: KEY.PATH=VALUE in TOML syntax (repeatable)."),
     ] = None,
 ) -> None:
-    """Train every configuration × seed of an experiment as parallel jobs, tracked in MLflow.
-
-    The spec is validated first; the MLflow experiment and one parent run per
-    configuration are created before any job starts. Finished jobs (same spec hash)
-    are skipped. A job whose worker dies is retried from its last checkpoint. Ctrl-C
-    checkpoints the running jobs (a second Ctrl-C kills them); continue with --resume.
-    Workers log to MLFLOW_TRACKING_URI (a real `mlflow server` across machines).
-    """
+    """Train every configuration × seed of an experiment as parallel jobs (see ``HELP``)."""
     import sys
 
     from rich.console import Console
@@ -141,4 +144,4 @@ def sweep(
 
 def register(app: typer.Typer) -> None:
     """Add ``prsa sweep`` at the top level."""
-    app.command("sweep")(sweep)
+    app.command("sweep", help=HELP)(sweep)

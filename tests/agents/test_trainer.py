@@ -236,3 +236,21 @@ def test_kill_9_then_resume_from_last_checkpoint(tmp_path: Path) -> None:
     result = resumed.run()
     assert result.status == "completed" and result.global_step == step + 50
     assert len(resumed.buffer) == step + 50
+
+
+def test_load_policy_gives_the_scaled_mean_action(tmp_path: Path) -> None:
+    from prsa_cli.agents.trainer import load_policy
+
+    trainer = _trainer(CONFIGS["irsac"], 40, tmp_path)
+    result = trainer.run()
+    assert result.last_checkpoint is not None
+    env = ToyEnv()
+    policy = load_policy(result.last_checkpoint, env)
+    obs, _ = env.reset(seed=3)
+    policy.reset(env)
+    action = policy.act(obs, env)
+    expected = trainer.scaler.to_env(trainer.agent.act(obs, deterministic=True))
+    np.testing.assert_array_equal(action, expected)
+    assert env.action_space.contains(action)
+    with pytest.raises(CheckpointError, match="dims"):
+        load_policy(result.last_checkpoint, ToyEnv(obs_dim=4))

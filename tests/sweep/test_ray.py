@@ -1,14 +1,19 @@
 """`prsa sweep --backend ray` on a real Ray instance started by the sweep on 127.0.0.1 (2 CPUs here).
 
-One sweep of 2 configurations × 2 seeds (with `--eval`) serves three checks: the MLflow layout
-(a parent run per configuration, a child per seed), `prsa table` reading the results back,
+One sweep of 2 configurations × 2 seeds (with `--eval`), during which the worker of one job is
+killed, serves every check: the MLflow layout (a parent run per configuration, a child per
+seed), `prsa table` reading the results back, the retry of the killed job from its checkpoint,
 and bit-equal metrics against the same job trained by `prsa train`'s function in-process.
 """
 
 from __future__ import annotations
 
 import json
+import os
 import secrets
+import signal
+import threading
+import time
 from pathlib import Path
 from typing import Any
 
@@ -20,8 +25,23 @@ from tests.sweep.conftest import assert_same_metrics, histories, open_store, tra
 pytest.importorskip("ray")
 
 
+def _kill_worker_after_checkpoint(runs: Path, configuration: str, seed: str, deadline: float) -> str:
+    """SIGKILL the Ray worker that trains (configuration, seed) once its run has a checkpoint."""
+    while time.monotonic() < deadline:
+        for folder in (runs / "local").glob("*"):
+            if not list(folder.glob("checkpoints/ckpt_*.pt")):
+                continue
+            found = open_store().client.get_run(folder.name).data.tags
+            if (found.get("prsa.configuration"), found.get("prsa.seed")) == (configuration, seed):
+                os.kill(int(found["prsa.pid"]), signal.SIGKILL)
+                return folder.name
+        time.sleep(0.1)
+    pytest.fail(f"job ({configuration}, {seed}) wrote no checkpoint in time")
+
+
 @pytest.fixture(scope="module")
 def ray_sweep(tmp_path_factory: pytest.TempPathFactory) -> Any:
+    """The sweep, with the worker of job (r2, seed 1) killed after its first checkpoint."""
     from prsa_cli.cli.app import app
 
     folder = tmp_path_factory.mktemp("ray")
@@ -34,7 +54,15 @@ def ray_sweep(tmp_path_factory: pytest.TempPathFactory) -> Any:
         # keeps this throwaway instance from writing one to ~/.ray/auth_token.
         mp.setenv("RAY_AUTH_TOKEN", secrets.token_hex(32))
         mp.chdir(folder)
-        result = CliRunner().invoke(app, ["sweep", str(spec), "--backend", "ray", "--eval"])
+        out: dict[str, Any] = {}
+        args = ["sweep", str(spec), "--backend", "ray", "--eval", "--retries", "1"]
+        sweep = threading.Thread(target=lambda: out.update(result=CliRunner().invoke(app, args)))
+        sweep.start()
+        try:
+            killed = _kill_worker_after_checkpoint(folder / "runs", "r2", "1", time.monotonic() + 300)
+        finally:
+            sweep.join(400)
+        result = out["result"]
         assert result.exit_code == 0, result.output
         table = CliRunner().invoke(app, ["table", "tiny", "--spec", str(spec), "--json"])
         store = open_store()
@@ -52,6 +80,7 @@ def ray_sweep(tmp_path_factory: pytest.TempPathFactory) -> Any:
             "runs": runs,
             "parents": parents,
             "spec": spec,
+            "killed": killed,
         }
 
 
@@ -97,6 +126,17 @@ def test_ray_job_metrics_equal_in_process_training(ray_sweep: Any, reference: An
         if (r.data.tags["prsa.configuration"], r.data.tags["prsa.seed"]) == ("r1", "0")
     ]
     assert_same_metrics(histories(ray_sweep["store"], run.info.run_id), reference)
+
+
+def test_killed_ray_worker_is_retried_from_its_checkpoint(ray_sweep: Any) -> None:
+    run = ray_sweep["store"].client.get_run(ray_sweep["killed"])
+    assert run.info.status == "FINISHED"
+    assert run.data.tags["prsa.resumes"] == "1"  # the retry continued this run
+    assert run.data.tags["prsa.sweep.attempts"] == "2"
+    assert "WorkerCrashedError" in run.data.tags["prsa.sweep.worker_died"]
+    assert (
+        sum(r.data.tags["prsa.spec_hash"] == run.data.tags["prsa.spec_hash"] for r in ray_sweep["runs"]) == 1
+    )
 
 
 def test_second_sweep_runs_nothing_again(ray_sweep: Any, tmp_path: Path) -> None:
