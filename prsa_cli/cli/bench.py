@@ -10,7 +10,9 @@ import importlib
 
 import typer
 
-app = typer.Typer(help="Benchmarks of the hot paths (simulator, env, training, planners).", no_args_is_help=True)
+app = typer.Typer(
+    help="Benchmarks of the hot paths (simulator, env, training, planners).", no_args_is_help=True
+)
 
 for _name in ("sim", "env", "train", "planners"):
     try:

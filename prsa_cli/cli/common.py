@@ -23,8 +23,11 @@ R = TypeVar("R")
 def report_error(exc: PrsaError) -> None:
     """Print a user-facing error as one paragraph on stderr (no traceback)."""
     from rich.console import Console
+    from rich.markup import escape
 
-    Console(stderr=True, soft_wrap=True).print(f"[bold red]error:[/] {exc.message}", highlight=False, markup=True)
+    # the message is user data (paths, "SR[train]"): escape it so rich shows it verbatim
+    console = Console(stderr=True, soft_wrap=True)
+    console.print(f"[bold red]error:[/] {escape(exc.message)}", highlight=False)
 
 
 def friendly_errors(func: Callable[P, R]) -> Callable[P, R]:

@@ -31,14 +31,24 @@ FIGURES: dict[int, tuple[str, str]] = {
 def figure(
     number: Annotated[int, typer.Argument(help="Paper figure number: 2, 7, 8, 9, 10 or 11.")],
     out: Annotated[Path, typer.Option("--out", "-o", help="Output PNG file.")] = Path("figure.png"),
+    exp: Annotated[
+        str | None,
+        typer.Option("--exp", help="Draw from this experiment's runs instead of the figure's default."),
+    ] = None,
 ) -> None:
     """Draw one of the paper's figures to a PNG file."""
     if number not in FIGURES:
-        raise input_error(None, "NUMBER", f"figure {number} is not available", f"choose one of {sorted(FIGURES)}")
+        raise input_error(
+            None, "NUMBER", f"figure {number} is not available", f"choose one of {sorted(FIGURES)}"
+        )
     module_name, func_name = FIGURES[number]
     module = importlib.import_module(module_name)
     draw = getattr(module, func_name)
-    written = draw(out)
+    if exp is not None and number == 2:
+        raise input_error(
+            None, "--exp", "figure 2 is drawn from the paper's example, not from runs", "drop --exp"
+        )
+    written = draw(out) if exp is None else draw(out, which=exp)
     typer.echo(f"wrote {written if written is not None else out}")
 
 

@@ -177,12 +177,10 @@ def _resume_or_retrain(store: Store, job: Job, run_spec: RunSpec) -> RunResult:
         return runner.resume_run(job.resume_run_id)
     except CheckpointError as exc:
         reason = exc.message
-    fresh = _train(store, job, run_spec)
-    old = store.client.get_run(job.resume_run_id)
-    if old.info.status != "FINISHED":
+    if store.client.get_run(job.resume_run_id).info.status != "FINISHED":
         store.client.set_terminated(job.resume_run_id, "FAILED")
-    store.client.set_tag(job.resume_run_id, SUPERSEDED_TAG, f"by run {fresh.run_id}: {reason}"[:5000])
-    return fresh
+    store.client.set_tag(job.resume_run_id, SUPERSEDED_TAG, f"trained again in a new run: {reason}"[:5000])
+    return _train(store, job, run_spec)
 
 
 def _result_of(run: Run, job: Job, status: str) -> RunResult:
