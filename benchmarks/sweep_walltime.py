@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import resource
 import subprocess
 import sys
 import tempfile
@@ -54,18 +55,27 @@ reward = {{ kind = "r2" }}
 """
 
 
-def _run(label: str, args: list[str], spec: Path, folder: Path) -> float:
+def _cpu_children() -> float:
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)  # includes the sweep's joined workers
+    return usage.ru_utime + usage.ru_stime
+
+
+def _run(label: str, args: list[str], spec: Path, folder: Path) -> tuple[float, float]:
     env = {k: v for k, v in os.environ.items() if k != "MLFLOW_TRACKING_URI"}
     env["PRSA_RUNS_DIR"] = str(folder / label / "runs")
     cmd = [sys.executable, "-m", "prsa_cli.cli.app", *args, str(spec), "--exp", "bench4"]
     load = os.getloadavg()[0]
-    t0 = time.perf_counter()
+    cpu0, t0 = _cpu_children(), time.perf_counter()
     done = subprocess.run(cmd, env=env, capture_output=True, text=True)
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, _cpu_children() - cpu0
     if done.returncode != 0:
         sys.exit(f"{' '.join(cmd)} failed ({done.returncode}):\n{done.stdout[-3000:]}\n{done.stderr[-3000:]}")
-    print(f"  {label:<22} {wall:8.1f} s   (load average at start {load:.1f})", flush=True)
-    return wall
+    end = os.getloadavg()[0]
+    print(
+        f"  {label:<22} {wall:8.1f} s wall, {cpu:6.1f} s CPU (load average {load:.1f} -> {end:.1f})",
+        flush=True,
+    )
+    return wall, cpu
 
 
 def main() -> None:
@@ -83,10 +93,12 @@ def main() -> None:
             sequential = _run(f"one after another #{i + 1}", ["train"], spec, folder)
             pool = _run(f"local pool #{i + 1}", ["sweep"], spec, folder)
             rows.append((sequential, pool))
-        print("\n| run | one after another (prsa train) [s] | local pool (prsa sweep) [s] | speed-up |")
+        print(
+            "\n| run | one after another (prsa train) wall / CPU [s] | local pool (prsa sweep) | speed-up |"
+        )
         print("|---|---|---|---|")
-        for i, (seq, pool) in enumerate(rows, 1):
-            print(f"| {i} | {seq:.1f} | {pool:.1f} | {seq / pool:.2f}× |")
+        for i, ((seq, seq_cpu), (pool, pool_cpu)) in enumerate(rows, 1):
+            print(f"| {i} | {seq:.1f} / {seq_cpu:.1f} | {pool:.1f} / {pool_cpu:.1f} | {seq / pool:.2f}× |")
 
 
 if __name__ == "__main__":

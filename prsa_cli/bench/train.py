@@ -121,6 +121,7 @@ def bench_train(
     agents: Sequence[str] = AGENTS,
     warmup: int = 300,
     seed: int = 0,
+    progress: Callable[[str], None] | None = None,
 ) -> TrainBenchResult:
     """Steps/s of each agent at each hidden size (see the module docstring)."""
     import torch
@@ -146,6 +147,10 @@ def bench_train(
         for r in range(rounds):
             for kind in names[r % len(names) :] + names[: r % len(names)]:
                 measured[kind].append(runners[kind](steps))
+                if progress is not None:
+                    progress(
+                        f"hidden {hidden} round {r + 1}/{rounds}: {kind} {measured[kind][-1]:.1f} steps/s"
+                    )
         medians = {k: statistics.median(v) for k, v in measured.items()}
         sb3 = medians.get("sb3_sac")
         for kind in names:

@@ -70,7 +70,14 @@ def bench_train_command(
             err=True,
         )
         chosen.remove("sb3_sac")
-    result = bench_train(sizes, steps=steps, rounds=rounds, threads=threads or None, agents=chosen)
+    result = bench_train(
+        sizes,
+        steps=steps,
+        rounds=rounds,
+        threads=threads or None,
+        agents=chosen,
+        progress=lambda line: typer.echo(line, err=True),
+    )
     if as_json:
         print_json({"benchmark": "train", **result.model_dump()})
         return

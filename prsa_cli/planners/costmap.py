@@ -10,8 +10,8 @@ A costmap is a grid of ``uint8`` costs over the plane:
 * ``FREE_SPACE`` (0) beyond the inflation radius.
 
 Distances are Euclidean between cell centres, as in ``costmap_2d``'s inflation
-layer, computed with an exact two-pass distance transform (Felzenszwalb and
-Huttenlocher 2012). Grids are indexed ``[row, col]`` with rows along +y and
+layer, computed with an exact two-pass distance transform (Meijster et al. 2000,
+with the lower-envelope step of Felzenszwalb and Huttenlocher 2012). Grids are indexed ``[row, col]`` with rows along +y and
 columns along +x; ``origin`` is the world position of the lower-left corner of
 cell (0, 0), as in a ROS map.
 
@@ -89,47 +89,50 @@ class Costmap:
 
 
 @numba.njit(cache=True)
-def _squared_distance_1d(f: np.ndarray, out: np.ndarray, v: np.ndarray, z: np.ndarray) -> None:
-    """Lower envelope of parabolas: out[q] = min_p (q - p)^2 + f[p] (Felzenszwalb-Huttenlocher)."""
-    n = f.shape[0]
-    k = 0
-    v[0] = 0
-    z[0] = -np.inf
-    z[1] = np.inf
-    for q in range(1, n):
-        s = ((f[q] + q * q) - (f[v[k]] + v[k] * v[k])) / (2.0 * q - 2.0 * v[k])
-        while s <= z[k]:
-            k -= 1
-            s = ((f[q] + q * q) - (f[v[k]] + v[k] * v[k])) / (2.0 * q - 2.0 * v[k])
-        k += 1
-        v[k] = q
-        z[k] = s
-        z[k + 1] = np.inf
-    k = 0
-    for q in range(n):
-        while z[k + 1] < q:
-            k += 1
-        out[q] = (q - v[k]) * (q - v[k]) + f[v[k]]
-
-
-@numba.njit(cache=True)
 def _squared_distance_2d(occupied: np.ndarray) -> np.ndarray:
+    """Exact squared Euclidean distance transform [cells^2] (Meijster et al. 2000).
+
+    Pass 1, along columns: g = distance to the nearest occupied cell in the same
+    column (two linear sweeps). Pass 2, along rows: the lower envelope of the
+    parabolas (c - p)^2 + g[r, p]^2 (Felzenszwalb and Huttenlocher 2012). Both
+    passes walk memory row by row.
+    """
     rows, cols = occupied.shape
-    n = max(rows, cols)
-    v = np.zeros(n, dtype=np.int64)
-    z = np.zeros(n + 1)
-    line = np.zeros(n)
-    out_line = np.zeros(n)
-    d2 = np.empty((rows, cols))
-    for r in range(rows):  # pass 1: along each row
+    g = np.empty((rows, cols))
+    for c in range(cols):
+        g[0, c] = 0.0 if occupied[0, c] else _FAR
+    for r in range(1, rows):
         for c in range(cols):
-            line[c] = 0.0 if occupied[r, c] else _FAR
-        _squared_distance_1d(line[:cols], out_line[:cols], v, z)
-        d2[r, :] = out_line[:cols]
-    for c in range(cols):  # pass 2: along each column, on the row result
-        line[:rows] = d2[:, c]
-        _squared_distance_1d(line[:rows], out_line[:rows], v, z)
-        d2[:, c] = out_line[:rows]
+            g[r, c] = 0.0 if occupied[r, c] else g[r - 1, c] + 1.0
+    for r in range(rows - 2, -1, -1):
+        for c in range(cols):
+            if g[r + 1, c] + 1.0 < g[r, c]:
+                g[r, c] = g[r + 1, c] + 1.0
+    d2 = np.empty((rows, cols))
+    f = np.empty(cols)
+    v = np.zeros(cols, dtype=np.int64)
+    z = np.empty(cols + 1)
+    for r in range(rows):
+        for c in range(cols):
+            f[c] = g[r, c] * g[r, c] if g[r, c] < _FAR else _FAR
+        k = 0
+        v[0] = 0
+        z[0] = -np.inf
+        z[1] = np.inf
+        for q in range(1, cols):
+            s = ((f[q] + q * q) - (f[v[k]] + v[k] * v[k])) / (2.0 * q - 2.0 * v[k])
+            while s <= z[k]:
+                k -= 1
+                s = ((f[q] + q * q) - (f[v[k]] + v[k] * v[k])) / (2.0 * q - 2.0 * v[k])
+            k += 1
+            v[k] = q
+            z[k] = s
+            z[k + 1] = np.inf
+        k = 0
+        for q in range(cols):
+            while z[k + 1] < q:
+                k += 1
+            d2[r, q] = (q - v[k]) * (q - v[k]) + f[v[k]]
     return d2
 
 

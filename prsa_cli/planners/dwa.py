@@ -69,9 +69,13 @@ def _even_samples(lo: float, hi: float, n: int) -> np.ndarray:
     """``VelocityIterator``: n samples from lo to hi inclusive, plus 0 when the range straddles it."""
     if hi - lo < 1e-12:
         return np.array([lo])
-    values = np.linspace(lo, hi, max(2, n))
-    if lo < 0.0 < hi and not np.any(values == 0.0):
-        values = np.sort(np.append(values, 0.0))
+    n = max(2, n)
+    values = lo + (hi - lo) / (n - 1) * np.arange(n)
+    values[-1] = hi
+    if lo < 0.0 < hi:
+        k = int(np.searchsorted(values, 0.0))
+        if values[k] != 0.0:  # 0 is not a sample yet: insert it
+            values = np.concatenate((values[:k], [0.0], values[k:]))
     return values
 
 
@@ -90,7 +94,7 @@ def velocity_samples(v: float, w: float, dt: float, cfg: DWAConfig, w_max: float
     w_lo, w_hi = min(w_lo, th_max), max(w_hi, -th_max)
     vs = _even_samples(min(v_lo, v_hi), max(v_lo, v_hi), cfg.vx_samples)
     ws = _even_samples(min(w_lo, w_hi), max(w_lo, w_hi), cfg.vth_samples)
-    grid = np.stack(np.meshgrid(vs, ws, indexing="ij"), axis=-1).reshape(-1, 2)
+    grid = np.column_stack((np.repeat(vs, len(ws)), np.tile(ws, len(vs))))  # vx outer, vth inner (ROS)
     eps = 1e-4
     fast_enough = (np.abs(grid[:, 0]) + eps >= cfg.min_trans_vel) | (
         np.abs(grid[:, 1]) + eps >= cfg.min_rot_vel
@@ -183,15 +187,6 @@ def _lookup(grid: np.ndarray, x: float, y: float, ox: float, oy: float, res: flo
 
 
 @numba.njit(cache=True)
-def _arc(x: float, y: float, th: float, v: float, w: float, t: float) -> tuple[float, float, float]:
-    """Closed-form unicycle pose after holding (v, w) for t [s]."""
-    if abs(w) < 1e-9:
-        return x + v * t * math.cos(th), y + v * t * math.sin(th), th
-    th1 = th + w * t
-    return x + v / w * (math.sin(th1) - math.sin(th)), y - v / w * (math.cos(th1) - math.cos(th)), th1
-
-
-@numba.njit(cache=True)
 def _score_samples(
     samples: np.ndarray,
     pose: tuple[float, float, float],
@@ -219,12 +214,24 @@ def _score_samples(
             continue
         n = math.ceil(max(abs(v) * sim_time / sim_granularity, abs(w) * sim_time / angular_sim_granularity))
         n = max(n, 1)
-        step = sim_time / n
+        step = sim_time / n  # [s]
+        # Exact unicycle arc, one identical chord per step: advance (fwd, left) in the heading
+        # frame, then turn the heading (hx, hy) by dth -- no trigonometry inside the loop.
+        dth = w * step
+        if abs(dth) > 1e-9:
+            fwd, left = v / w * math.sin(dth), v / w * (1.0 - math.cos(dth))
+        else:
+            fwd, left = v * step, 0.5 * v * step * dth
+        cr, sr = math.cos(dth), math.sin(dth)
+        x, y = pose[0], pose[1]
+        hx, hy = math.cos(pose[2]), math.sin(pose[2])
         max_cost = 0.0
         result = 0.0
-        x, y, th = pose
-        for k in range(1, n + 1):
-            x, y, th = _arc(pose[0], pose[1], pose[2], v, w, k * step)
+        r, c = 0, 0
+        for _ in range(n):
+            x += hx * fwd - hy * left
+            y += hy * fwd + hx * left
+            hx, hy = hx * cr - hy * sr, hx * sr + hy * cr
             inside, r, c = _lookup(cost, x, y, ox, oy, res)
             if not inside:
                 result = -7.0
@@ -239,10 +246,9 @@ def _score_samples(
         if result < 0.0:
             out[i] = result
             continue
-        _, r, c = _lookup(cost, x, y, ox, oy, res)
-        nose_x = x + forward_point_distance * math.cos(th)
-        nose_y = y + forward_point_distance * math.sin(th)
-        nose_in, nr, nc = _lookup(cost, nose_x, nose_y, ox, oy, res)
+        nose_in, nr, nc = _lookup(
+            cost, x + forward_point_distance * hx, y + forward_point_distance * hy, ox, oy, res
+        )
         if not nose_in:
             out[i] = -4.0
             continue
