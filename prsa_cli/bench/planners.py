@@ -15,7 +15,7 @@ counted. The env's own step is not timed.
 
 from __future__ import annotations
 
-import time
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -57,19 +57,13 @@ class PlannerBenchResult(BaseModel):
     movebase_outcomes: dict[str, int]
 
 
-def _run(env: Any, policy: Any, tasks: list[Any], on_step: Any) -> dict[str, int]:
+def _run(env: Any, policy: Any, tasks: list[Any], on_step: Callable[[float], None]) -> dict[str, int]:
+    from prsa_cli.planners.rollout import rollout
+
     outcomes: dict[str, int] = {}
     for k, task in enumerate(tasks):
-        obs, info = env.reset(options={"task": task, "task_id": k})
-        policy.reset(env)
-        done = False
-        while not done:
-            t0 = time.perf_counter()
-            action = policy.act(obs, env)
-            on_step(time.perf_counter() - t0)
-            obs, _, terminated, truncated, info = env.step(action)
-            done = terminated or truncated or bool(getattr(policy, "gave_up", False))
-        outcome = "no_path" if getattr(policy, "gave_up", False) else info["outcome"]
+        episode = rollout(env, policy, task, k, on_step)
+        outcome = "no_path" if episode.gave_up else episode.outcome
         outcomes[outcome] = outcomes.get(outcome, 0) + 1
     return outcomes
 

@@ -11,9 +11,10 @@ A costmap is a grid of ``uint8`` costs over the plane:
 
 Distances are Euclidean between cell centres, as in ``costmap_2d``'s inflation
 layer, computed with an exact two-pass distance transform (Meijster et al. 2000,
-with the lower-envelope step of Felzenszwalb and Huttenlocher 2012). Grids are indexed ``[row, col]`` with rows along +y and
-columns along +x; ``origin`` is the world position of the lower-left corner of
-cell (0, 0), as in a ROS map.
+with the lower-envelope step of Felzenszwalb and Huttenlocher 2012). Grids are
+indexed ``[row, col]`` with rows along +y and columns along +x; ``origin`` is the
+world position of the lower-left corner of cell (0, 0), as in a ROS map and
+``prsa_cli.simulator.occupancy``.
 
 Two layers feed the costmaps of :mod:`prsa_cli.planners.movebase`: the static map
 (rasterised from the world geometry: MoveBase is given the map) and an

@@ -78,3 +78,13 @@ def test_config_import_is_light():
     )
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert done.returncode == 0, done.stdout + done.stderr
+
+
+def test_tuning_configs_take_dotted_keys():
+    from prsa_cli.planners.tuning import make_config
+
+    cfg = make_config("movebase", {"dwa.sim_time": 2.5, "global_planner.planner_frequency": 0.0})
+    assert isinstance(cfg, MoveBaseConfig)
+    assert cfg.dwa.sim_time == 2.5 and cfg.global_planner.planner_frequency == 0.0
+    assert cfg.dwa.vx_samples == 20  # the rest stays default
+    assert make_config("apf", {"k_rep": 0.02}) == APFConfig(k_rep=0.02)

@@ -14,6 +14,7 @@ import pytest
 
 from prsa_cli.planners import make_planner
 from prsa_cli.planners.config import APFConfig, MoveBaseConfig
+from prsa_cli.planners.rollout import Episode, rollout
 
 nav_env = pytest.importorskip("prsa_cli.env.nav_env")
 geometry = pytest.importorskip("prsa_cli.simulator.geometry")
@@ -24,18 +25,28 @@ Box, Pose, Task, WorldSpec, Region = (
 )  # fmt: skip
 
 
-def run_episode(env, policy, task) -> tuple[str, dict]:
-    obs, info = env.reset(options={"task": task})
-    policy.reset(env)
-    while True:
-        action = policy.act(obs, env)
+class Checked:
+    """Wraps a policy and checks every action against the Policy contract."""
+
+    def __init__(self, policy):
+        self.policy = policy
+
+    def __getattr__(self, name):
+        return getattr(self.policy, name)
+
+    def reset(self, env):
+        self.policy.reset(env)
+
+    def act(self, obs, env):
+        action = self.policy.act(obs, env)
         assert action.shape == (2,) and action.dtype == np.float32
         assert np.all(np.abs(action) <= 1.0)
-        obs, _, terminated, truncated, info = env.step(action)
-        if terminated or truncated:
-            return info["outcome"], info
-        if getattr(policy, "gave_up", False):
-            return "no_path", info
+        return action
+
+
+def run_episode(env, policy, task) -> tuple[str, Episode]:
+    episode = rollout(env, Checked(policy), task)
+    return ("no_path" if episode.gave_up else episode.outcome), episode
 
 
 def u_trap_world() -> WorldSpec:
@@ -67,12 +78,12 @@ def test_both_planners_reach_every_goal_in_senv0(senv0_tasks, kind):
 def test_u_trap_leaves_apf_lost_while_movebase_escapes():
     env = MaplessNavEnv(u_trap_world(), max_episode_steps=600)
     task = Task(Pose(2.0, 5.0, 0.0), (8.5, 5.0))
-    outcome, info = run_episode(env, make_planner(APFConfig()), task)
-    assert outcome == "lost"
+    outcome, episode = run_episode(env, make_planner(APFConfig()), task)
+    assert outcome == "lost" and episode.steps == 600
     x, y, _ = env.unwrapped.sim.pose
     assert 4.0 < x < 6.8 and 3.2 < y < 6.8, "APF should be stuck inside the U"
-    outcome, info = run_episode(env, make_planner(MoveBaseConfig()), task)
-    assert outcome == "success", info
+    outcome, episode = run_episode(env, make_planner(MoveBaseConfig()), task)
+    assert outcome == "success", episode
 
 
 def test_goal_inside_an_obstacle_is_a_clear_no_path_through_the_env():
@@ -81,9 +92,9 @@ def test_goal_inside_an_obstacle_is_a_clear_no_path_through_the_env():
     )
     env = MaplessNavEnv(world, max_episode_steps=100)
     policy = make_planner(MoveBaseConfig())
-    outcome, info = run_episode(env, policy, Task(Pose(1.0, 1.0, 0.0), (6.0, 6.0)))
-    assert outcome == "no_path" and info["steps"] == 1
-    assert policy.give_up_reason is not None and "inside an obstacle" in policy.give_up_reason
+    outcome, episode = run_episode(env, policy, Task(Pose(1.0, 1.0, 0.0), (6.0, 6.0)))
+    assert outcome == "no_path" and episode.steps == 1 and episode.outcome == "lost"
+    assert episode.reason is not None and "inside an obstacle" in episode.reason
     # the stop it commands after giving up is a valid action: v = 0, w = 0
     np.testing.assert_allclose(policy.act(np.zeros(44, dtype=np.float32), env), [-1.0, 0.0])
 
