@@ -238,6 +238,18 @@ class MaplessNavEnv(gym.Env[ObsType, ActType]):
 
     # ----------------------------------------------------------------------- API
 
+    @property
+    def np_random(self) -> np.random.Generator:
+        """The env's generator (gymnasium's, created lazily)."""
+        return gym.Env.np_random.fget(self)  # type: ignore[attr-defined,no-any-return]
+
+    @np_random.setter
+    def np_random(self, value: np.random.Generator) -> None:
+        # A generator restored from a checkpoint must survive the next reset(seed=None):
+        # mark the env as seeded so the construction seed does not overwrite it.
+        gym.Env.np_random.fset(self, value)  # type: ignore[attr-defined]
+        self._seeded = True
+
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[ObsType, dict[str, Any]]:

@@ -323,3 +323,19 @@ def test_bad_arguments_fail_before_any_episode(kwargs, field):
 def test_world_files_and_specs_are_accepted(tmp_path):
     world = load_world("senv0")
     assert MaplessNavEnv(world).world is world
+
+
+def test_a_restored_generator_survives_the_next_reset():
+    """Exact resume: a checkpoint restores np_random; reset(seed=None) must not re-seed it."""
+    first = MaplessNavEnv("train", seed=5)
+    first.reset()
+    first.reset()
+    state = first.np_random.bit_generator.state
+    resumed = MaplessNavEnv("train", seed=5)  # a new process: constructed, never reset
+    generator = np.random.Generator(np.random.PCG64())
+    generator.bit_generator.state = state
+    resumed.np_random = generator
+    obs_first, _ = first.reset()
+    obs_resumed, _ = resumed.reset()
+    assert np.array_equal(obs_first, obs_resumed)
+    assert first.task == resumed.task
