@@ -87,10 +87,10 @@ def bench_train_command(
     table = Table(
         title=(
             f"prsa bench train: {result.env}, batch {result.batch_size}, 1 update/step, "
-            f"{result.rounds}×{result.steps} steps, {result.threads} thread(s)"
+            f"{result.rounds}×{result.steps} steps (steps/s: median round), {result.threads} thread(s)"
         )
     )
-    for column in ("hidden", "agent", "steps/s (median)", "rounds", "× SB3 SAC", "target"):
+    for column in ("hidden", "agent", "steps/s", "rounds", "× SB3 SAC", "target"):
         table.add_column(column, justify="right" if column != "agent" else "left")
     for row in result.results:
         ratio = "" if row.ratio_vs_sb3 is None else f"{row.ratio_vs_sb3:.2f}"
@@ -103,7 +103,7 @@ def bench_train_command(
             f"{row.hidden}×2",
             row.agent,
             f"{row.steps_per_s:.1f}",
-            " ".join(f"{x:.1f}" for x in row.rounds),
+            "/".join(f"{x:.1f}" for x in row.rounds),
             ratio,
             target,
         )

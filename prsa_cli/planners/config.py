@@ -46,7 +46,7 @@ class APFConfig(BaseModel):
         0.01, ge=0.0, description="repulsive gain [m^4/s]: F = k_rep (1/rho - 1/rho0) / rho^2 per obstacle"
     )
     rho0: float = Field(
-        1.5, gt=0.0, description="[m] influence distance of an obstacle (clearance, not range)"
+        0.6, gt=0.0, description="[m] influence distance of an obstacle (clearance, not range)"
     )
     rho_min: float = Field(
         0.02, gt=0.0, description="[m] smallest clearance used in the Khatib term (no 1/0)"

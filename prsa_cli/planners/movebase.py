@@ -13,8 +13,11 @@ Like ROS ``move_base`` with a static map:
   ``planner_patience`` s, or no valid DWA trajectory for ``controller_patience`` s,
   or the robot has not moved ``oscillation_distance`` in ``oscillation_timeout`` s,
   the next behaviour of ``recovery.behaviors`` runs (clear the obstacle marks
-  outside a square around the robot, or rotate in place 360 degrees). A valid
-  DWA command resets the sequence. When the sequence is exhausted, MoveBase gives up.
+  outside a square around the robot, or rotate in place 360 degrees). The
+  sequence starts afresh when the condition that triggered it clears (a valid DWA
+  command after a controller failure, a new plan after a planning failure,
+  ``oscillation_distance`` travelled after an oscillation). When the sequence is
+  exhausted, MoveBase gives up.
 * **Giving up** ("no path"): :attr:`MoveBase.gave_up` becomes True with a one-line
   :attr:`MoveBase.give_up_reason`, and every later command is a stop. A goal that
   lies inside an obstacle (or its inscribed radius) or is unreachable on the
@@ -198,12 +201,14 @@ class MoveBase:
         result = self._control(scan)
         if result.valid:
             self.last_valid_control = self.time
-            self.recovery_index = 0
+            if self.recovery_trigger == "controller":  # the recoveries worked: start the sequence afresh
+                self.recovery_index = 0
             return result.v, result.w
         if self.time - self.last_valid_control > self.cfg.recovery.controller_patience:
             self._start_recovery("controller")
-        else:
-            self.state = State.PLANNING  # as move_base: a failed control step asks for a new plan
+        else:  # as move_base: a failed control step asks for a new plan, with fresh planner patience
+            self.state = State.PLANNING
+            self.last_valid_plan = self.time
         return self._recovering()
 
     def _recovering(self) -> tuple[float, float]:
@@ -295,6 +300,7 @@ class MoveBase:
         behavior = rec.behaviors[self.recovery_index]
         self.recovery_index += 1
         self.recoveries_run.append(behavior)
+        self.last_valid_plan = self.time  # the planner gets its patience again after each behaviour
         center = (self.pose[0], self.pose[1])
         if behavior == "conservative_reset":
             self.layer.clear_outside(center, rec.conservative_reset_dist)
