@@ -57,8 +57,8 @@ def bench_planners_command(
     table = Table(title=f"prsa bench planners: {result.episodes} evaluation tasks of {result.world}")
     for column, justify in (("planner", "left"), ("part", "left"), ("steps", "right")):
         table.add_column(column, justify=justify)  # type: ignore[arg-type]
-    table.add_column("median [ms]", justify="right")
-    table.add_column("p99 [ms]", justify="right")
+    table.add_column("median (ms)", justify="right")
+    table.add_column("p99 (ms)", justify="right")
     rows = (
         ("APF", "decision (act)", result.apf_decision),
         ("MoveBase", "decision (act)", result.movebase_decision),
