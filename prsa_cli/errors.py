@@ -45,7 +45,9 @@ class TrainingError(PrsaError):
     exit_code = 1
 
 
-def input_error(source: str | Path | None, field: str | None, problem: str, fix: str | None = None) -> InputError:
+def input_error(
+    source: str | Path | None, field: str | None, problem: str, fix: str | None = None
+) -> InputError:
     """Build an :class:`InputError` with the standard ``file: field: problem. fix`` shape."""
     where = []
     if source is not None:

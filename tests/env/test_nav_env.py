@@ -77,7 +77,7 @@ def test_registered_and_made_through_gymnasium():
     env = gymnasium.make(ENV_ID, world="senv0", observation="ln", reward="r2")
     obs, info = env.reset(seed=0)
     assert obs.shape == (42,) and env.unwrapped.obs_strategy.kind == "ln"
-    assert INFO_KEYS <= set(info)
+    assert set(info) >= INFO_KEYS
     env.close()
 
 
@@ -116,11 +116,11 @@ def test_types_are_what_sb3_expects(env):
 
 def rollout(seed: int, steps: int = 50, **kwargs) -> tuple[list[bytes], list[float], list[tuple]]:
     env = MaplessNavEnv("denv0", lidar_noise=0.02, dynamic_speed=0.2, **kwargs)
-    obs, info = env.reset(seed=seed)
+    obs, _ = env.reset(seed=seed)
     rng = np.random.default_rng(seed)
     observations, rewards, poses = [obs.tobytes()], [], [tuple(env.sim.pose)]
     for _ in range(steps):
-        obs, reward, terminated, truncated, info = env.step(rng.uniform(-1, 1, 2).astype(np.float32))
+        obs, reward, terminated, truncated, _ = env.step(rng.uniform(-1, 1, 2).astype(np.float32))
         observations.append(obs.tobytes())
         rewards.append(reward)
         poses.append(tuple(env.sim.pose))
@@ -266,7 +266,8 @@ def test_reward_components_reach_info_and_sum_to_the_reward(env):
     for _ in range(20):
         _, reward, terminated, truncated, info = env.step(env.action_space.sample())
         parts = info["reward_components"]
-        assert reward == pytest.approx(sum(parts[k] for k in ("close", "penalty", "adaptive", "success", "collision")))
+        terms = ("close", "penalty", "adaptive", "success", "collision")
+        assert reward == pytest.approx(sum(parts[k] for k in terms))
         if terminated or truncated:
             break
 
@@ -276,7 +277,7 @@ def test_options_task_is_used_and_checked():
     task = Task(Pose(3.0, 3.0, 0.5), (9.0, 9.0))
     env.reset(seed=0, options={"task": task})
     assert env.task == task and env.sim.pose == Pose(3.0, 3.0, 0.5)
-    with pytest.raises(InputError, match="options.task"):
+    with pytest.raises(InputError, match=r"options\.task"):
         env.reset(options={"task": (1, 2)})
 
 
