@@ -112,6 +112,10 @@ def test_resume_skips_finished_jobs_and_continues_unfinished_ones(store_dir: Pat
     from prsa_cli.experiments.spec import load_experiment
     from prsa_cli.experiments.sweep import SweepOptions, run_sweep
 
+    # Long enough that the stop lands before seed 1 finishes on an idle machine too (the
+    # driver notices the stop within its poll period, while a 300-step job can end first).
+    total = 3000
+    spec_file.write_text(spec_file.read_text().replace("total_steps = 300", f"total_steps = {total}"))
     (first,) = train_experiment(load_experiment(spec_file, "tiny", seeds=[0], configurations=["r1"]))
     spec = load_experiment(spec_file, "tiny", configurations=["r1"])
     stop = threading.Event()
@@ -130,7 +134,7 @@ def test_resume_skips_finished_jobs_and_continues_unfinished_ones(store_dir: Pat
     killed = store.client.get_run(run_id)
     assert killed.info.status == "KILLED"
     stopped_at = int(killed.data.tags["prsa.step"])
-    assert 0 < stopped_at < 300
+    assert 0 < stopped_at < total
 
     resumed = run_sweep(spec, SweepOptions(resume=True))
     assert not resumed.interrupted
@@ -144,7 +148,7 @@ def test_resume_skips_finished_jobs_and_continues_unfinished_ones(store_dir: Pat
     assert "prsa.resumes" not in runs[first.run_id].data.tags
     again = runs[run_id]
     assert again.info.status == "FINISHED" and again.data.tags["prsa.resumes"] == "1"
-    assert again.data.tags["prsa.step"] == "300"
+    assert again.data.tags["prsa.step"] == str(total)
     # continued from the checkpoint, not from step 0: no episode before the stop is logged twice
     steps = [m.step for m in store.client.get_metric_history(run_id, "charts/episodic_return")]
     assert len(steps) == len(set(steps))
