@@ -9,8 +9,6 @@ from typer.testing import CliRunner
 
 from prsa_cli.cli.app import app
 
-pytest.importorskip("prsa_cli.env.nav_env", reason="the navigation env has not landed")
-
 
 def test_bench_train_json_has_steps_per_s_and_ratio() -> None:
     args = ["bench", "train", "--hidden", "16", "--steps", "10", "--rounds", "2", "--threads", "1", "--json"]

@@ -6,13 +6,12 @@ import math
 from collections.abc import Mapping
 from typing import Any
 
+import gymnasium as gym
 import pytest
 
+import prsa_cli.env.nav_env  # noqa: F401  (the env under test: a missing module fails, never skips)
 from prsa_cli.agents.config import IRSACConfig
 from prsa_cli.agents.trainer import Callback, EpisodeStats, Trainer
-
-gym = pytest.importorskip("gymnasium")
-pytest.importorskip("prsa_cli.env.nav_env", reason="the navigation env (issue: env) has not landed")
 
 
 class _Log(Callback):

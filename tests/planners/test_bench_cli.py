@@ -4,10 +4,7 @@ from __future__ import annotations
 
 import json
 
-import pytest
 from typer.testing import CliRunner
-
-pytest.importorskip("prsa_cli.env.nav_env")
 
 from prsa_cli.cli.app import app
 

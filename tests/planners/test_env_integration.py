@@ -12,13 +12,13 @@ import math
 import numpy as np
 import pytest
 
+import prsa_cli.env.nav_env as nav_env
+import prsa_cli.simulator.geometry as geometry
+import prsa_cli.simulator.tasks as tasks_mod
 from prsa_cli.planners import make_planner
 from prsa_cli.planners.config import APFConfig, MoveBaseConfig
 from prsa_cli.planners.rollout import Episode, rollout
 
-nav_env = pytest.importorskip("prsa_cli.env.nav_env")
-geometry = pytest.importorskip("prsa_cli.simulator.geometry")
-tasks_mod = pytest.importorskip("prsa_cli.simulator.tasks")
 MaplessNavEnv = nav_env.MaplessNavEnv
 Box, Pose, Task, WorldSpec, Region = (
     geometry.Box, geometry.Pose, geometry.Task, geometry.WorldSpec, geometry.Region

@@ -95,12 +95,10 @@ def test_killed_worker_is_retried_from_its_checkpoint(
     assert run.data.tags["prsa.sweep.attempts"] == "2"
     assert "killed by signal 9" in run.data.tags["prsa.sweep.worker_died"]
     assert step < 300 and run.data.tags["prsa.step"] == "300"
-    if not env_restore_is_honoured():
-        pytest.xfail(
-            "MaplessNavEnv.reset re-seeds from its construction seed on the first reset in a new "
-            "process, discarding the np_random restored from the checkpoint, so no resume is exact "
-            "(prsa_cli/env/nav_env.py; the trainer test of exact resume uses a toy env)"
-        )
+    assert env_restore_is_honoured(), (
+        "MaplessNavEnv.reset re-seeded from its construction seed, discarding the np_random "
+        "restored from the checkpoint, so no resume can be exact"
+    )
     assert_same_metrics(histories(store, run_id), reference, resumed_at=step)
 
 

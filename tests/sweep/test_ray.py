@@ -18,11 +18,10 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+import ray  # noqa: F401  (the ray extra; CI installs it, so a missing Ray fails loudly)
 from typer.testing import CliRunner
 
 from tests.sweep.conftest import assert_same_metrics, histories, open_store, train_runs, write_spec
-
-pytest.importorskip("ray")
 
 
 def _kill_worker_after_checkpoint(runs: Path, configuration: str, seed: str, deadline: float) -> str:
