@@ -58,9 +58,11 @@ def ray_sweep(tmp_path_factory: pytest.TempPathFactory) -> Any:
         sweep = threading.Thread(target=lambda: out.update(result=CliRunner().invoke(app, args)))
         sweep.start()
         try:
-            killed = _kill_worker_after_checkpoint(folder / "runs", "r2", "1", time.monotonic() + 300)
+            # generous deadline: on a loaded 2-core box the last job starts late
+            deadline = time.monotonic() + 900
+            killed = _kill_worker_after_checkpoint(folder / "runs", "r2", "1", deadline)
         finally:
-            sweep.join(400)
+            sweep.join(900)
         result = out["result"]
         assert result.exit_code == 0, result.output
         table = CliRunner().invoke(app, ["table", "tiny", "--spec", str(spec), "--json"])
