@@ -10,7 +10,8 @@ from __future__ import annotations
 import functools
 import json
 from collections.abc import Callable
-from typing import Any, ParamSpec, TypeVar
+from pathlib import Path
+from typing import Annotated, Any, ParamSpec, TypeVar
 
 import typer
 
@@ -47,3 +48,23 @@ def friendly_errors(func: Callable[P, R]) -> Callable[P, R]:
 def print_json(obj: Any) -> None:
     """Print one JSON document on stdout (no rich markup, machine-readable)."""
     typer.echo(json.dumps(obj, indent=2, sort_keys=False, default=str))
+
+
+# Options shared by every command that resolves an experiment (train, sweep): one
+# definition, so their names, short flags and help never drift apart.
+SpecArgument = Annotated[Path, typer.Argument(help="Experiment spec file (TOML), e.g. experiments.toml.")]
+ExpOption = Annotated[
+    str | None,
+    typer.Option("--exp", "-e", help="Experiment of the file to run (needed if it has several)."),
+]
+ConfigOption = Annotated[
+    list[str] | None, typer.Option("--config", "-c", help="Run only this configuration (repeatable).")
+]
+SeedOption = Annotated[
+    list[int] | None,
+    typer.Option("--seed", "-s", help="Seed to run, replacing the spec's seeds (repeatable)."),
+]
+SetOption = Annotated[
+    list[str] | None,
+    typer.Option("--set", help="Override a spec value: KEY.PATH=VALUE, VALUE in TOML syntax (repeatable)."),
+]

@@ -11,7 +11,15 @@ from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
-from prsa_cli.cli.common import friendly_errors, print_json
+from prsa_cli.cli.common import (
+    ConfigOption,
+    ExpOption,
+    SeedOption,
+    SetOption,
+    SpecArgument,
+    friendly_errors,
+    print_json,
+)
 
 if TYPE_CHECKING:
     from rich.console import Console
@@ -31,24 +39,11 @@ def _console() -> Console:
 # =========================================================================== train
 @friendly_errors
 def train(
-    spec: Annotated[Path, typer.Argument(help="Experiment spec file (TOML), e.g. experiments.toml.")],
-    exp: Annotated[
-        str | None,
-        typer.Option("--exp", "-e", help="Experiment of the file to run (needed if it has several)."),
-    ] = None,
-    config: Annotated[
-        list[str] | None, typer.Option("--config", "-c", help="Run only this configuration (repeatable).")
-    ] = None,
-    seed: Annotated[
-        list[int] | None,
-        typer.Option("--seed", "-s", help="Seed to run, replacing the spec's seeds (repeatable)."),
-    ] = None,
-    set_: Annotated[
-        list[str] | None,
-        typer.Option(
-            "--set", help="Override a spec value: KEY.PATH=VALUE, VALUE in TOML syntax (repeatable)."
-        ),
-    ] = None,
+    spec: SpecArgument,
+    exp: ExpOption = None,
+    config: ConfigOption = None,
+    seed: SeedOption = None,
+    set_: SetOption = None,
     force: Annotated[
         bool, typer.Option("--force", help="Train again even when a finished run has the same spec hash.")
     ] = False,

@@ -11,12 +11,18 @@ import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
 from enum import StrEnum
-from pathlib import Path
 from typing import Annotated, Any
 
 import typer
 
-from prsa_cli.cli.common import friendly_errors
+from prsa_cli.cli.common import (
+    ConfigOption,
+    ExpOption,
+    SeedOption,
+    SetOption,
+    SpecArgument,
+    friendly_errors,
+)
 
 HELP = (
     "Train every configuration × seed of an experiment as parallel jobs, tracked in MLflow.\n\n"
@@ -56,11 +62,8 @@ def _ctrl_c(stop: threading.Event, force: threading.Event) -> Iterator[None]:
 
 @friendly_errors
 def sweep(
-    spec: Annotated[Path, typer.Argument(help="Experiment spec file (TOML), e.g. experiments.toml.")],
-    exp: Annotated[
-        str | None,
-        typer.Option("--exp", "-e", help="Experiment of the file to run (needed if it has several)."),
-    ] = None,
+    spec: SpecArgument,
+    exp: ExpOption = None,
     backend: Annotated[
         BackendChoice,
         typer.Option("--backend", "-b", help="local: a process pool on this machine; ray: a Ray cluster."),
@@ -99,17 +102,9 @@ def sweep(
         bool,
         typer.Option("--eval", help="Also run `prsa eval` on each trained job (its spec's evaluation envs)."),
     ] = False,
-    config: Annotated[
-        list[str] | None, typer.Option("--config", "-c", help="Only this configuration (repeatable).")
-    ] = None,
-    seed: Annotated[
-        list[int] | None,
-        typer.Option("--seed", "-s", help="Seed to run, replacing the spec's seeds (repeatable)."),
-    ] = None,
-    set_: Annotated[
-        list[str] | None,
-        typer.Option("--set", help="Override a spec value: KEY.PATH=VALUE in TOML syntax (repeatable)."),
-    ] = None,
+    config: ConfigOption = None,
+    seed: SeedOption = None,
+    set_: SetOption = None,
 ) -> None:
     """Train every configuration × seed of an experiment as parallel jobs (see ``HELP``)."""
     import sys
