@@ -187,6 +187,19 @@ def _cast_seg(
 
 
 @_jit
+def _circle_nearest(
+    px: float, py: float, cx: float, cy: float, r: float
+) -> tuple[float, float, float, float]:
+    """Centre distance, signed surface distance and nearest surface point of a circle [m]."""
+    dx = cx - px
+    dy = cy - py
+    dc = math.sqrt(dx * dx + dy * dy)
+    if dc > 0.0:
+        return dc, dc - r, cx - dx / dc * r, cy - dy / dc * r
+    return dc, dc - r, cx + r, cy  # at the centre every surface point is nearest: pick one
+
+
+@_jit
 def _cast_circle(
     px: float,
     py: float,
@@ -419,18 +432,11 @@ def scan_kernel(
         cx = circ[k, 0]
         cy = circ[k, 1]
         r = circ[k, 2]
-        dx = cx - px
-        dy = cy - py
-        dc = math.sqrt(dx * dx + dy * dy)
-        d = dc - r
+        dc, d, qx, qy = _circle_nearest(px, py, cx, cy, r)
         if d < best:
             best = d
-            if dc > 0.0:
-                bqx = cx - dx / dc * r
-                bqy = cy - dy / dc * r
-            else:
-                bqx = cx + r
-                bqy = cy
+            bqx = qx
+            bqy = qy
         if d <= 0.0:
             inside_any = True
         elif d < range_max:
@@ -472,18 +478,11 @@ def scan_kernel(
         cx = pos[o, 0] + dcirc[k, 0]
         cy = pos[o, 1] + dcirc[k, 1]
         r = dcirc[k, 2]
-        dx = cx - px
-        dy = cy - py
-        dc = math.sqrt(dx * dx + dy * dy)
-        d = dc - r
+        dc, d, qx, qy = _circle_nearest(px, py, cx, cy, r)
         if d < best:
             best = d
-            if dc > 0.0:
-                bqx = cx - dx / dc * r
-                bqy = cy - dy / dc * r
-            else:
-                bqx = cx + r
-                bqy = cy
+            bqx = qx
+            bqy = qy
         if d <= 0.0:
             inside_any = True
         elif d < range_max:
