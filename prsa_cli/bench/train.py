@@ -8,6 +8,15 @@ Fairness on a shared machine: every agent is built and warmed up first, then the
 rounds alternate between agents (the order rotates each round), so a load spike from
 another process hits all of them alike; each agent's figure is the median of its
 rounds. All agents run in this one process with the same torch thread count.
+
+Roofline: the speed of a small-network update is bounded by its matrix products. For
+each agent the benchmark counts the floating-point operations of one real gradient
+update with ``torch.utils.flop_counter.FlopCounterMode`` (forward and backward matmuls,
+batched matmuls and convolutions; the optimizer's element-wise work is not counted) and
+measures this machine's matmul peak at the agent's layer shape. Their quotient is the
+fastest the update could run if everything but the matmuls were free: ``floor_steps_per_s``.
+Dividing it by SB3's measured rate gives ``max_ratio_vs_sb3``, the best ratio any exact
+implementation of the same update could reach here.
 """
 
 from __future__ import annotations
@@ -31,6 +40,10 @@ class TrainBenchRow(BaseModel):
     rounds: list[float]
     ratio_vs_sb3: float | None
     target_ratio: float | None
+    gflop_per_update: float  # counted matmul work of one gradient update (forward + backward)
+    attained_gflop_s: float  # gflop_per_update × steps_per_s
+    floor_steps_per_s: float  # matmul peak / gflop_per_update: no exact update can be faster
+    max_ratio_vs_sb3: float | None  # floor_steps_per_s / SB3's steps_per_s
 
 
 class TrainBenchResult(BaseModel):
@@ -39,6 +52,7 @@ class TrainBenchResult(BaseModel):
     steps: int
     rounds: int
     batch_size: int
+    matmul_peak_gflop_s: dict[int, float]  # per hidden size: best of (256, k) @ (k, k), k ∈ {h, 512}
     load_average_1min_before: float
     load_average_1min_after: float
     results: list[TrainBenchRow]
@@ -53,7 +67,42 @@ def make_bench_env() -> tuple[Any, str]:
     return gym.make("prsa/MaplessNav-v0"), "prsa/MaplessNav-v0 (world train, prsa, r1)"
 
 
-def _ours(kind: str, hidden: int, threads: int, warmup: int, seed: int) -> Callable[[int], float]:
+Runner = tuple[Callable[[int], float], Callable[[], float]]  # (timed steps → steps/s, GFLOP of one update)
+
+
+def _count_gflop(fn: Callable[[], object]) -> float:
+    from torch.utils.flop_counter import FlopCounterMode
+
+    counter = FlopCounterMode(display=False)
+    with counter:
+        fn()
+    return counter.get_total_flops() / 1e9
+
+
+def matmul_peak_gflop_s(hidden: int, batch: int = 256, repeats: int = 50) -> float:
+    """This machine's best matmul rate over the update's shapes (GFLOP/s).
+
+    Best-of-3 timing of (batch, k) @ (k, k) for k = ``hidden`` and k = 512 (the ICM's
+    widest layer), maximised over both, so the floor derived from it is an upper bound.
+    """
+    import torch
+
+    best_rate = 0.0
+    for k in sorted({hidden, 512}):
+        a, b = torch.randn(batch, k), torch.randn(k, k)
+        for _ in range(5):
+            a @ b
+        best = float("inf")
+        for _ in range(3):
+            t0 = time.perf_counter()
+            for _ in range(repeats):
+                a @ b
+            best = min(best, (time.perf_counter() - t0) / repeats)
+        best_rate = max(best_rate, 2.0 * batch * k * k / best / 1e9)
+    return best_rate
+
+
+def _ours(kind: str, hidden: int, threads: int, warmup: int, seed: int) -> Runner:
     from prsa_cli.agents.config import IRSACConfig, SACConfig, TD3Config
     from prsa_cli.agents.trainer import Trainer
 
@@ -75,10 +124,15 @@ def _ours(kind: str, hidden: int, threads: int, warmup: int, seed: int) -> Calla
         trainer.run(until=trainer.global_step + steps)
         return steps / (time.perf_counter() - t0)
 
-    return timed
+    def gflop() -> float:
+        # one real update on a real batch; it moves the networks, as a timed step would
+        batch = trainer.buffer.sample(cfg.batch_size)
+        return _count_gflop(lambda: trainer.agent.update(batch, trainer.n_updates))
+
+    return timed, gflop
 
 
-def _sb3(hidden: int, warmup: int, seed: int) -> Callable[[int], float]:
+def _sb3(hidden: int, warmup: int, seed: int) -> Runner:
     from stable_baselines3 import SAC
 
     env, _ = make_bench_env()
@@ -102,7 +156,10 @@ def _sb3(hidden: int, warmup: int, seed: int) -> Callable[[int], float]:
         model.learn(total_timesteps=steps, reset_num_timesteps=False)
         return steps / (time.perf_counter() - t0)
 
-    return timed
+    def gflop() -> float:
+        return _count_gflop(lambda: model.train(gradient_steps=1, batch_size=256))
+
+    return timed, gflop
 
 
 def sb3_available() -> bool:
@@ -134,8 +191,9 @@ def bench_train(
     load_before = os.getloadavg()[0]
     _, env_name = make_bench_env()
     rows: list[TrainBenchRow] = []
+    peaks: dict[int, float] = {}
     for hidden in hidden_sizes:
-        runners: dict[str, Callable[[int], float]] = {}
+        runners: dict[str, Runner] = {}
         for kind in agents:
             if kind == "sb3_sac":
                 runners[kind] = _sb3(hidden, warmup, seed)
@@ -146,14 +204,17 @@ def bench_train(
         names = list(runners)
         for r in range(rounds):
             for kind in names[r % len(names) :] + names[: r % len(names)]:
-                measured[kind].append(runners[kind](steps))
+                measured[kind].append(runners[kind][0](steps))
                 if progress is not None:
                     progress(
                         f"hidden {hidden} round {r + 1}/{rounds}: {kind} {measured[kind][-1]:.1f} steps/s"
                     )
         medians = {k: statistics.median(v) for k, v in measured.items()}
         sb3 = medians.get("sb3_sac")
+        peak = peaks[hidden] = round(matmul_peak_gflop_s(hidden), 2)
         for kind in names:
+            work = runners[kind][1]()
+            floor = peak / work
             rows.append(
                 TrainBenchRow(
                     agent=kind,
@@ -162,6 +223,10 @@ def bench_train(
                     rounds=[round(x, 2) for x in measured[kind]],
                     ratio_vs_sb3=None if sb3 is None else round(medians[kind] / sb3, 3),
                     target_ratio=TARGETS.get(kind),
+                    gflop_per_update=round(work, 4),
+                    attained_gflop_s=round(work * medians[kind], 2),
+                    floor_steps_per_s=round(floor, 2),
+                    max_ratio_vs_sb3=None if sb3 is None else round(floor / sb3, 3),
                 )
             )
     return TrainBenchResult(
@@ -170,6 +235,7 @@ def bench_train(
         steps=steps,
         rounds=rounds,
         batch_size=256,
+        matmul_peak_gflop_s=peaks,
         load_average_1min_before=round(load_before, 2),
         load_average_1min_after=round(os.getloadavg()[0], 2),
         results=rows,

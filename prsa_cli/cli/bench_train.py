@@ -90,7 +90,19 @@ def bench_train_command(
             f"{result.rounds}×{result.steps} steps (steps/s: median round), {result.threads} thread(s)"
         )
     )
-    for column in ("hidden", "agent", "steps/s", "rounds", "× SB3 SAC", "target"):
+    columns = (
+        "hidden",
+        "agent",
+        "steps/s",
+        "rounds",
+        "× SB3 SAC",
+        "target",
+        "GFLOP/update",
+        "GFLOP/s",
+        "floor steps/s",
+        "max × SB3",
+    )
+    for column in columns:
         table.add_column(column, justify="right" if column != "agent" else "left")
     for row in result.results:
         ratio = "" if row.ratio_vs_sb3 is None else f"{row.ratio_vs_sb3:.2f}"
@@ -106,9 +118,19 @@ def bench_train_command(
             "/".join(f"{x:.1f}" for x in row.rounds),
             ratio,
             target,
+            f"{row.gflop_per_update:.3f}",
+            f"{row.attained_gflop_s:.1f}",
+            f"{row.floor_steps_per_s:.1f}",
+            "" if row.max_ratio_vs_sb3 is None else f"{row.max_ratio_vs_sb3:.2f}",
         )
     console = Console()
     console.print(table)
+    peaks = ", ".join(f"{h}: {g:.1f}" for h, g in result.matmul_peak_gflop_s.items())
+    console.print(
+        f"matmul peak (best of 256×k @ k×k, k ∈ {{h, 512}}; GFLOP/s) {peaks}. "
+        "floor steps/s = peak / GFLOP per update: "
+        "the rate if everything but the matmuls were free; max × SB3 = floor / SB3's steps/s."
+    )
     console.print(
         f"load average (1 min) before/after: {result.load_average_1min_before:.2f} / "
         f"{result.load_average_1min_after:.2f} on {__import__('os').cpu_count()} cores"

@@ -17,12 +17,24 @@ def test_bench_train_json_has_steps_per_s_and_ratio() -> None:
     doc = json.loads(result.stdout)
     rows = {r["agent"]: r for r in doc["results"]}
     assert set(rows) >= {"sac", "irsac", "td3"}
+    peak = doc["matmul_peak_gflop_s"]["16"]
     for row in rows.values():
         assert row["steps_per_s"] > 0 and len(row["rounds"]) == 2 and row["hidden"] == 16
+        # the roofline columns follow from the counted work and the measured peak
+        assert row["gflop_per_update"] > 0
+        assert row["floor_steps_per_s"] == pytest.approx(peak / row["gflop_per_update"], rel=1e-2)
+        assert row["attained_gflop_s"] == pytest.approx(
+            row["gflop_per_update"] * row["steps_per_s"], rel=1e-2
+        )
+    # IRSAC does SAC's work plus the ICM's (512-256-64 features on s and s')
+    assert rows["irsac"]["gflop_per_update"] > rows["sac"]["gflop_per_update"]
     if "sb3_sac" in rows:
         assert rows["sb3_sac"]["ratio_vs_sb3"] == 1.0
         assert rows["sac"]["ratio_vs_sb3"] == pytest.approx(
             rows["sac"]["steps_per_s"] / rows["sb3_sac"]["steps_per_s"], rel=1e-2
+        )
+        assert rows["sac"]["max_ratio_vs_sb3"] == pytest.approx(
+            rows["sac"]["floor_steps_per_s"] / rows["sb3_sac"]["steps_per_s"], rel=1e-2
         )
 
 

@@ -73,6 +73,7 @@ def test_tanh_log_prob_matches_numerical_density() -> None:
 
 def test_tanh_log_prob_matches_sb3_peer() -> None:
     import stable_baselines3.common.distributions as sb3  # the peer (bench extra, installed by CI)
+
     rng = np.random.default_rng(2)
     mean, log_std, eps = (
         rng.normal(0, 0.5, (32, 2)),

@@ -1,0 +1,57 @@
+"""The matmul work of one SAC update, counted by torch's FlopCounterMode, equals a hand count.
+
+This pins the roofline of ``prsa bench train`` (its floor is peak / counted work) to an
+independent derivation, and checks that the actor step really skips the critic's
+weight-gradient matmuls and the non-minimising critic member (``EnsembleCritic.frozen_min``).
+"""
+
+from __future__ import annotations
+
+import torch
+from torch.utils.flop_counter import FlopCounterMode
+
+from prsa_cli.agents.buffer import ReplayBatch
+from prsa_cli.agents.config import SACConfig
+from prsa_cli.agents.sac import SAC
+
+
+def _batch(B: int, obs_dim: int, act_dim: int) -> ReplayBatch:
+    g = torch.Generator().manual_seed(0)
+    return ReplayBatch(
+        obs=torch.randn(B, obs_dim, generator=g),
+        actions=torch.rand(B, act_dim, generator=g) * 2 - 1,
+        rewards=torch.randn(B, generator=g),
+        next_obs=torch.randn(B, obs_dim, generator=g),
+        terminated=torch.zeros(B),
+        discounts=torch.full((B,), 0.99),
+        weights=torch.ones(B),
+        indices=torch.arange(B),
+    )
+
+
+def test_sac_update_flops_match_the_hand_count() -> None:
+    B, o, a, h = 16, 6, 2, 32
+    agent = SAC(SACConfig(actor_hidden=(h, h), critic_hidden=(h, h)), o, a, seed=0)
+    counter = FlopCounterMode(display=False)
+    with counter:
+        agent.update(_batch(B, o, a), 0)
+
+    actor = o * h + h * h + h * 2 * a  # MACs per sample of one actor pass (μ and log σ head)
+    critic = (o + a) * h + h * h + h  # MACs per sample of one critic member
+    expected = (
+        2
+        * B
+        * (
+            actor  # target: ã' ~ π(s')
+            + 2 * critic  # target: both target critics on (s', ã')
+            + 2 * critic  # critic loss: forward, both members
+            + 2 * critic  # ... backward: weight gradients of both members
+            + 2 * (h * h + h)  # ... backward: input gradients of layers 2 and 3 (not of the input layer)
+            + actor  # actor loss: ã ~ π(s)
+            + 2 * critic  # ... min_k Q_k(s, ã), frozen weights, both members forward
+            + (h * h + h * a)  # ... backward into ã through the minimising member only
+            + actor  # ... actor backward: weight gradients
+            + (h * h + h * 2 * a)  # ... actor backward: input gradients of layers 2 and 3
+        )
+    )
+    assert counter.get_total_flops() == expected
