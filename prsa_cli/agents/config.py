@@ -30,8 +30,10 @@ class _AgentBase(BaseModel):
 
     model_config = ConfigDict(extra="forbid", frozen=True)
 
-    actor_hidden: HiddenSizes = (256, 256)
-    critic_hidden: HiddenSizes = (256, 256)
+    # 128×2 by measurement on `train` (docs/learning.md): it learnt as fast per env step as
+    # 256×2 and runs ≈ 1.5× faster, which is what fits the 45-minute budget per seed
+    actor_hidden: HiddenSizes = (128, 128)
+    critic_hidden: HiddenSizes = (128, 128)
     batch_size: int = Field(256, gt=0, le=1_000_000)
     gamma: float = Field(0.99, ge=0.0, le=1.0, description="discount factor γ")
     tau: float = Field(0.005, gt=0.0, le=1.0, description="Polyak factor: target ← (1-τ)·target + τ·online")

@@ -46,7 +46,7 @@ class _RewardConfig(BaseModel):
 
     r_success: float = Field(100.0, gt=0.0, description="[-] terminal reward on reaching the goal, eq. (14)")
     r_collision: float = Field(-100.0, lt=0.0, description="[-] terminal reward on a collision, eq. (14)")
-    kappa1: float = Field(10.0, ge=0.0, description="[1/m] weight of the progress d_{t-1} − d_t, eq. (15)")
+    kappa1: float = Field(30.0, ge=0.0, description="[1/m] weight of the progress d_{t-1} − d_t, eq. (15)")
 
 
 class _SafetyConfig(_RewardConfig):

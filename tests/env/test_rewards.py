@@ -72,11 +72,11 @@ def test_r1_in_the_transition_band():
     total, parts = make_reward("r1")(step(d_prev=5.0, d=4.95, phi_goal=math.pi / 3, d_min=0.8))
     h_orient = math.cos(math.pi / 6) - 1.0  # −0.133975
     h_risk = math.exp(-0.8)  # 0.449329
-    assert parts["close"] == pytest.approx(10.0 * 0.05)
+    assert parts["close"] == pytest.approx(30.0 * 0.05)  # κ1 = 30 /m
     assert parts["penalty"] == 0.0  # 0.8 > κ_o = 0.6
     assert parts["rho"] == pytest.approx(0.5)
     assert parts["adaptive"] == pytest.approx(0.5 * h_orient - 0.5 * h_risk)  # −0.291652
-    assert total == pytest.approx(0.5 - 0.291652, abs=1e-6)
+    assert total == pytest.approx(1.5 - 0.291652, abs=1e-6)
     assert type(total) is float
 
 
@@ -92,7 +92,7 @@ def test_r1_in_the_risk_zone_rewards_risk_reduction_only():
     assert parts["rho"] == 1.0
     assert parts["adaptive"] == pytest.approx(-math.exp(-0.5))  # heading ignored
     assert parts["penalty"] == pytest.approx(-0.1)  # −1·(0.6 − 0.5)
-    assert total == pytest.approx(0.2 - 0.1 - math.exp(-0.5))
+    assert total == pytest.approx(30.0 * 0.02 - 0.1 - math.exp(-0.5))
 
 
 def test_terminal_rewards_replace_the_dense_terms():
@@ -131,17 +131,17 @@ def test_r2_uses_a_fixed_weight_whatever_the_distance():
 
 def test_r3_is_distance_only():
     total, parts = make_reward("r3")(step(d_prev=2.0, d=2.04, d_min=0.4, phi_goal=3.0))
-    assert total == pytest.approx(-0.4)
+    assert total == pytest.approx(-30.0 * 0.04)  # κ1 = 30 /m, 4 cm away from the goal
     assert set(parts) == {"success", "collision", "close"}
 
 
 def test_sacsp_compound_reward():
     total, parts = make_reward("sacsp")(step(d_prev=2.0, d=1.97, phi_goal=math.pi / 3, d_min=0.5))
-    assert parts["close"] == pytest.approx(0.3)
+    assert parts["close"] == pytest.approx(0.9)  # κ1 = 30 /m · 3 cm
     assert parts["heading"] == pytest.approx(0.05)  # 0.1·cos 60°
     assert parts["obstacle"] == pytest.approx(-0.5)  # −1·(1 − 0.5/1.0)
     assert parts["step"] == -0.1
-    assert total == pytest.approx(-0.25)
+    assert total == pytest.approx(0.35)
 
 
 # ------------------------------------------------------------------------- bad input
