@@ -252,6 +252,7 @@ def runs(
         "seed",
         "type",
         "step",
+        "wall time",
         "spec hash",
         "metrics",
     ):
@@ -267,6 +268,7 @@ def runs(
             r.seed,
             kind,
             step,
+            "" if r.duration_s is None else f"{r.duration_s / 60:.1f} min",
             r.spec_hash[:12],
             _metrics_text(r.metrics),
         )

@@ -238,8 +238,32 @@ def _safe(name: str) -> str:
 
 
 # =========================================================================== Fig. 9
+RETURN_WINDOW = 20  # [episodes] moving average of the training return in Fig. 9's last panel
+
+
+def _moving_return(store: Store, run: Run) -> tuple[np.ndarray, np.ndarray]:
+    """The episode return against the env step it ended at, averaged over RETURN_WINDOW episodes."""
+    x, y = _history(store, run, "charts/episodic_return")
+    if y.size < RETURN_WINDOW:
+        return x, y
+    kernel = np.ones(RETURN_WINDOW) / RETURN_WINDOW
+    return x[RETURN_WINDOW - 1 :], np.convolve(y, kernel, mode="valid")
+
+
+def _on_grid(series: Sequence[tuple[np.ndarray, np.ndarray]], points: int = 100) -> tuple[np.ndarray, ...]:
+    """Seeds interpolated on a common step grid up to the shortest seed: (x, mean, std)."""
+    series = [s for s in series if s[0].size > 1]
+    if not series:
+        return np.array([]), np.array([]), np.array([])
+    grid = np.linspace(max(s[0][0] for s in series), min(s[0][-1] for s in series), points)
+    ys = np.stack([np.interp(grid, x, y) for x, y in series])
+    std = ys.std(axis=0, ddof=1) if len(series) > 1 else np.zeros(points)
+    return grid, ys.mean(axis=0), std
+
+
 def draw_figure9(out: Path, which: str = "9") -> Path:
-    """Success rate of the periodic evaluations during training, per env, mean ± std over seeds."""
+    """Success rate of the periodic evaluations during training, per env (mean ± std over
+    seeds, each seed as a thin line), and a last panel with the training episode return."""
     store, layout = _open(which)
     runs = latest_train_runs(store, layout.tracking)
     _need(runs, layout)
@@ -255,21 +279,39 @@ def draw_figure9(out: Path, which: str = "9") -> Path:
     order = ["train", "senv0", "senv1", "senv2", "senv3"]
     envs.sort(key=lambda e: (order.index(e) if e in order else len(order), e))
     plt = _plt()
-    fig, axes = plt.subplots(1, len(envs), figsize=(3.6 * len(envs), 3.4), squeeze=False, sharey=True)
-    for ax, env in zip(axes[0], envs, strict=True):
-        for label, group in _by_config(runs):
-            x, y, s = _mean_std([_history(store, r, f"eval/{env}/SR") for r in group])
+    n = len(envs) + 1
+    fig, axes = plt.subplots(1, n, figsize=(3.6 * n, 3.4), squeeze=False)
+    groups = _by_config(runs)
+    colors = [f"C{i}" for i in range(len(groups))]
+    for ax, env in zip(axes[0], envs, strict=False):
+        for color, (label, group) in zip(colors, groups, strict=True):
+            seeds = [_history(store, r, f"eval/{env}/SR") for r in group]
+            for x, y in seeds:
+                ax.plot(x, 100 * y, color=color, lw=0.7, alpha=0.45)
+            x, y, sd = _mean_std(seeds)
             if x.size:
-                ax.plot(x, 100 * y, label=label)
-                ax.fill_between(x, 100 * (y - s), 100 * (y + s), alpha=0.2)
+                ax.plot(x, 100 * y, color=color, lw=1.8, label=f"{label} ({len(group)} seeds)")
+                ax.fill_between(x, 100 * (y - sd), 100 * (y + sd), color=color, alpha=0.15)
         ax.set_title(env)
         ax.set_xlabel("env steps")
         ax.set_ylim(-5, 105)
         ax.grid(alpha=0.3)
     axes[0][0].set_ylabel("success rate (%)")
+    ret_ax = axes[0][-1]
+    for color, (_label, group) in zip(colors, groups, strict=True):
+        seeds = [_moving_return(store, r) for r in group]
+        for x, y in seeds:
+            ret_ax.plot(x, y, color=color, lw=0.7, alpha=0.45)
+        x, y, sd = _on_grid(seeds)
+        if x.size:
+            ret_ax.plot(x, y, color=color, lw=1.8)
+            ret_ax.fill_between(x, y - sd, y + sd, color=color, alpha=0.15)
+    ret_ax.set_title(f"training return ({RETURN_WINDOW}-episode mean)")
+    ret_ax.set_xlabel("env steps")
+    ret_ax.grid(alpha=0.3)
     if axes[0][0].get_legend_handles_labels()[0]:
         axes[0][0].legend(fontsize=8)
-    fig.suptitle(f"{layout.title}\n(mean ± std over seeds)", fontsize=9)
+    fig.suptitle(f"{layout.title}\n(thin: each seed; bold and band: mean ± std over seeds)", fontsize=9)
     return _save(fig, out)
 
 

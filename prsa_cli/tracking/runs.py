@@ -132,6 +132,7 @@ class RunRow:
     spec_hash: str
     step: int | None
     started: float
+    duration_s: float | None  # end − start of a terminated run; None while it runs
     metrics: dict[str, float]
     parent: str | None
 
@@ -147,6 +148,7 @@ class RunRow:
             "spec_hash": self.spec_hash,
             "step": self.step,
             "started": self.started,
+            "duration_s": self.duration_s,
             "parent": self.parent,
             "metrics": self.metrics,
         }
@@ -166,6 +168,7 @@ def run_row(run: Run, now: float | None = None) -> RunRow:
         spec_hash=tags.get(SPEC_HASH, tags.get(CONFIG_HASH, "")),
         step=int(step) if step and step.isdigit() else None,
         started=run.info.start_time / 1000.0,
+        duration_s=(run.info.end_time - run.info.start_time) / 1000.0 if run.info.end_time else None,
         metrics=dict(run.data.metrics),
         parent=tags.get(PARENT),
     )

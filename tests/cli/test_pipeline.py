@@ -49,6 +49,10 @@ def test_train_eval_table(seeded_store: Path, tiny_spec: Path, tmp_path: Path) -
 
     rows = json.loads(_invoke("runs", "--json"))
     assert len(rows) == 4 and {r["status"] for r in rows} == {"FINISHED"}
+    client = _client(seeded_store)
+    for r in rows:  # wall time of each finished run, from the store's own start and end times
+        info = client.get_run(r["run_id"]).info
+        assert r["duration_s"] == (info.end_time - info.start_time) / 1000.0 and r["duration_s"] > 0
     assert {(r["configuration"], r["seed"], r["mode"]) for r in rows} == {
         ("irsac", "0", "trained"),
         ("irsac", "1", "trained"),
