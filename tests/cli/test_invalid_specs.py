@@ -53,7 +53,10 @@ def test_corpus_is_large_enough() -> None:
 def test_invalid_spec_is_rejected(path: Path, store_dir: Path, project_runs: dict[str, float]) -> None:
     result = CliRunner().invoke(app, ["train", str(path), "--exp", "x"])
     _check_rejected(result, store_dir, _expect(path))
-    assert _snapshot(REPO / "runs") == project_runs, "the project's runs/ was touched"
+    assert _snapshot(REPO / "runs") == project_runs, (
+        "the project's runs/ was touched (note: a training running in this checkout writes there too; "
+        "run the suite when none is)"
+    )
 
 
 @pytest.mark.parametrize(
