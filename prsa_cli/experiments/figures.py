@@ -311,7 +311,9 @@ def draw_figure9(out: Path, which: str = "9") -> Path:
     ret_ax.grid(alpha=0.3)
     if axes[0][0].get_legend_handles_labels()[0]:
         axes[0][0].legend(fontsize=8)
-    fig.suptitle(f"{layout.title}\n(thin: each seed; bold and band: mean ± std over seeds)", fontsize=9)
+    fig.suptitle(
+        f"{layout.title}\n(thin: each seed; bold and band: mean ± std over seeds)", fontsize=9, y=1.06
+    )
     return _save(fig, out)
 
 
