@@ -53,8 +53,10 @@ def main() -> None:
     env_kwargs = {"max_episode_steps": 500, **sets["env"]}
     world = load_world("train")
     make = lambda: MaplessNavEnv(  # noqa: E731
-        world=world, observation={"kind": args.obs, **sets["observation"]},
-        reward={"kind": args.reward, **sets["reward"]}, **env_kwargs,
+        world=world,
+        observation={"kind": args.obs, **sets["observation"]},
+        reward={"kind": args.reward, **sets["reward"]},
+        **env_kwargs,
     )
     config = config_from_dict({"kind": args.algo, **sets["algorithm"]})
     trainer = Trainer(make, config, seed=args.seed, total_steps=args.steps)
@@ -80,8 +82,10 @@ def main() -> None:
                         break
             rets = trainer.episode_returns[-50:]
             row = {
-                "step": step, "elapsed_s": round(time.perf_counter() - t0, 1),
-                "SR": outcomes.count("success") / len(tasks), "CR": outcomes.count("collision") / len(tasks),
+                "step": step,
+                "elapsed_s": round(time.perf_counter() - t0, 1),
+                "SR": outcomes.count("success") / len(tasks),
+                "CR": outcomes.count("collision") / len(tasks),
                 "LR": outcomes.count("lost") / len(tasks),
                 "train_return": float(np.mean(rets)) if rets else float("nan"),
                 "episodes": trainer.n_episodes,

@@ -26,6 +26,7 @@ def test_iqm_by_hand() -> None:
 
 def test_iqm_matches_scipy_trim_mean() -> None:
     import scipy.stats as scipy_stats  # the reference (an mlflow dependency)
+
     rng = np.random.default_rng(3)
     for n in (3, 4, 5, 9, 12, 13):
         x = rng.normal(size=n)
