@@ -13,7 +13,7 @@ Roofline: the speed of a small-network update is bounded by its matrix products.
 each agent the benchmark counts the floating-point operations of one real gradient
 update with ``torch.utils.flop_counter.FlopCounterMode`` (forward and backward matmuls,
 batched matmuls and convolutions; the optimizer's element-wise work is not counted) and
-measures this machine's matmul peak at the agent's layer shape. Their quotient is the
+measures this machine's best matmul rate at the update's layer shapes. Their quotient is the
 fastest the update could run if everything but the matmuls were free: ``floor_steps_per_s``.
 Dividing it by SB3's measured rate gives ``max_ratio_vs_sb3``, the best ratio any exact
 implementation of the same update could reach here.
@@ -25,7 +25,7 @@ import os
 import statistics
 import time
 from collections.abc import Callable, Sequence
-from typing import Any
+from typing import Any, NamedTuple
 
 from pydantic import BaseModel
 
@@ -67,7 +67,9 @@ def make_bench_env() -> tuple[Any, str]:
     return gym.make("prsa/MaplessNav-v0"), "prsa/MaplessNav-v0 (world train, prsa, r1)"
 
 
-Runner = tuple[Callable[[int], float], Callable[[], float]]  # (timed steps → steps/s, GFLOP of one update)
+class Runner(NamedTuple):
+    timed: Callable[[int], float]  # run N env steps (+1 update each) → steps/s
+    gflop: Callable[[], float]  # counted GFLOP of one gradient update
 
 
 def _count_gflop(fn: Callable[[], object]) -> float:
@@ -129,7 +131,7 @@ def _ours(kind: str, hidden: int, threads: int, warmup: int, seed: int) -> Runne
         batch = trainer.buffer.sample(cfg.batch_size)
         return _count_gflop(lambda: trainer.agent.update(batch, trainer.n_updates))
 
-    return timed, gflop
+    return Runner(timed, gflop)
 
 
 def _sb3(hidden: int, warmup: int, seed: int) -> Runner:
@@ -159,7 +161,7 @@ def _sb3(hidden: int, warmup: int, seed: int) -> Runner:
     def gflop() -> float:
         return _count_gflop(lambda: model.train(gradient_steps=1, batch_size=256))
 
-    return timed, gflop
+    return Runner(timed, gflop)
 
 
 def sb3_available() -> bool:
@@ -204,7 +206,7 @@ def bench_train(
         names = list(runners)
         for r in range(rounds):
             for kind in names[r % len(names) :] + names[: r % len(names)]:
-                measured[kind].append(runners[kind][0](steps))
+                measured[kind].append(runners[kind].timed(steps))
                 if progress is not None:
                     progress(
                         f"hidden {hidden} round {r + 1}/{rounds}: {kind} {measured[kind][-1]:.1f} steps/s"
@@ -213,7 +215,7 @@ def bench_train(
         sb3 = medians.get("sb3_sac")
         peak = peaks[hidden] = round(matmul_peak_gflop_s(hidden), 2)
         for kind in names:
-            work = runners[kind][1]()
+            work = runners[kind].gflop()
             floor = peak / work
             rows.append(
                 TrainBenchRow(
