@@ -41,7 +41,10 @@ class _AgentBase(BaseModel):
     learning_starts: int = Field(
         1_000, ge=0, description="env steps of uniform random actions before the first update"
     )
-    train_every: int = Field(1, gt=0, le=10_000, description="env steps between update phases")
+    # One update per 2 env steps by measurement on `train` (docs/learning.md): the update is
+    # ≈ 98 % of a step's time, so this doubles the env steps per minute, and on the seed that
+    # ended at 89 % with one update per step it reached 95-96 % within the same 45 minutes
+    train_every: int = Field(2, gt=0, le=10_000, description="env steps between update phases")
     gradient_steps: int = Field(1, gt=0, le=10_000, description="gradient updates per update phase")
     threads: int = Field(1, gt=0, le=256, description="torch intra-op threads (part of the determinism key)")
     compile: bool = Field(False, description="wrap the update in torch.compile (measured: does not pay here)")

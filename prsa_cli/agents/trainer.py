@@ -1,7 +1,8 @@
 """The generic off-policy training loop: any gymnasium env with Box observations and Box
 actions, any agent config (SAC, IRSAC, TD3), exact checkpoint/resume.
 
-Per env step (``train_every`` = 1, ``gradient_steps`` = 1 by default):
+Per env step (``train_every`` = 2, ``gradient_steps`` = 1 by default: one update every
+second env step, see ``docs/learning.md``):
 
     act (uniform random before ``learning_starts``) → env.step → buffer.add
     → gradient update(s) → episode end: callbacks, maybe checkpoint → maybe evaluate

@@ -40,6 +40,7 @@ def test_sac_learns_pendulum() -> None:
         lr_critic=1e-3,
         lr_alpha=1e-3,
         learning_starts=1000,
+        train_every=1,  # Pendulum's usual one update per env step (SB3 / CleanRL)
         threads=1,
         log_every=500,
     )

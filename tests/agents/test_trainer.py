@@ -162,8 +162,8 @@ def test_graceful_stop_writes_checkpoint_and_reports_interrupted(tmp_path: Path)
     result = trainer.run()
     assert result.status == "interrupted"
     assert (
-        result.last_checkpoint is not None and result.global_step == 26
-    )  # updates at steps 20..26: 7th flushes metrics
+        result.last_checkpoint is not None and result.global_step == 32
+    )  # default train_every = 2: updates at steps 20, 22, ..., 32; the 7th flushes metrics
     resumed = _trainer(CONFIGS["td3-cln-nstep-per"], 60)
     assert resumed.load_checkpoint(result.last_checkpoint) is False  # mid-episode: not exact
     assert resumed.run().global_step == 60
