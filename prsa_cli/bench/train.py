@@ -25,9 +25,12 @@ import os
 import statistics
 import time
 from collections.abc import Callable, Sequence
-from typing import Any, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 from pydantic import BaseModel
+
+if TYPE_CHECKING:
+    from prsa_cli.agents.config import AnyAgentConfig
 
 AGENTS = ("sac", "irsac", "td3", "sb3_sac")
 TARGETS = {"sac": 2.0, "irsac": 1.5}  # issue 4: at least this many times SB3's SAC
@@ -104,9 +107,9 @@ def matmul_peak_gflop_s(hidden: int, batch: int = 256, repeats: int = 50) -> flo
     return best_rate
 
 
-def _ours(kind: str, hidden: int, threads: int, warmup: int, seed: int) -> Runner:
+def bench_agent_config(kind: str, hidden: int, threads: int, warmup: int) -> AnyAgentConfig:
+    """The config the bench times: SB3's SAC settings, so each side does equal work per step."""
     from prsa_cli.agents.config import IRSACConfig, SACConfig, TD3Config
-    from prsa_cli.agents.trainer import Trainer
 
     common: dict[str, Any] = {
         "actor_hidden": (hidden, hidden),
@@ -114,9 +117,21 @@ def _ours(kind: str, hidden: int, threads: int, warmup: int, seed: int) -> Runne
         "batch_size": 256,
         "learning_starts": warmup,
         "buffer_size": 100_000,
+        "train_every": 1,  # SB3's train_freq = 1: the same update-to-data ratio, so equal work per step
         "threads": threads,
     }
-    cfg = {"sac": SACConfig, "irsac": IRSACConfig, "td3": TD3Config}[kind](**common)
+    classes: dict[str, type[SACConfig] | type[IRSACConfig] | type[TD3Config]] = {
+        "sac": SACConfig,
+        "irsac": IRSACConfig,
+        "td3": TD3Config,
+    }
+    return classes[kind](**common)
+
+
+def _ours(kind: str, hidden: int, threads: int, warmup: int, seed: int) -> Runner:
+    from prsa_cli.agents.trainer import Trainer
+
+    cfg = bench_agent_config(kind, hidden, threads, warmup)
     env, _ = make_bench_env()
     trainer = Trainer(env, cfg, seed=seed, total_steps=10**9)
     trainer.run(until=warmup + 5)  # fill the buffer, run the first updates

@@ -62,3 +62,18 @@ def test_bench_train_table_and_bad_input() -> None:
     assert bad.exit_code == 2 and "--hidden" in bad.output
     bad = CliRunner().invoke(app, ["bench", "train", "--agents", "ppo"])
     assert bad.exit_code == 2 and "ppo" in bad.output
+
+
+@pytest.mark.parametrize("kind", ["sac", "irsac", "td3"])
+def test_bench_does_one_update_per_env_step_like_sb3(kind: str) -> None:
+    # the training default updates every 2nd step; the bench must not inherit that, or its
+    # steps/s would count half the work of SB3's train_freq = 1
+    from prsa_cli.agents.trainer import Trainer
+    from prsa_cli.bench.train import bench_agent_config, make_bench_env
+
+    cfg = bench_agent_config(kind, hidden=8, threads=1, warmup=20)
+    trainer = Trainer(make_bench_env()[0], cfg, seed=0, total_steps=10**6)
+    trainer.run(until=40)
+    before = trainer.n_updates
+    trainer.run(until=50)
+    assert trainer.n_updates - before == 10
