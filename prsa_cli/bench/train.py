@@ -109,23 +109,20 @@ def matmul_peak_gflop_s(hidden: int, batch: int = 256, repeats: int = 50) -> flo
 
 def bench_agent_config(kind: str, hidden: int, threads: int, warmup: int) -> AnyAgentConfig:
     """The config the bench times: SB3's SAC settings, so each side does equal work per step."""
-    from prsa_cli.agents.config import IRSACConfig, SACConfig, TD3Config
+    from prsa_cli.agents.trainer import config_from_dict
 
-    common: dict[str, Any] = {
-        "actor_hidden": (hidden, hidden),
-        "critic_hidden": (hidden, hidden),
-        "batch_size": 256,
-        "learning_starts": warmup,
-        "buffer_size": 100_000,
-        "train_every": 1,  # SB3's train_freq = 1: the same update-to-data ratio, so equal work per step
-        "threads": threads,
-    }
-    classes: dict[str, type[SACConfig] | type[IRSACConfig] | type[TD3Config]] = {
-        "sac": SACConfig,
-        "irsac": IRSACConfig,
-        "td3": TD3Config,
-    }
-    return classes[kind](**common)
+    return config_from_dict(
+        {
+            "kind": kind,
+            "actor_hidden": (hidden, hidden),
+            "critic_hidden": (hidden, hidden),
+            "batch_size": 256,
+            "learning_starts": warmup,
+            "buffer_size": 100_000,
+            "train_every": 1,  # SB3's train_freq = 1: the same update-to-data ratio, so equal work per step
+            "threads": threads,
+        }
+    )
 
 
 def _ours(kind: str, hidden: int, threads: int, warmup: int, seed: int) -> Runner:
