@@ -250,6 +250,23 @@ def _moving_return(store: Store, run: Run) -> tuple[np.ndarray, np.ndarray]:
     return x[RETURN_WINDOW - 1 :], np.convolve(y, kernel, mode="valid")
 
 
+def _plot_seeds(
+    ax: Any,
+    seeds: Sequence[tuple[np.ndarray, np.ndarray]],
+    aggregate: tuple[np.ndarray, ...],
+    color: str,
+    scale: float,
+    label: str | None,
+) -> None:
+    """Each seed as a thin line, then the aggregate (x, mean, std) as a bold line and band."""
+    for x, y in seeds:
+        ax.plot(x, scale * y, color=color, lw=0.7, alpha=0.45)
+    x, y, sd = aggregate
+    if x.size:
+        ax.plot(x, scale * y, color=color, lw=1.8, label=label)
+        ax.fill_between(x, scale * (y - sd), scale * (y + sd), color=color, alpha=0.15)
+
+
 def _on_grid(series: Sequence[tuple[np.ndarray, np.ndarray]], points: int = 100) -> tuple[np.ndarray, ...]:
     """Seeds interpolated on a common step grid up to the shortest seed: (x, mean, std)."""
     series = [s for s in series if s[0].size > 1]
@@ -286,12 +303,7 @@ def draw_figure9(out: Path, which: str = "9") -> Path:
     for ax, env in zip(axes[0], envs, strict=False):
         for color, (label, group) in zip(colors, groups, strict=True):
             seeds = [_history(store, r, f"eval/{env}/SR") for r in group]
-            for x, y in seeds:
-                ax.plot(x, 100 * y, color=color, lw=0.7, alpha=0.45)
-            x, y, sd = _mean_std(seeds)
-            if x.size:
-                ax.plot(x, 100 * y, color=color, lw=1.8, label=f"{label} ({len(group)} seeds)")
-                ax.fill_between(x, 100 * (y - sd), 100 * (y + sd), color=color, alpha=0.15)
+            _plot_seeds(ax, seeds, _mean_std(seeds), color, 100.0, f"{label} ({len(group)} seeds)")
         ax.set_title(env)
         ax.set_xlabel("env steps")
         ax.set_ylim(-5, 105)
@@ -300,12 +312,7 @@ def draw_figure9(out: Path, which: str = "9") -> Path:
     ret_ax = axes[0][-1]
     for color, (_label, group) in zip(colors, groups, strict=True):
         seeds = [_moving_return(store, r) for r in group]
-        for x, y in seeds:
-            ret_ax.plot(x, y, color=color, lw=0.7, alpha=0.45)
-        x, y, sd = _on_grid(seeds)
-        if x.size:
-            ret_ax.plot(x, y, color=color, lw=1.8)
-            ret_ax.fill_between(x, y - sd, y + sd, color=color, alpha=0.15)
+        _plot_seeds(ret_ax, seeds, _on_grid(seeds), color, 1.0, None)
     ret_ax.set_title(f"training return ({RETURN_WINDOW}-episode mean)")
     ret_ax.set_xlabel("env steps")
     ret_ax.grid(alpha=0.3)
