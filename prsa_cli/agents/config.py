@@ -92,6 +92,13 @@ class IRSACConfig(_SACFields):
     icm_lambda: float = Field(0.1, ge=0.0, le=1e3, description="λ in r_in = λ/2·‖φ̂' - φ'‖² (eq. 22)")
     icm_sigma: float = Field(0.2, ge=0.0, le=1.0, description="σ in σ·L_FM + (1-σ)·L_IM (eq. 23)")
     lr_icm: float = Field(1e-3, gt=0.0, le=1.0)
+    icm_batch_size: int | None = Field(
+        None,
+        gt=0,
+        le=1_000_000,
+        description="rows of each batch the ICM's losses are estimated on (r_in still covers the "
+        "whole batch); None: the whole batch",
+    )
     icm_feature_hidden: HiddenSizes = (512, 256)
     icm_feature_dim: int = Field(64, gt=0, le=8192)
     icm_inverse_hidden: int = Field(256, gt=0, le=8192)

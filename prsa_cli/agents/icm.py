@@ -14,6 +14,13 @@ Losses, per sample, then averaged over the batch:
   reading; it also rules out the trivial φ ≡ 0 solution of the forward loss);
 * r_in = λ/2·‖φ_{t+1} - φ̂_{t+1}‖² = λ·L_FM per sample (eq. 22);
 * the ICM minimises σ·L_FM + (1 - σ)·L_IM (eq. 23).
+
+Sub-batched losses (a documented deviation for speed, ``icm_batch_size``): r_in is computed
+for every row of the batch, but the ICM's losses and gradient step use the first k rows
+(the other rows run forward only, without autograd). The replay batch is B i.i.d. uniform
+draws from the buffer, so its first k rows are k i.i.d. uniform draws too: the sub-batch
+loss is an unbiased estimate of the same expected loss (and its gradient of the same
+gradient), with more variance.
 """
 
 from __future__ import annotations
@@ -58,6 +65,18 @@ class ICM(nn.Module):
         inverse_error = 0.5 * (act - act_hat).pow(2).sum(dim=1)  # eq. (20)
         return ICMTerms(forward_error, inverse_error)
 
+    def split_terms(self, obs: Tensor, act: Tensor, next_obs: Tensor, k: int) -> tuple[ICMTerms, Tensor]:
+        """The errors of the first ``k`` rows (with grad, for the losses) and the detached
+        forward error of every row (for r_in), with one forward pass per row.
+
+        The first k rows of a uniform replay batch are themselves k i.i.d. uniform draws
+        from the buffer, so losses on them are unbiased estimates of the full-batch losses.
+        """
+        head = self.terms(obs[:k], act[:k], next_obs[:k])
+        with torch.no_grad():
+            rest = self.terms(obs[k:], act[k:], next_obs[k:]).forward_error
+        return head, torch.cat([head.forward_error.detach(), rest])
+
 
 def icm_loss(terms: ICMTerms, sigma: float) -> tuple[Tensor, Tensor, Tensor]:
     """(σ·L_FM + (1-σ)·L_IM, L_FM, L_IM), batch means (eq. 23)."""
@@ -68,3 +87,4 @@ def icm_loss(terms: ICMTerms, sigma: float) -> tuple[Tensor, Tensor, Tensor]:
 def intrinsic_reward(terms: ICMTerms, lam: float) -> Tensor:
     """r_in = λ/2·‖φ_{t+1} - φ̂_{t+1}‖² (eq. 22), detached, shape (B,)."""
     return lam * terms.forward_error.detach()
+

@@ -3,7 +3,8 @@
 One gradient update, in order (Algorithm 1 of the paper is not printed; this is the
 standard loop, as in CleanRL's ``sac_continuous_action.py``):
 
-1. IRSAC only: r_in from the *current* ICM (no grad) on the batch, then one ICM step;
+1. IRSAC only: r_in from the *current* ICM (no grad) on the batch, then one ICM step
+   (its losses estimated on the first ``icm_batch_size`` rows, see ``ICM.split_terms``);
 2. critics: target Q̄ = r + (1-d)·γ·(min_i Q̄_i(s', ã') - α·log π(ã'|s')), eq. (6), with
    r = r_ex (+ r_in); loss ½·mean (Q_i - Q̄)², eq. (5), summed over both critics;
 3. actor: mean(α·log π(ã|s) - min_i Q_i(s, ã)), eq. (7), through the updated critics;
@@ -136,8 +137,13 @@ class SAC:
         reward = batch.rewards
 
         if self.icm is not None and self.icm_opt is not None and isinstance(c, IRSACConfig):
-            terms = self.icm.terms(batch.obs, batch.actions, batch.next_obs)
-            r_in = intrinsic_reward(terms, c.icm_lambda)  # from the ICM before its step
+            k = min(c.icm_batch_size or B, B)
+            if k == B:  # one pass: the detached forward error of the loss pass is r_in / λ
+                terms = self.icm.terms(batch.obs, batch.actions, batch.next_obs)
+                r_in = intrinsic_reward(terms, c.icm_lambda)  # from the ICM before its step
+            else:  # r_in for every row; the losses on the first k rows (ICM.split_terms)
+                terms, forward_error = self.icm.split_terms(batch.obs, batch.actions, batch.next_obs, k)
+                r_in = c.icm_lambda * forward_error
             loss_icm, l_fm, l_im = icm_loss(terms, c.icm_sigma)
             check_finite("losses/icm", loss_icm, update_index)
             self.icm_opt.zero_grad(set_to_none=True)

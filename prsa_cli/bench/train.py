@@ -32,7 +32,7 @@ from pydantic import BaseModel
 if TYPE_CHECKING:
     from prsa_cli.agents.config import AnyAgentConfig
 
-AGENTS = ("sac", "irsac", "td3", "sb3_sac")
+AGENTS = ("sac", "irsac", "td3", "itd3", "sb3_sac")
 TARGETS = {"sac": 2.0, "irsac": 1.5}  # issue 4: at least this many times SB3's SAC
 
 
@@ -61,12 +61,16 @@ class TrainBenchResult(BaseModel):
     results: list[TrainBenchRow]
 
 
-def make_bench_env() -> tuple[Any, str]:
-    """The navigation env (PRSA + R1, world ``train``)."""
+def make_bench_env(kind: str = "sac") -> tuple[Any, str]:
+    """The navigation env (PRSA + R1, world ``train``); for ``itd3`` the raw 190-beam scan
+    and R3, as ITD3-CLN sees them in Fig. 10 (``experiments.toml``, fig10/itd3-cln)."""
     import gymnasium as gym
 
     import prsa_cli  # noqa: F401  (registers prsa/MaplessNav-v0)
 
+    if kind == "itd3":
+        env = gym.make("prsa/MaplessNav-v0", observation={"kind": "raw"}, reward={"kind": "r3"})
+        return env, "prsa/MaplessNav-v0 (world train, raw, r3)"
     return gym.make("prsa/MaplessNav-v0"), "prsa/MaplessNav-v0 (world train, prsa, r1)"
 
 
@@ -111,9 +115,13 @@ def bench_agent_config(kind: str, hidden: int, threads: int, warmup: int) -> Any
     """The config the bench times: SB3's SAC settings, so each side does equal work per step."""
     from prsa_cli.agents.trainer import config_from_dict
 
+    itd3 = (
+        {"cln": True, "lidar_slice": (0, 190), "n_step": 3, "prioritized": True} if kind == "itd3" else {}
+    )  # ITD3-CLN as in experiments.toml (fig10/itd3-cln)
     return config_from_dict(
         {
-            "kind": kind,
+            **itd3,
+            "kind": "td3" if kind == "itd3" else kind,
             "actor_hidden": (hidden, hidden),
             "critic_hidden": (hidden, hidden),
             "batch_size": 256,
@@ -129,7 +137,7 @@ def _ours(kind: str, hidden: int, threads: int, warmup: int, seed: int) -> Runne
     from prsa_cli.agents.trainer import Trainer
 
     cfg = bench_agent_config(kind, hidden, threads, warmup)
-    env, _ = make_bench_env()
+    env, _ = make_bench_env(kind)
     trainer = Trainer(env, cfg, seed=seed, total_steps=10**9)
     trainer.run(until=warmup + 5)  # fill the buffer, run the first updates
 

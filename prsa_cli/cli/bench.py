@@ -14,7 +14,7 @@ app = typer.Typer(
     help="Benchmarks of the hot paths (simulator, env, training, planners).", no_args_is_help=True
 )
 
-for _name in ("sim", "env", "train", "planners"):
+for _name in ("sim", "env", "train", "learn", "planners"):
     try:
         _module = importlib.import_module(f"prsa_cli.cli.bench_{_name}")
     except ModuleNotFoundError as _exc:

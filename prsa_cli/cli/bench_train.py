@@ -49,8 +49,8 @@ def bench_train_command(
         int, typer.Option("--threads", min=0, help="torch threads for all agents (0: torch default).")
     ] = 0,
     agents: Annotated[
-        str, typer.Option("--agents", help="Comma-separated subset of sac,irsac,td3,sb3_sac.")
-    ] = "sac,irsac,td3,sb3_sac",
+        str, typer.Option("--agents", help="Comma-separated subset of sac,irsac,td3,itd3,sb3_sac.")
+    ] = "sac,irsac,td3,itd3,sb3_sac",
     as_json: Annotated[
         bool, typer.Option("--json", help="Print JSON (steps_per_s, ratio_vs_sb3) instead of a table.")
     ] = False,

@@ -246,8 +246,10 @@ def test_icm_losses_and_intrinsic_reward_match_hand_computation() -> None:
     assert all(q.grad is not None and torch.count_nonzero(q.grad) > 0 for q in icm.feature.parameters())
 
 
-def test_irsac_critic_target_adds_intrinsic_reward_from_pre_update_icm() -> None:
-    """r = r_ex + r_in with r_in from the ICM *before* its step (Algorithm 1 order)."""
+@pytest.mark.parametrize("icm_batch_size", [None, 2])
+def test_irsac_critic_target_adds_intrinsic_reward_from_pre_update_icm(icm_batch_size: int | None) -> None:
+    """r = r_ex + r_in with r_in from the ICM *before* its step (Algorithm 1 order), for
+    every row of the batch also when the ICM's losses use a sub-batch."""
     torch.manual_seed(4)
     cfg = IRSACConfig(
         actor_hidden=(4,),
@@ -257,6 +259,7 @@ def test_irsac_critic_target_adds_intrinsic_reward_from_pre_update_icm() -> None
         icm_lambda=3.0,
         icm_feature_hidden=(6,),
         icm_feature_dim=3,
+        icm_batch_size=icm_batch_size,
     )
     agent = SAC(cfg, OBS, ACT, seed=5)
     batch = _batch(2)
@@ -271,6 +274,67 @@ def test_irsac_critic_target_adds_intrinsic_reward_from_pre_update_icm() -> None
     with torch.no_grad():
         r_in_after = intrinsic_reward(agent.icm.terms(batch.obs, batch.actions, batch.next_obs), 3.0)
     assert not torch.equal(r_in_after, r_in_expected)
+
+
+def test_icm_split_terms_equal_the_full_pass_and_train_on_the_head_rows_only() -> None:
+    torch.manual_seed(6)
+    icm = ICM(OBS, ACT, feature_hidden=(5, 4), feature_dim=3, inverse_hidden=4, forward_hidden=6)
+    batch = _batch(3)
+    full = icm.terms(batch.obs, batch.actions, batch.next_obs)
+    head, forward_error = icm.split_terms(batch.obs, batch.actions, batch.next_obs, 2)
+    torch.testing.assert_close(head.forward_error, full.forward_error[:2])
+    torch.testing.assert_close(head.inverse_error, full.inverse_error[:2])
+    torch.testing.assert_close(forward_error, full.forward_error.detach())  # r_in / λ for every row
+    assert not forward_error.requires_grad and head.inverse_error.requires_grad
+    # the head's gradient equals the gradient of the same loss computed on the two rows alone
+    alone = icm.terms(batch.obs[:2], batch.actions[:2], batch.next_obs[:2])
+    g_split = torch.autograd.grad(icm_loss(head, 0.2)[0], list(icm.parameters()), allow_unused=True)
+    g_alone = torch.autograd.grad(icm_loss(alone, 0.2)[0], list(icm.parameters()), allow_unused=True)
+    for a, b in zip(g_split, g_alone, strict=True):
+        assert (a is None) == (b is None)
+        if a is not None:
+            torch.testing.assert_close(a, b)
+
+
+def test_icm_sub_batch_loss_is_an_unbiased_estimate_of_the_full_batch_loss() -> None:
+    """Mean over many replay batches of the first-k-rows loss = the mean full-batch loss."""
+    from prsa_cli.agents.buffer import ReplayBuffer
+
+    torch.manual_seed(7)
+    icm = ICM(OBS, ACT, feature_hidden=(8, 6), feature_dim=4, inverse_hidden=5, forward_hidden=6)
+    buffer = ReplayBuffer(OBS, ACT, capacity=64, seed=11)
+    rng = np.random.default_rng(12)
+    for _ in range(64):  # heterogeneous transitions: the per-row losses differ a lot
+        buffer.add(
+            rng.standard_normal(OBS).astype(np.float32) * rng.uniform(0.1, 3.0),
+            rng.uniform(-1, 1, ACT).astype(np.float32),
+            0.0,
+            rng.standard_normal(OBS).astype(np.float32) * rng.uniform(0.1, 3.0),
+            False,
+            False,
+        )
+    with torch.no_grad():
+        every_row = icm_loss(
+            icm.terms(
+                torch.from_numpy(buffer.obs[:64]),
+                torch.from_numpy(buffer.actions[:64]),
+                torch.from_numpy(buffer.next_obs[:64]),
+            ),
+            0.2,
+        )[0]
+        full, sub = [], []
+        for _ in range(4000):
+            batch = buffer.sample(32)
+            full.append(float(icm_loss(icm.terms(batch.obs, batch.actions, batch.next_obs), 0.2)[0]))
+            head, _ = icm.split_terms(batch.obs, batch.actions, batch.next_obs, 8)
+            sub.append(float(icm_loss(head, 0.2)[0]))
+    full_a, sub_a = np.array(full), np.array(sub)
+    stderr = sub_a.std(ddof=1) / math.sqrt(len(sub_a))
+    assert stderr > 0
+    # both estimate the loss over the buffer; the sub-batch one within 4 standard errors
+    assert abs(sub_a.mean() - float(every_row)) < 4 * stderr
+    assert abs(sub_a.mean() - full_a.mean()) < 4 * stderr
+    assert sub_a.var() > full_a.var()  # fewer rows: the same mean, more variance
 
 
 # ---- TD3 --------------------------------------------------------------------------------------

@@ -34,6 +34,9 @@ SMALL: dict[str, Any] = {
 CONFIGS: dict[str, AnyAgentConfig] = {
     "sac-ipaprec": SACConfig(**SMALL, ipaprec=True, lidar_slice=(0, 4)),
     "irsac": IRSACConfig(**SMALL, icm_feature_hidden=(16, 8), icm_feature_dim=4),
+    "irsac-icm-subbatch": IRSACConfig(
+        **SMALL, icm_feature_hidden=(16, 8), icm_feature_dim=4, icm_batch_size=3
+    ),
     "td3-cln-nstep-per": TD3Config(
         **SMALL, cln=True, lidar_slice=(0, 6), cln_channels=(2, 3), cln_kernel=3, n_step=3, prioritized=True
     ),
@@ -98,8 +101,9 @@ def test_resume_n_plus_n_equals_2n_bit_for_bit(tmp_path: Path, name: str) -> Non
     assert rec_full.metrics == rec_split.metrics and rec_full.metrics
 
 
-def test_same_seed_same_losses_and_returns_other_seed_differs() -> None:
-    cfg = CONFIGS["irsac"]
+@pytest.mark.parametrize("name", ["irsac", "irsac-icm-subbatch"])
+def test_same_seed_same_losses_and_returns_other_seed_differs(name: str) -> None:
+    cfg = CONFIGS[name]
     recs = []
     for seed in (3, 3, 4):
         rec = Recorder()
@@ -123,10 +127,11 @@ def test_evaluation_is_deterministic_and_does_not_perturb_training() -> None:
     assert again.lengths == [10, 10]
 
 
-def test_nan_loss_stops_with_named_error_and_keeps_last_good_checkpoint(tmp_path: Path) -> None:
+@pytest.mark.parametrize("name", ["sac-ipaprec", "irsac-icm-subbatch"])
+def test_nan_loss_stops_with_named_error_and_keeps_last_good_checkpoint(tmp_path: Path, name: str) -> None:
     trainer = Trainer(
         lambda: ToyEnv(nan_after=75),
-        CONFIGS["sac-ipaprec"],
+        CONFIGS[name],
         seed=0,
         total_steps=400,
         checkpoint_dir=tmp_path,

@@ -1,0 +1,421 @@
+"""Time to a trained policy: this project's agents and their peers, side by side.
+
+Every agent trains on the same env (the ``table4``/``prsa`` configuration of the spec
+file: world ``train``, PRSA state, R1 reward, T_max 500), one process per core and one
+thread per process (torch, or JAX/XLA for SBX), with the same update frequency (one
+gradient update every ``train_every`` env steps, taken from our resolved spec). Every
+``eval_every`` env steps the deterministic policy runs the fixed evaluation tasks of
+``train`` (task seed 0, 100 by default); the clock stops while it does, so the reported
+minutes are training time only.
+
+The agents:
+
+* ``irsac``, ``sac``, ``itd3``: this project's, each with its configuration of the spec
+  (``table4/prsa``, ``table3/sac-r1``, ``fig10/itd3-cln``; ``itd3`` sees the raw 190-beam
+  scan and the R3 reward, as ITD3-CLN does in Fig. 10);
+* ``sb3_sac``: Stable-Baselines3's SAC with its own defaults (256×2, batch 256, lr 3e-4);
+* ``sbx_sac``: SBX's SAC (Stable-Baselines in JAX) with its own defaults.
+
+For each (agent, seed) the result holds the env steps and training minutes at which the
+success rate first reached 0.8 and 0.9, and the final success rate. Per agent, the
+summary holds the median and the worst seed's minutes to 0.9; the ratios compare a
+peer's *median* time to 0.9 with our agent's *worst* seed (so one lucky seed cannot
+make the claim).
+"""
+
+from __future__ import annotations
+
+import os
+import statistics
+import time
+from collections.abc import Callable, Sequence
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from pathlib import Path
+from typing import Any, Protocol
+
+from pydantic import BaseModel, Field
+
+OURS: dict[str, tuple[str, str]] = {
+    "irsac": ("table4", "prsa"),
+    "sac": ("table3", "sac-r1"),
+    "itd3": ("fig10", "itd3-cln"),
+}
+PEERS: dict[str, str] = {"sb3_sac": "stable_baselines3", "sbx_sac": "sbx"}
+AGENTS: tuple[str, ...] = (*OURS, *PEERS)
+DEFAULT_AGENTS: tuple[str, ...] = ("irsac", "sac", "sb3_sac", "sbx_sac")
+PEER_ENV = OURS["irsac"]  # the peers train on the paper's configuration's env
+THRESHOLDS: tuple[float, ...] = (0.8, 0.9)
+# issue 12: our worst seed's time to SR 0.9 at most 1/target of SBX's median
+TARGETS: dict[str, dict[str, float]] = {"irsac": {"sbx_sac": 2.0}, "sac": {"sbx_sac": 4.0}}
+SMOKE = {"steps": 600, "eval_every": 300, "eval_episodes": 3, "learning_starts": 200}
+
+
+class LearnJob(BaseModel):
+    """One (agent, seed) training run of the benchmark."""
+
+    agent: str
+    seed: int = Field(ge=0)
+    steps: int = Field(gt=0)
+    eval_every: int = Field(gt=0)
+    eval_episodes: int = Field(gt=0)
+    spec_path: str
+    overrides: list[str] = Field(default_factory=list)  # --set KEY=VALUE for our agents
+    train_every: int = Field(gt=0)  # the peers' train_freq: the same update frequency as ours
+    learning_starts: int | None = None  # None: each agent's own default
+
+
+class EvalPoint(BaseModel):
+    step: int
+    train_s: float  # training wall time up to this step, evaluations excluded
+    sr: float
+    cr: float
+    lr: float
+
+
+class LearnRun(BaseModel):
+    agent: str
+    seed: int
+    steps: int
+    points: list[EvalPoint]
+    steps_to: dict[str, int | None]  # threshold ("0.8") -> first env step with SR ≥ it
+    minutes_to: dict[str, float | None]
+    final_sr: float
+    train_minutes: float
+    eval_seconds: float  # time spent evaluating, off the clock
+
+
+class AgentSummary(BaseModel):
+    agent: str
+    seeds: list[int]
+    minutes_to_09: list[float | None]
+    median_minutes_to_09: float | None  # None when a seed never reached 0.9
+    worst_minutes_to_09: float | None
+    final_sr: list[float]
+    final_all_ge_09: bool
+
+
+class PeerRatio(BaseModel):
+    agent: str
+    peer: str
+    peer_median_minutes: float | None
+    agent_worst_minutes: float | None
+    ratio: float | None  # peer median / agent worst: > 1 means our worst seed was faster
+    target: float | None
+    met: bool | None
+
+
+class LearnBenchResult(BaseModel):
+    env: str
+    spec: str
+    steps: dict[str, int]
+    eval_every: int
+    eval_episodes: int
+    train_every: int
+    jobs: int
+    threads_per_job: int
+    cpu_count: int | None
+    load_average_1min_before: float
+    load_average_1min_after: float
+    wall_minutes: float
+    runs: list[LearnRun]
+    summaries: list[AgentSummary]
+    ratios: list[PeerRatio]
+
+
+# ---- the learners: one interface over our Trainer and the SB3-family models ---------------
+
+
+class Learner(Protocol):
+    def train_until(self, step: int) -> None: ...
+
+    def act(self, obs: Any) -> Any: ...
+
+
+class _OurLearner:
+    def __init__(self, config: Any, seed: int, steps: int) -> None:
+        from prsa_cli.agents.trainer import AgentPolicy, Trainer
+        from prsa_cli.experiments.evaluation import make_env
+        from prsa_cli.simulator.catalog import load_world
+
+        env = make_env(config, load_world(config.env.world.ref), seed=seed)
+        self.trainer = Trainer(env, config.algorithm, seed=seed, total_steps=steps)
+        self.policy = AgentPolicy(self.trainer.agent, env.action_space)  # type: ignore[arg-type]
+
+    def train_until(self, step: int) -> None:
+        self.trainer.run(until=step)
+
+    def act(self, obs: Any) -> Any:
+        return self.policy.act(obs)
+
+
+class _PeerLearner:
+    """SB3's or SBX's SAC: same class API (SBX subclasses SB3's off-policy algorithm)."""
+
+    def __init__(
+        self, agent: str, config: Any, seed: int, train_every: int, learning_starts: int | None
+    ) -> None:
+        from prsa_cli.experiments.evaluation import make_env
+        from prsa_cli.simulator.catalog import load_world
+
+        if agent == "sbx_sac":
+            from sbx import SAC
+        else:
+            from stable_baselines3 import SAC  # type: ignore[assignment]
+        env = make_env(config, load_world(config.env.world.ref), seed=seed)
+        kwargs: dict[str, Any] = {"train_freq": train_every, "gradient_steps": 1, "seed": seed, "verbose": 0}
+        if learning_starts is not None:
+            kwargs["learning_starts"] = learning_starts
+        if agent == "sb3_sac":
+            kwargs["device"] = "cpu"
+        self.model = SAC("MlpPolicy", env, **kwargs)
+        self.done = 0
+
+    def train_until(self, step: int) -> None:
+        self.model.learn(total_timesteps=step - self.done, reset_num_timesteps=self.done == 0)
+        self.done = step
+
+    def act(self, obs: Any) -> Any:
+        return self.model.predict(obs, deterministic=True)[0]
+
+
+# ---- one job, in its own process ----------------------------------------------------------
+
+
+def pin_one_thread() -> None:
+    """One compute thread for torch and for XLA (set before JAX is imported)."""
+    os.environ["OMP_NUM_THREADS"] = "1"
+    os.environ["MKL_NUM_THREADS"] = "1"
+    os.environ["XLA_FLAGS"] = "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
+    os.environ["JAX_PLATFORMS"] = "cpu"
+    import torch
+
+    torch.set_num_threads(1)
+
+
+def _configuration(job: LearnJob, exp: str, name: str, ours: bool) -> Any:
+    from prsa_cli.experiments.spec import load_experiment
+
+    overrides = list(job.overrides) if ours else []
+    if ours and job.learning_starts is not None:
+        overrides.append(f"algorithm.learning_starts={job.learning_starts}")
+    spec = load_experiment(job.spec_path, exp, overrides=overrides, seeds=[job.seed], configurations=[name])
+    return spec.runs()[0].configuration
+
+
+def first_crossing(points: Sequence[EvalPoint], threshold: float) -> EvalPoint | None:
+    """The first evaluation whose SR is ≥ ``threshold`` (None: never)."""
+    return next((p for p in points if p.sr >= threshold - 1e-12), None)
+
+
+def evaluate(learner: Learner, env: Any, tasks: Sequence[Any]) -> tuple[float, float, float]:
+    """(SR, CR, LR) of the deterministic policy on the fixed tasks."""
+    outcomes: list[str] = []
+    for i, task in enumerate(tasks):
+        obs, _ = env.reset(seed=i, options={"task": task})
+        while True:
+            obs, _, term, trunc, info = env.step(learner.act(obs))
+            if term or trunc:
+                outcomes.append(str(info["outcome"]))
+                break
+    n = max(len(outcomes), 1)
+    return outcomes.count("success") / n, outcomes.count("collision") / n, outcomes.count("lost") / n
+
+
+def run_job(job: LearnJob, report: Callable[[str], None] | None = None) -> LearnRun:
+    """Train one agent to ``job.steps``, evaluating every ``job.eval_every`` steps."""
+    pin_one_thread()
+    from prsa_cli.experiments.evaluation import fixed_tasks, make_env
+    from prsa_cli.simulator.catalog import load_world
+
+    exp, name = OURS.get(job.agent, PEER_ENV)
+    config = _configuration(job, exp, name, ours=job.agent in OURS)
+    world = load_world(config.env.world.ref)
+    learner: Learner = (
+        _OurLearner(config, job.seed, job.steps)
+        if job.agent in OURS
+        else _PeerLearner(job.agent, config, job.seed, job.train_every, job.learning_starts)
+    )
+    eval_env = make_env(config, world, seed=0)
+    tasks = fixed_tasks(world, job.eval_episodes, 0)
+    points: list[EvalPoint] = []
+    train_s = eval_s = 0.0
+    step = 0
+    while step < job.steps:
+        step = min(step + job.eval_every, job.steps)
+        t0 = time.perf_counter()
+        learner.train_until(step)
+        t1 = time.perf_counter()
+        sr, cr, lr = evaluate(learner, eval_env, tasks)
+        train_s += t1 - t0
+        eval_s += time.perf_counter() - t1
+        points.append(EvalPoint(step=step, train_s=round(train_s, 2), sr=sr, cr=cr, lr=lr))
+        if report is not None:
+            report(
+                f"{job.agent} seed {job.seed}: {step:,} steps, SR {sr:.2f}, {train_s / 60:.2f} min training"
+            )
+    steps_to: dict[str, int | None] = {}
+    minutes_to: dict[str, float | None] = {}
+    for threshold in THRESHOLDS:
+        hit = first_crossing(points, threshold)
+        steps_to[f"{threshold:.1f}"] = None if hit is None else hit.step
+        minutes_to[f"{threshold:.1f}"] = None if hit is None else round(hit.train_s / 60, 3)
+    return LearnRun(
+        agent=job.agent,
+        seed=job.seed,
+        steps=job.steps,
+        points=points,
+        steps_to=steps_to,
+        minutes_to=minutes_to,
+        final_sr=points[-1].sr,
+        train_minutes=round(train_s / 60, 3),
+        eval_seconds=round(eval_s, 1),
+    )
+
+
+def _run_job_reporting(job: LearnJob, queue: Any) -> LearnRun:
+    return run_job(job, report=queue.put)
+
+
+# ---- the summary -------------------------------------------------------------------------
+
+
+def summarize(runs: Sequence[LearnRun]) -> tuple[list[AgentSummary], list[PeerRatio]]:
+    """Per-agent medians and worst seeds, and the peer ratios (median peer / worst ours)."""
+    by_agent: dict[str, list[LearnRun]] = {}
+    for run in runs:
+        by_agent.setdefault(run.agent, []).append(run)
+    summaries: list[AgentSummary] = []
+    for agent, agent_runs in by_agent.items():
+        agent_runs.sort(key=lambda r: r.seed)
+        times = [r.minutes_to["0.9"] for r in agent_runs]
+        reached = [t for t in times if t is not None]
+        all_reached = len(reached) == len(times)
+        summaries.append(
+            AgentSummary(
+                agent=agent,
+                seeds=[r.seed for r in agent_runs],
+                minutes_to_09=times,
+                median_minutes_to_09=round(statistics.median(reached), 3) if all_reached else None,
+                worst_minutes_to_09=round(max(reached), 3) if all_reached else None,
+                final_sr=[r.final_sr for r in agent_runs],
+                final_all_ge_09=all(r.final_sr >= 0.9 - 1e-12 for r in agent_runs),
+            )
+        )
+    ratios: list[PeerRatio] = []
+    by_name = {s.agent: s for s in summaries}
+    for agent in (a for a in OURS if a in by_name):
+        for peer in (p for p in PEERS if p in by_name):
+            peer_median, ours_worst = by_name[peer].median_minutes_to_09, by_name[agent].worst_minutes_to_09
+            ratio = None if peer_median is None or ours_worst is None else round(peer_median / ours_worst, 3)
+            target = TARGETS.get(agent, {}).get(peer)
+            met = None
+            if target is not None:  # fast enough, and still ≥ 0.9 at the end, for every seed
+                met = ratio is not None and ratio >= target and by_name[agent].final_all_ge_09
+            ratios.append(
+                PeerRatio(
+                    agent=agent,
+                    peer=peer,
+                    peer_median_minutes=peer_median,
+                    agent_worst_minutes=ours_worst,
+                    ratio=ratio,
+                    target=target,
+                    met=met,
+                )
+            )
+    return summaries, ratios
+
+
+# ---- the driver --------------------------------------------------------------------------
+
+
+def missing_peers(agents: Sequence[str]) -> list[str]:
+    """The peer packages among ``agents`` that are not installed."""
+    import importlib.util
+
+    return [PEERS[a] for a in agents if a in PEERS and importlib.util.find_spec(PEERS[a]) is None]
+
+
+def plan_jobs(
+    agents: Sequence[str],
+    seeds: Sequence[int],
+    *,
+    steps: int,
+    peer_steps: int,
+    eval_every: int,
+    eval_episodes: int,
+    spec_path: str | Path,
+    overrides: Sequence[str] = (),
+    learning_starts: int | None = None,
+) -> list[LearnJob]:
+    """One job per (seed, agent), seed-major, so agents and peers run side by side."""
+    exp, name = PEER_ENV
+    from prsa_cli.experiments.spec import load_experiment
+
+    spec = load_experiment(spec_path, exp, overrides=list(overrides), seeds=[seeds[0]], configurations=[name])
+    train_every = int(spec.runs()[0].configuration.algorithm.train_every)  # type: ignore[union-attr]
+    return [
+        LearnJob(
+            agent=agent,
+            seed=seed,
+            steps=steps if agent in OURS else peer_steps,
+            eval_every=eval_every,
+            eval_episodes=eval_episodes,
+            spec_path=str(spec_path),
+            overrides=list(overrides),
+            train_every=train_every,
+            learning_starts=learning_starts,
+        )
+        for seed in seeds
+        for agent in agents
+    ]
+
+
+def bench_learn(
+    jobs_to_run: Sequence[LearnJob], *, jobs: int = 2, progress: Callable[[str], None] | None = None
+) -> LearnBenchResult:
+    """Run the jobs, ``jobs`` processes at a time (spawned, one thread each)."""
+    import multiprocessing as mp
+
+    if not jobs_to_run:
+        raise ValueError("no jobs to run")
+    load_before = os.getloadavg()[0]
+    t0 = time.perf_counter()
+    ctx = mp.get_context("spawn")
+    runs: list[LearnRun] = []
+    with (
+        ctx.Manager() as manager,
+        ProcessPoolExecutor(
+            max_workers=jobs,
+            mp_context=ctx,
+            max_tasks_per_child=1,  # a fresh process per run
+        ) as pool,
+    ):
+        queue = manager.Queue()
+        pending: set[Future[LearnRun]] = {pool.submit(_run_job_reporting, job, queue) for job in jobs_to_run}
+        while pending:
+            done, pending = wait(pending, timeout=1.0, return_when=FIRST_COMPLETED)
+            while not queue.empty():
+                line = queue.get()
+                if progress is not None:
+                    progress(line)
+            runs.extend(f.result() for f in done)
+    runs.sort(key=lambda r: (AGENTS.index(r.agent), r.seed))
+    summaries, ratios = summarize(runs)
+    first = jobs_to_run[0]
+    return LearnBenchResult(
+        env="prsa/MaplessNav-v0 (world train, prsa, r1, T_max 500; itd3: raw, r3)",
+        spec=first.spec_path,
+        steps={j.agent: j.steps for j in jobs_to_run},
+        eval_every=first.eval_every,
+        eval_episodes=first.eval_episodes,
+        train_every=first.train_every,
+        jobs=jobs,
+        threads_per_job=1,
+        cpu_count=os.cpu_count(),
+        load_average_1min_before=round(load_before, 2),
+        load_average_1min_after=round(os.getloadavg()[0], 2),
+        wall_minutes=round((time.perf_counter() - t0) / 60, 2),
+        runs=runs,
+        summaries=summaries,
+        ratios=ratios,
+    )

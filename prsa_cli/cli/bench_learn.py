@@ -1,0 +1,163 @@
+"""``prsa bench learn``: time to a trained policy, ours and the SB3/SBX peers side by side.
+
+Registered on the ``prsa bench`` group by :mod:`prsa_cli.cli.bench`; torch, JAX and the
+env are imported only in the worker processes.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from prsa_cli.cli.common import SetOption, friendly_errors, print_json
+from prsa_cli.errors import input_error
+
+
+def register(bench_app: typer.Typer) -> None:
+    """Add the ``learn`` command to ``prsa bench``."""
+    bench_app.command("learn")(bench_learn_command)
+
+
+def _minutes(value: float | None) -> str:
+    return "—" if value is None else f"{value:.2f}"
+
+
+@friendly_errors
+def bench_learn_command(
+    agents: Annotated[
+        str,
+        typer.Option("--agents", help="Comma-separated subset of irsac,sac,itd3,sb3_sac,sbx_sac."),
+    ] = "irsac,sac,sb3_sac,sbx_sac",
+    seeds: Annotated[str, typer.Option("--seeds", help="Comma-separated seeds, e.g. 0,1,2.")] = "0,1,2",
+    steps: Annotated[
+        int | None,
+        typer.Option("--steps", min=1, help="Env steps per run of our agents [default: the spec's budget]."),
+    ] = None,
+    peer_steps: Annotated[
+        int | None, typer.Option("--peer-steps", min=1, help="Env steps per peer run [default: --steps].")
+    ] = None,
+    eval_every: Annotated[
+        int, typer.Option("--eval-every", min=1, help="Env steps between evaluations (off the clock).")
+    ] = 10_000,
+    episodes: Annotated[
+        int, typer.Option("--episodes", min=1, help="Fixed `train` tasks per evaluation (task seed 0).")
+    ] = 100,
+    jobs: Annotated[int, typer.Option("--jobs", "-j", min=1, help="Runs side by side, one per core.")] = 2,
+    spec: Annotated[
+        Path, typer.Option("--spec", help="Spec file whose configurations our agents use.")
+    ] = Path("experiments.toml"),
+    overrides: SetOption = None,
+    smoke: Annotated[
+        bool,
+        typer.Option("--smoke", help="A seconds-long check of the whole pipeline (600 steps, 3 tasks)."),
+    ] = False,
+    out: Annotated[
+        Path | None, typer.Option("--out", help="Also write the JSON result to this file (atomically).")
+    ] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="Print JSON instead of tables.")] = False,
+) -> None:
+    """Train each agent per seed, evaluate every N steps on `train`, report time to SR 0.8 / 0.9."""
+    from prsa_cli.bench.learn import AGENTS, SMOKE, bench_learn, missing_peers, plan_jobs
+    from prsa_cli.experiments.spec import load_experiment
+
+    chosen = [a.strip() for a in agents.split(",") if a.strip()]
+    bad = [a for a in chosen if a not in AGENTS]
+    if bad or not chosen:
+        raise input_error(None, "--agents", f"unknown agent(s) {bad}", f"choose from {','.join(AGENTS)}")
+    try:
+        seed_list = sorted({int(s) for s in seeds.split(",") if s.strip()})
+    except ValueError:
+        seed_list = []
+    if not seed_list or any(s < 0 for s in seed_list):
+        raise input_error(None, "--seeds", f"'{seeds}' is not a list of seeds", "pass e.g. --seeds 0,1,2")
+    missing = missing_peers(chosen)
+    if missing:
+        raise input_error(
+            None,
+            "--agents",
+            f"the peer package(s) {missing} are not installed",
+            "pip install -e '.[bench]', or leave the peer out of --agents",
+        )
+    extra = list(overrides or [])
+    if smoke:
+        steps, peer_steps = SMOKE["steps"], SMOKE["steps"]
+        eval_every, episodes = SMOKE["eval_every"], SMOKE["eval_episodes"]
+    if steps is None:  # the spec's own budget (validates the file and the overrides, too)
+        resolved = load_experiment(
+            spec, "table4", overrides=extra, seeds=[seed_list[0]], configurations=["prsa"]
+        )
+        steps = resolved.runs()[0].configuration.training.total_steps
+    planned = plan_jobs(
+        chosen,
+        seed_list,
+        steps=steps,
+        peer_steps=peer_steps or steps,
+        eval_every=eval_every,
+        eval_episodes=episodes,
+        spec_path=spec,
+        overrides=extra,
+        learning_starts=SMOKE["learning_starts"] if smoke else None,
+    )
+    result = bench_learn(planned, jobs=jobs, progress=lambda line: typer.echo(line, err=True))
+    doc = {"benchmark": "learn", "smoke": smoke, **result.model_dump()}
+    if out is not None:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        tmp = out.with_name(out.name + ".tmp")
+        tmp.write_text(json.dumps(doc, indent=2) + "\n")
+        tmp.replace(out)
+    if as_json:
+        print_json(doc)
+        return
+    from rich.console import Console
+    from rich.table import Table
+
+    console = Console()
+    runs = Table(title=f"prsa bench learn: {result.env}; SR on {result.eval_episodes} fixed train tasks")
+    for column in (
+        "agent",
+        "seed",
+        "steps → 0.8",
+        "min → 0.8",
+        "steps → 0.9",
+        "min → 0.9",
+        "final SR",
+        "train min",
+    ):
+        runs.add_column(column, justify="left" if column == "agent" else "right")
+    for r in result.runs:
+        s8, s9 = r.steps_to["0.8"], r.steps_to["0.9"]
+        runs.add_row(
+            r.agent,
+            str(r.seed),
+            "—" if s8 is None else f"{s8:,}",
+            _minutes(r.minutes_to["0.8"]),
+            "—" if s9 is None else f"{s9:,}",
+            _minutes(r.minutes_to["0.9"]),
+            f"{r.final_sr:.2f}",
+            f"{r.train_minutes:.2f}",
+        )
+    console.print(runs)
+    ratios = Table(title="time to SR 0.9: peer's median / our worst seed (> 1: ours is faster)")
+    for column in ("agent", "peer", "peer median min", "our worst min", "ratio", "target"):
+        ratios.add_column(column, justify="left" if column in ("agent", "peer") else "right")
+    for q in result.ratios:
+        target = ""
+        if q.target is not None:
+            target = f"≥ {q.target:.1f} " + ("[green]met[/]" if q.met else "[red]missed[/]")
+        ratios.add_row(
+            q.agent,
+            q.peer,
+            _minutes(q.peer_median_minutes),
+            _minutes(q.agent_worst_minutes),
+            "—" if q.ratio is None else f"{q.ratio:.2f}",
+            target,
+        )
+    console.print(ratios)
+    console.print(
+        f"{result.jobs} runs side by side, one thread each; wall time {result.wall_minutes:.1f} min; "
+        f"load average (1 min) before/after {result.load_average_1min_before:.2f} / "
+        f"{result.load_average_1min_after:.2f}"
+    )
