@@ -87,4 +87,3 @@ def icm_loss(terms: ICMTerms, sigma: float) -> tuple[Tensor, Tensor, Tensor]:
 def intrinsic_reward(terms: ICMTerms, lam: float) -> Tensor:
     """r_in = λ/2·‖φ_{t+1} - φ̂_{t+1}‖² (eq. 22), detached, shape (B,)."""
     return lam * terms.forward_error.detach()
-

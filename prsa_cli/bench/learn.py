@@ -272,8 +272,25 @@ def run_job(job: LearnJob, report: Callable[[str], None] | None = None) -> Learn
     )
 
 
-def _run_job_reporting(job: LearnJob, queue: Any) -> LearnRun:
-    return run_job(job, report=queue.put)
+_REPORTS: Any = None  # the driver's progress queue, inherited by each worker at start-up
+
+
+def _init_worker(reports: Any) -> None:
+    """Worker start-up: keep the progress queue, and on Linux ask for a SIGTERM when the
+    driver dies (even by SIGKILL), so a stopped benchmark leaves no training behind."""
+    import ctypes
+    import signal
+    import sys
+
+    global _REPORTS
+    _REPORTS = reports
+    if sys.platform.startswith("linux"):
+        pr_set_pdeathsig = 1
+        ctypes.CDLL(None).prctl(pr_set_pdeathsig, signal.SIGTERM)
+
+
+def _run_job_reporting(job: LearnJob) -> LearnRun:
+    return run_job(job, report=_REPORTS.put)
 
 
 # ---- the summary -------------------------------------------------------------------------
@@ -370,6 +387,18 @@ def plan_jobs(
     ]
 
 
+def _drain(reports: Any, progress: Callable[[str], None] | None) -> None:
+    import queue
+
+    while True:
+        try:
+            line = reports.get_nowait()
+        except queue.Empty:
+            return
+        if progress is not None:
+            progress(line)
+
+
 def bench_learn(
     jobs_to_run: Sequence[LearnJob], *, jobs: int = 2, progress: Callable[[str], None] | None = None
 ) -> LearnBenchResult:
@@ -382,23 +411,20 @@ def bench_learn(
     t0 = time.perf_counter()
     ctx = mp.get_context("spawn")
     runs: list[LearnRun] = []
-    with (
-        ctx.Manager() as manager,
-        ProcessPoolExecutor(
-            max_workers=jobs,
-            mp_context=ctx,
-            max_tasks_per_child=1,  # a fresh process per run
-        ) as pool,
-    ):
-        queue = manager.Queue()
-        pending: set[Future[LearnRun]] = {pool.submit(_run_job_reporting, job, queue) for job in jobs_to_run}
+    queue = ctx.Queue()
+    with ProcessPoolExecutor(
+        max_workers=jobs,
+        mp_context=ctx,
+        initializer=_init_worker,
+        initargs=(queue,),
+        max_tasks_per_child=1,  # a fresh process per run
+    ) as pool:
+        pending: set[Future[LearnRun]] = {pool.submit(_run_job_reporting, job) for job in jobs_to_run}
         while pending:
             done, pending = wait(pending, timeout=1.0, return_when=FIRST_COMPLETED)
-            while not queue.empty():
-                line = queue.get()
-                if progress is not None:
-                    progress(line)
+            _drain(queue, progress)
             runs.extend(f.result() for f in done)
+    _drain(queue, progress)
     runs.sort(key=lambda r: (AGENTS.index(r.agent), r.seed))
     summaries, ratios = summarize(runs)
     first = jobs_to_run[0]

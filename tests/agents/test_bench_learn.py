@@ -106,3 +106,37 @@ def test_bench_learn_refuses_bad_agents_and_seeds() -> None:
     assert bad.exit_code == 2 and "ppo" in bad.output and "Traceback" not in bad.output
     bad = CliRunner().invoke(app, ["bench", "learn", "--seeds", "a,b", "--smoke"])
     assert bad.exit_code == 2 and "--seeds" in bad.output
+
+
+@pytest.mark.timeout(120)
+def test_a_killed_benchmark_leaves_no_training_process_behind(tmp_path: Path) -> None:
+    """SIGKILL of the driver: its spawned workers get SIGTERM (PR_SET_PDEATHSIG) and exit."""
+    import os
+    import shutil
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    import psutil  # an mlflow dependency
+
+    prsa = shutil.which("prsa") or str(Path(sys.executable).with_name("prsa"))
+    args = [prsa, "bench", "learn", "--agents", "sac", "--seeds", "0", "--jobs", "1"]
+    args += ["--steps", "50000", "--eval-every", "25000", "--episodes", "3"]
+    driver = subprocess.Popen(args, cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 60
+        workers: list = []
+        while time.monotonic() < deadline and not workers:
+            time.sleep(0.5)
+            workers = [
+                c for c in psutil.Process(driver.pid).children() if "spawn_main" in " ".join(c.cmdline())
+            ]
+        assert workers, "the benchmark started no worker process"
+        os.kill(driver.pid, signal.SIGKILL)
+        driver.wait(timeout=10)
+        _, alive = psutil.wait_procs(workers, timeout=20)
+        assert not alive, f"orphaned workers: {[p.pid for p in alive]}"
+    finally:
+        if driver.poll() is None:
+            driver.kill()
