@@ -11,7 +11,7 @@ import torch
 from numpy.typing import NDArray
 from torch import Tensor, nn
 
-from prsa_cli.agents.buffer import ReplayBatch
+from prsa_cli.agents.buffer import ReplayBatch, ReplayBuffer
 from prsa_cli.errors import TrainingError
 
 
@@ -24,6 +24,15 @@ class Agent(Protocol):
 
     def update(self, batch: ReplayBatch, update_index: int) -> dict[str, Tensor]:
         """One gradient update; returns detached scalar tensors keyed ``losses/...``, ``charts/...``."""
+        ...
+
+    def make_buffer(self, capacity: int, seed: int) -> ReplayBuffer:
+        """The replay buffer this agent learns from (n-step returns, priorities: its choice)."""
+        ...
+
+    def learn(self, buffer: ReplayBuffer, update_index: int) -> dict[str, Tensor]:
+        """Sample a batch from ``buffer``, take one :meth:`update`, and do whatever the agent's
+        replay needs afterwards (e.g. new priorities); returns the update's metrics."""
         ...
 
     def state_dict(self) -> dict[str, Any]:

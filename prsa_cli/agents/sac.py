@@ -24,7 +24,7 @@ from numpy.typing import NDArray
 from torch import Tensor, nn
 
 from prsa_cli.agents.base import adam, check_finite, obs_tensor, polyak_update
-from prsa_cli.agents.buffer import ReplayBatch
+from prsa_cli.agents.buffer import ReplayBatch, ReplayBuffer
 from prsa_cli.agents.config import IRSACConfig, SACConfig
 from prsa_cli.agents.icm import ICM, icm_loss, intrinsic_reward
 from prsa_cli.agents.networks import EnsembleCritic, SquashedGaussianActor, make_encoder
@@ -129,6 +129,13 @@ class SAC:
         return torch.randn(batch, self.act_dim, generator=self.generator)
 
     # ---- learning --------------------------------------------------------------------
+
+    def make_buffer(self, capacity: int, seed: int) -> ReplayBuffer:
+        """Uniform replay of one-step transitions."""
+        return ReplayBuffer(self.obs_dim, self.act_dim, capacity, seed, 1, self.config.gamma)
+
+    def learn(self, buffer: ReplayBuffer, update_index: int) -> dict[str, Tensor]:
+        return self.update(buffer.sample(self.config.batch_size), update_index)
 
     def update(self, batch: ReplayBatch, update_index: int) -> dict[str, Tensor]:
         c = self.config

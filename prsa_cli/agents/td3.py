@@ -22,7 +22,13 @@ from numpy.typing import NDArray
 from torch import Tensor, nn
 
 from prsa_cli.agents.base import adam, check_finite, obs_tensor, polyak_update
-from prsa_cli.agents.buffer import ReplayBatch, rng_state, set_rng_state
+from prsa_cli.agents.buffer import (
+    PrioritizedReplayBuffer,
+    ReplayBatch,
+    ReplayBuffer,
+    rng_state,
+    set_rng_state,
+)
 from prsa_cli.agents.config import TD3Config
 from prsa_cli.agents.networks import DeterministicActor, EnsembleCritic, make_encoder
 
@@ -71,7 +77,33 @@ class TD3:
         out: NDArray[np.float32] = np.clip(action, -1.0, 1.0).astype(np.float32)
         return out
 
+    def make_buffer(self, capacity: int, seed: int) -> ReplayBuffer:
+        """n-step transitions, uniform or (``prioritized``) proportional replay."""
+        c = self.config
+        if not c.prioritized:
+            return ReplayBuffer(self.obs_dim, self.act_dim, capacity, seed, c.n_step, c.gamma)
+        buffer = PrioritizedReplayBuffer(
+            self.obs_dim, self.act_dim, capacity, seed, c.n_step, c.gamma, c.per_alpha, c.per_eps
+        )
+        buffer.beta = c.per_beta
+        return buffer
+
+    def learn(self, buffer: ReplayBuffer, update_index: int) -> dict[str, Tensor]:
+        """Prioritized replay: β annealed linearly from ``per_beta`` to 1 over ``per_beta_steps``
+        updates, and each sampled row's priority set to its new |δ| (mean over both critics)."""
+        c = self.config
+        if isinstance(buffer, PrioritizedReplayBuffer):
+            buffer.beta = c.per_beta + min(1.0, update_index / c.per_beta_steps) * (1.0 - c.per_beta)
+        batch = buffer.sample(c.batch_size)
+        metrics, td_abs = self._update(batch, update_index)
+        buffer.update_priorities(batch.indices, td_abs)  # a no-op for uniform replay
+        return metrics
+
     def update(self, batch: ReplayBatch, update_index: int) -> dict[str, Tensor]:
+        return self._update(batch, update_index)[0]
+
+    def _update(self, batch: ReplayBatch, update_index: int) -> tuple[dict[str, Tensor], Tensor]:
+        """One gradient update; also returns |δ| per sample, averaged over the critics."""
         c = self.config
         with torch.no_grad():
             eps = torch.randn(batch.actions.shape, generator=self.generator)
@@ -89,8 +121,7 @@ class TD3:
         loss_q.backward()
         self.critic_opt.step()
         metrics: dict[str, Tensor] = {"losses/qf": loss_q.detach(), "charts/q_mean": q.detach().mean()}
-        if c.prioritized:
-            metrics["_td_abs"] = td.detach().abs().mean(dim=0)  # consumed by the trainer
+        td_abs = td.detach().abs().mean(dim=0)
 
         self.updates_done += 1
         if self.updates_done % c.policy_delay == 0:
@@ -103,7 +134,7 @@ class TD3:
             polyak_update(self.critic_target, self.critic, c.tau)
             polyak_update(self.actor_target, self.actor, c.tau)
             metrics["losses/actor"] = loss_pi.detach()
-        return metrics
+        return metrics, td_abs
 
     @property
     def modules(self) -> dict[str, nn.Module]:

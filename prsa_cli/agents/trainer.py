@@ -43,7 +43,7 @@ from torch import Tensor
 
 from prsa_cli.agents import checkpoint as ckpt
 from prsa_cli.agents.base import Agent
-from prsa_cli.agents.buffer import PrioritizedReplayBuffer, ReplayBuffer, rng_state, set_rng_state
+from prsa_cli.agents.buffer import ReplayBuffer, rng_state, set_rng_state
 from prsa_cli.agents.config import AgentConfig, AnyAgentConfig, TD3Config
 from prsa_cli.errors import CheckpointError, InputError, TrainingError
 
@@ -306,23 +306,7 @@ class Trainer:
         random.seed(s_python)  # nothing here draws from it; seeded and saved for user code
         torch.manual_seed(s_torch)
         self.agent = build_agent(config, self.obs_dim, self.act_dim, s_agent)
-        n_step = config.n_step if isinstance(config, TD3Config) else 1
-        if isinstance(config, TD3Config) and config.prioritized:
-            self.buffer: ReplayBuffer = PrioritizedReplayBuffer(
-                self.obs_dim,
-                self.act_dim,
-                config.buffer_size,
-                s_buffer,
-                n_step,
-                config.gamma,
-                config.per_alpha,
-                config.per_eps,
-            )
-            self.buffer.beta = config.per_beta
-        else:
-            self.buffer = ReplayBuffer(
-                self.obs_dim, self.act_dim, config.buffer_size, s_buffer, n_step, config.gamma
-            )
+        self.buffer: ReplayBuffer = self.agent.make_buffer(config.buffer_size, s_buffer)
         self.rng = np.random.default_rng(s_trainer)  # warm-up actions
         self.env_seed = s_env
 
@@ -413,18 +397,11 @@ class Trainer:
 
     def _update(self) -> None:
         c = self.config
-        if isinstance(self.buffer, PrioritizedReplayBuffer) and isinstance(c, TD3Config):
-            frac = min(1.0, self.n_updates / c.per_beta_steps)
-            self.buffer.beta = c.per_beta + frac * (1.0 - c.per_beta)
-        batch = self.buffer.sample(c.batch_size)
         try:
-            metrics = self.agent.update(batch, self.n_updates)
+            metrics = self.agent.learn(self.buffer, self.n_updates)
         except TrainingError as exc:
             last = f" The last good checkpoint is {self.last_checkpoint}." if self.last_checkpoint else ""
             raise TrainingError(f"{exc.message} (env step {self.global_step}).{last}") from None
-        td_abs = metrics.pop("_td_abs", None)
-        if td_abs is not None:
-            self.buffer.update_priorities(batch.indices, td_abs)
         self.n_updates += 1
         window = self._window
         for key, value in metrics.items():

@@ -50,7 +50,7 @@ if TYPE_CHECKING:
     from prsa_cli.simulator.geometry import Task, WorldSpec
     from prsa_cli.tracking.store import Store
 
-MODEL_ARTIFACT = "model/final.pt"
+MODEL_ARTIFACT = tags.MODEL_ARTIFACT
 SUMMARY_METRICS = ("SR", "CR", "LR", "MNR", "MNS", "R_Ae", "MND", "MNT")
 
 
@@ -355,8 +355,8 @@ def _evaluate(store: Store, target: Target, console: Console | None) -> EvalOutc
         tags.SPEC_HASH: spec.spec_hash,
         tags.ENVS: json.dumps(labels),
         tags.HOST: hostname(),
-        "prsa.label": config.display,
-        "prsa.config_index": t.get("prsa.config_index", "0"),
+        tags.LABEL: config.display,
+        tags.CONFIG_INDEX: t.get(tags.CONFIG_INDEX, "0"),
         tags.RUN_NAME: f"eval-{config.name}-s{spec.seed}",
     }
     created = store.client.create_run(run.info.experiment_id, tags=eval_tags)

@@ -63,7 +63,7 @@ def _by_config(runs: Sequence[Run]) -> list[tuple[str, list[Run]]]:
     groups: dict[tuple[int, str], list[Run]] = {}
     for run in runs:
         t = run.data.tags
-        key = (int(t.get("prsa.config_index", "0") or 0), t.get("prsa.label", t.get(tags.CONFIGURATION, "")))
+        key = (int(t.get(tags.CONFIG_INDEX, "0") or 0), t.get(tags.LABEL, t.get(tags.CONFIGURATION, "")))
         groups.setdefault(key, []).append(run)
     return [
         (label, sorted(rs, key=lambda r: int(r.data.tags.get(tags.SEED, "0"))))

@@ -114,9 +114,9 @@ def _parent_run(store: Store, exp_id: str, spec: ExperimentSpec, index: int) -> 
             tags.CONFIGURATION: config.name,
             tags.CONFIG_HASH: h,
             tags.ALGORITHM: config.algorithm.kind,
-            "prsa.label": config.display,
-            "prsa.config_index": str(index),
-            "prsa.report": spec.report.model_dump_json(),
+            tags.LABEL: config.display,
+            tags.CONFIG_INDEX: str(index),
+            tags.REPORT: spec.report.model_dump_json(),
             "mlflow.note.content": spec.description,
         },
     )
@@ -134,16 +134,6 @@ def _log_params(store: Store, run_id: str, doc: Mapping[str, Any]) -> None:
         store.client.log_batch(run_id, params=params[start : start + 100])
 
 
-def finished_run(store: Store, experiment_id: str, spec_hash: str) -> Run | None:
-    found = store.client.search_runs(
-        [experiment_id],
-        filter_string=f"tags.`{tags.SPEC_HASH}` = '{spec_hash}' and tags.`{tags.RUN_TYPE}` = 'train' "
-        "and attributes.status = 'FINISHED'",
-        max_results=1,
-    )
-    return found[0] if found else None
-
-
 # =========================================================================== train
 def train_experiment(
     spec: ExperimentSpec, *, force: bool = False, console: Console | None = None
@@ -155,7 +145,7 @@ def train_experiment(
     index = {c.name: i for i, c in enumerate(spec.configurations)}
     for run_spec in spec.runs():
         name = run_spec.configuration.name
-        done = None if force else finished_run(store, plan.experiment_id, run_spec.spec_hash)
+        done = None if force else tags.complete_training_run(store, plan.experiment_id, run_spec.spec_hash)
         if done is not None:
             if console is not None:
                 console.print(
@@ -205,14 +195,14 @@ def create_train_run(
         tags.CONFIG_HASH: run_spec.config_hash,
         tags.ALGORITHM: config.algorithm.kind,
         tags.MODE: "evaluation-only" if evaluation_only else "trained",
-        "prsa.label": config.display,
-        "prsa.config_index": str(config_index),
-        "prsa.report": report.model_dump_json(),
-        "prsa.eval_envs": json.dumps([s.label for s in config.evaluation.envs]),
-        "prsa.git_commit": commit,
-        "prsa.git_dirty": str(dirty).lower(),
-        "prsa.threads": str(getattr(config.algorithm, "threads", 1)),
-        "prsa.versions": json.dumps(versions, sort_keys=True),
+        tags.LABEL: config.display,
+        tags.CONFIG_INDEX: str(config_index),
+        tags.REPORT: report.model_dump_json(),
+        tags.EVAL_ENVS: json.dumps([s.label for s in config.evaluation.envs]),
+        tags.GIT_COMMIT: commit,
+        tags.GIT_DIRTY: str(dirty).lower(),
+        tags.THREADS: str(getattr(config.algorithm, "threads", 1)),
+        tags.VERSIONS: json.dumps(versions, sort_keys=True),
         tags.RUN_NAME: f"{config.name}-s{run_spec.seed}",
         tags.STEP: "0",
         "mlflow.source.git.commit": commit,
@@ -310,7 +300,7 @@ def resume_run(run_id: str, *, checkpoint: Path | None = None, console: Console 
     ckpt.load_checkpoint(path, spec_hash=run_spec.spec_hash)  # refuse a bad file before touching the run
     from mlflow.entities import RunTag
 
-    resumes = int(run.data.tags.get("prsa.resumes", "0") or 0) + 1
+    resumes = int(run.data.tags.get(tags.RESUMES, "0") or 0) + 1
     store.client.update_run(rid, status="RUNNING")
     store.client.log_batch(
         rid,
@@ -318,7 +308,7 @@ def resume_run(run_id: str, *, checkpoint: Path | None = None, console: Console 
             RunTag(k, v)
             for k, v in {
                 **_process_tags(),
-                "prsa.resumes": str(resumes),
+                tags.RESUMES: str(resumes),
                 HEARTBEAT_TAG: f"{time.time():.3f}",
             }.items()
         ],
@@ -394,7 +384,7 @@ class _Tracker:
         pass
 
     def on_checkpoint(self, global_step: int, path: Path) -> None:
-        self.logger.set_tags({tags.CHECKPOINT: str(path), "prsa.checkpoint_step": str(global_step)})
+        self.logger.set_tags({tags.CHECKPOINT: str(path), tags.CHECKPOINT_STEP: str(global_step)})
 
     # ---- evaluation and models
     def evaluate(self, step: int) -> None:
@@ -421,7 +411,7 @@ class _Tracker:
         self.last_sr = out[f"eval/{first}/SR"]
         self.last_eval_step = step
         self.logger.log_metrics(out, step)
-        self.logger.set_tags({"prsa.last_eval_sr": f"{self.last_sr:.4f}"})
+        self.logger.set_tags({tags.LAST_EVAL_SR: f"{self.last_sr:.4f}"})
         self.progress.last_sr = self.last_sr
 
     def upload_model(self, artifact: str) -> None:
@@ -552,7 +542,7 @@ def _train(
             if result.status == "interrupted":
                 status = "KILLED"
                 logger.set_tags(
-                    {"prsa.stopped_by": ",".join(signal.Signals(s).name for s in received) or "stop"}
+                    {tags.STOPPED_BY: ",".join(signal.Signals(s).name for s in received) or "stop"}
                 )
             else:
                 if tracker.last_eval_step != steps and training.eval_every:
@@ -560,7 +550,7 @@ def _train(
                 tracker.upload_model(MODEL_ARTIFACT)
                 status = "FINISHED"
     except PrsaError as exc:
-        logger.set_tags({"prsa.error": exc.message[:5000]})
+        logger.set_tags({tags.ERROR: exc.message[:5000]})
         raise
     finally:
         if progress is not None:

@@ -60,9 +60,6 @@ BackendName = Literal["local", "ray"]
 JobStatus = Literal["FINISHED", "KILLED", "FAILED", "skipped"]
 State = Literal["queued", "running", "done", "failed", "killed", "cancelled"]
 
-DIED_TAG = "prsa.sweep.worker_died"  # on a run whose worker died: why
-ATTEMPTS_TAG = "prsa.sweep.attempts"  # on a sweep's run: attempts it took
-SUPERSEDED_TAG = "prsa.sweep.superseded"  # on a run that could not resume: why, and by which run
 PROGRESS_EVERY_S = 2.0  # [s] between reads of the runs' progress tags (the runs' logger writes every 2 s)
 REINTERRUPT_EVERY_S = 5.0  # [s] a stop request is repeated while a job has not stopped
 
@@ -132,7 +129,7 @@ def _run_job(job: Job, should_stop: Callable[[], bool]) -> JobOutcome:
     if run_spec.spec_hash != job.spec_hash:
         raise InputError(f"sweep job {job.name}: its spec does not match its spec hash (prsa version skew?).")
     experiment_id = store.ensure_experiment(run_spec.experiment)
-    done = finished_run(store, experiment_id, job.spec_hash)
+    done = tags.complete_training_run(store, experiment_id, job.spec_hash)
     result: RunResult
     if done is not None:  # finished by an earlier attempt whose worker died before reporting
         result = _result_of(done, job, "skipped")
@@ -179,53 +176,20 @@ def _resume_or_retrain(store: Store, job: Job, run_spec: RunSpec) -> RunResult:
         reason = exc.message
     if store.client.get_run(job.resume_run_id).info.status != "FINISHED":
         store.client.set_terminated(job.resume_run_id, "FAILED")
-    store.client.set_tag(job.resume_run_id, SUPERSEDED_TAG, f"trained again in a new run: {reason}"[:5000])
+    store.client.set_tag(
+        job.resume_run_id, tags.SWEEP_SUPERSEDED, f"trained again in a new run: {reason}"[:5000]
+    )
     return _train(store, job, run_spec)
 
 
 def _result_of(run: Run, job: Job, status: str) -> RunResult:
     from prsa_cli.experiments.runner import RunResult
 
-    step = run.data.tags.get(tags.STEP, "0")
-    sr = run.data.tags.get("prsa.last_eval_sr")
-    return RunResult(
-        run.info.run_id,
-        job.configuration,
-        job.seed,
-        status,
-        int(step) if step.isdigit() else 0,
-        float(sr) if sr else None,
-    )
+    progress = tags.run_progress(run)
+    return RunResult(run.info.run_id, job.configuration, job.seed, status, progress.step, progress.last_sr)
 
 
 # =========================================================================== store queries
-def runs_of(store: Store, experiment_id: str, spec_hash: str) -> list[Run]:
-    """Training runs with this spec hash, newest first."""
-    return list(
-        store.client.search_runs(
-            [experiment_id],
-            filter_string=f"tags.`{tags.SPEC_HASH}` = '{spec_hash}' and tags.`{tags.RUN_TYPE}` = 'train'",
-            order_by=["attributes.start_time DESC"],
-            max_results=1000,
-        )
-    )
-
-
-def is_finished(store: Store, run: Run) -> bool:
-    """FINISHED, and the final policy is logged (the runner's done marker; planners have none)."""
-    from prsa_cli.experiments.evaluation import MODEL_ARTIFACT
-
-    if run.info.status != "FINISHED":
-        return False
-    if run.data.tags.get(tags.MODE) == "evaluation-only":
-        return True
-    return MODEL_ARTIFACT in store.list_artifacts(run, MODEL_ARTIFACT.rsplit("/", 1)[0])
-
-
-def finished_run(store: Store, experiment_id: str, spec_hash: str) -> Run | None:
-    return next((r for r in runs_of(store, experiment_id, spec_hash) if is_finished(store, r)), None)
-
-
 def evaluation_of(store: Store, experiment_id: str, run_id: str) -> str | None:
     """The newest FINISHED ``prsa eval`` run of a training run, if any."""
     found = store.client.search_runs(
@@ -351,8 +315,8 @@ def plan_jobs(store: Store | None, spec: ExperimentSpec, options: SweepOptions) 
         if store is None or found is None:
             continue
         exp_id = str(found.experiment_id)
-        runs = runs_of(store, exp_id, job.spec_hash)
-        done = next((r for r in runs if is_finished(store, r)), None)
+        runs = tags.training_runs(store, exp_id, job.spec_hash)
+        done = next((r for r in runs if tags.is_complete(store, r)), None)
         if done is not None:
             _adopt(state, done)
             state.eval_run = evaluation_of(store, exp_id, state.run_id or "") if options.evaluate else None
@@ -380,11 +344,9 @@ def plan_jobs(store: Store | None, spec: ExperimentSpec, options: SweepOptions) 
 
 
 def _adopt(state: JobState, run: Run) -> None:
-    step = run.data.tags.get(tags.STEP, "0")
-    sr = run.data.tags.get("prsa.last_eval_sr")
+    progress = tags.run_progress(run)
     state.run_id = str(run.info.run_id)
-    state.steps = int(step) if step.isdigit() else 0
-    state.last_sr = float(sr) if sr else None
+    state.steps, state.last_sr = progress.step, progress.last_sr
 
 
 def worker_env(store: Store, options: SweepOptions) -> tuple[tuple[str, str], ...]:
@@ -497,12 +459,12 @@ def _drive(
                 _settle_from_store(store, experiment_id, s, "KILLED", event.reason)
             elif isinstance(event, Died):
                 _bury(store, experiment_id, s, event.reason)
-                done = finished_run(store, experiment_id, s.job.spec_hash)
+                done = tags.complete_training_run(store, experiment_id, s.job.spec_hash)
                 if done is not None and not s.job.evaluate:
                     _adopt(s, done)
                     s.state, s.status = "done", "FINISHED"
                 elif s.attempts <= options.retries and not stopping:
-                    unfinished = runs_of(store, experiment_id, s.job.spec_hash)
+                    unfinished = tags.training_runs(store, experiment_id, s.job.spec_hash)
                     resume_id = str(unfinished[0].info.run_id) if unfinished else None
                     s.job = replace(s.job, resume_run_id=resume_id)
                     s.state, s.message = "queued", f"retry {s.attempts}: {event.reason}"
@@ -532,10 +494,10 @@ def _finish(s: JobState, outcome: JobOutcome) -> None:
 
 def _settle_from_store(store: Store, experiment_id: str, s: JobState, status: str, reason: str) -> None:
     """A job whose result did not come back: its state is what its newest run says."""
-    runs = runs_of(store, experiment_id, s.job.spec_hash)
+    runs = tags.training_runs(store, experiment_id, s.job.spec_hash)
     if runs:
         _adopt(s, runs[0])
-        status = "FINISHED" if is_finished(store, runs[0]) else status
+        status = "FINISHED" if tags.is_complete(store, runs[0]) else status
     s.status, s.message = status, reason
     s.state = "done" if status == "FINISHED" else "killed"
 
@@ -548,11 +510,10 @@ def _bury(store: Store, experiment_id: str, s: JobState, reason: str) -> None:
     """
     from mlflow.entities import RunTag
 
-    for run in runs_of(store, experiment_id, s.job.spec_hash):
-        mine = run.info.run_id == s.job.resume_run_id or run.info.start_time / 1000.0 >= s.started_at - 5.0
-        if run.info.status == "RUNNING" and mine:
+    for run in tags.training_runs(store, experiment_id, s.job.spec_hash):
+        if run.info.status == "RUNNING" and tags.belongs_to_attempt(run, s.job.resume_run_id, s.started_at):
             store.client.set_terminated(run.info.run_id, "FAILED")
-            store.client.log_batch(run.info.run_id, tags=[RunTag(DIED_TAG, reason[:5000])])
+            store.client.log_batch(run.info.run_id, tags=[RunTag(tags.SWEEP_WORKER_DIED, reason[:5000])])
 
 
 def _progress(store: Store, experiment_id: str, running: Iterable[JobState]) -> None:
@@ -571,7 +532,7 @@ def _progress(store: Store, experiment_id: str, running: Iterable[JobState]) -> 
         s = jobs.get(run.data.tags.get(tags.SPEC_HASH, ""))
         if s is None:
             continue
-        if run.info.run_id == s.job.resume_run_id or run.info.start_time / 1000.0 >= s.started_at - 5.0:
+        if tags.belongs_to_attempt(run, s.job.resume_run_id, s.started_at):
             _adopt(s, run)
             jobs.pop(s.job.spec_hash)
 
@@ -580,7 +541,7 @@ def _tag_attempts(store: Store, states: Sequence[JobState]) -> None:
     for s in states:
         if s.run_id and s.attempts:
             with contextlib.suppress(Exception):  # a note only
-                store.client.set_tag(s.run_id, ATTEMPTS_TAG, str(s.attempts))
+                store.client.set_tag(s.run_id, tags.SWEEP_ATTEMPTS, str(s.attempts))
 
 
 # =========================================================================== output

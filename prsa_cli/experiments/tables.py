@@ -346,8 +346,8 @@ def collect_eval_sets(store: Store, experiment: str) -> tuple[list[EvalSet], lis
                 sets.append(
                     EvalSet(
                         configuration=run.data.tags.get(tags.CONFIGURATION, ""),
-                        label=run.data.tags.get("prsa.label", run.data.tags.get(tags.CONFIGURATION, "")),
-                        order=int(run.data.tags.get("prsa.config_index", "0") or 0),
+                        label=run.data.tags.get(tags.LABEL, run.data.tags.get(tags.CONFIGURATION, "")),
+                        order=int(run.data.tags.get(tags.CONFIG_INDEX, "0") or 0),
                         seed=int(run.data.tags.get(tags.SEED, "0") or 0),
                         env=env,
                         records=tuple(m.read_records_json(path)),
@@ -364,7 +364,7 @@ def collect_eval_sets(store: Store, experiment: str) -> tuple[list[EvalSet], lis
 
 def _spec_env_order(trains: Sequence[Run]) -> list[str]:
     for run in trains:
-        envs = run.data.tags.get("prsa.eval_envs")
+        envs = run.data.tags.get(tags.EVAL_ENVS)
         if envs:
             return list(json.loads(envs))
     return []
@@ -373,7 +373,7 @@ def _spec_env_order(trains: Sequence[Run]) -> list[str]:
 def report_of(trains: Sequence[Run]) -> ReportSpec:
     """The report layout logged with the newest training run (tag ``prsa.report``)."""
     for run in sorted(trains, key=lambda r: -r.info.start_time):
-        text = run.data.tags.get("prsa.report")
+        text = run.data.tags.get(tags.REPORT)
         if text:
             return ReportSpec.model_validate_json(text)
     return ReportSpec()

@@ -43,10 +43,28 @@ PID = "prsa.pid"
 PID_START = "prsa.pid_start"
 STEP = "prsa.step"
 CHECKPOINT = "prsa.checkpoint"  # local path of the latest checkpoint
+LABEL = "prsa.label"  # the configuration's display label (tables, figures)
+CONFIG_INDEX = "prsa.config_index"  # its position in the experiment (table row order)
+REPORT = "prsa.report"  # the experiment's report spec, as JSON
+EVAL_ENVS = "prsa.eval_envs"  # JSON list of the evaluation scenario labels
+GIT_COMMIT = "prsa.git_commit"
+GIT_DIRTY = "prsa.git_dirty"
+THREADS = "prsa.threads"
+VERSIONS = "prsa.versions"  # JSON {package: version}
+RESUMES = "prsa.resumes"  # how many times the run was resumed
+CHECKPOINT_STEP = "prsa.checkpoint_step"
+LAST_EVAL_SR = "prsa.last_eval_sr"  # SR of the latest periodic evaluation
+STOPPED_BY = "prsa.stopped_by"  # signals that stopped a run (KILLED: resumable)
+ERROR = "prsa.error"
+SWEEP_WORKER_DIED = "prsa.sweep.worker_died"  # on a run whose worker died: why
+SWEEP_ATTEMPTS = "prsa.sweep.attempts"  # on a sweep's run: attempts it took
+SWEEP_SUPERSEDED = "prsa.sweep.superseded"  # on a run that could not resume: why, and by which run
 PARENT = "mlflow.parentRunId"
 RUN_NAME = "mlflow.runName"
 
 STALE_AFTER_ENV = "PRSA_STALE_AFTER_S"
+MODEL_ARTIFACT = "model/final.pt"  # the final policy: uploaded last, so also the "done" marker
+ATTEMPT_CLOCK_SLACK_S = 5.0  # [s] a run started this much before its attempt still belongs to it
 
 
 def stale_after_s() -> float:
@@ -172,3 +190,55 @@ def run_row(run: Run, now: float | None = None) -> RunRow:
         metrics=dict(run.data.metrics),
         parent=tags.get(PARENT),
     )
+
+
+# ---- one definition of each run fact -------------------------------------------------------
+
+
+def training_runs(store: Store, experiment_id: str, spec_hash: str) -> list[Run]:
+    """The training runs of one spec hash (one configuration at one seed), newest first."""
+    return list(
+        store.client.search_runs(
+            [experiment_id],
+            filter_string=f"tags.`{SPEC_HASH}` = '{spec_hash}' and tags.`{RUN_TYPE}` = 'train'",
+            order_by=["attributes.start_time DESC"],
+            max_results=1000,
+        )
+    )
+
+
+def is_complete(store: Store, run: Run) -> bool:
+    """FINISHED with its final policy logged (the runner uploads it last, just before it marks
+    the run FINISHED); an evaluation-only run (a planner) has no policy and needs none."""
+    if run.info.status != "FINISHED":
+        return False
+    if run.data.tags.get(MODE) == "evaluation-only":
+        return True
+    return MODEL_ARTIFACT in store.list_artifacts(run, MODEL_ARTIFACT.rsplit("/", 1)[0])
+
+
+def complete_training_run(store: Store, experiment_id: str, spec_hash: str) -> Run | None:
+    """The newest complete training run of a spec hash: what `prsa train` and `prsa sweep` skip."""
+    return next((r for r in training_runs(store, experiment_id, spec_hash) if is_complete(store, r)), None)
+
+
+def belongs_to_attempt(run: Run, resumed_run_id: str | None, attempt_started_at: float) -> bool:
+    """Whether ``run`` is an attempt's own: the run it resumed, or one it created (started no
+    earlier than the attempt, give or take the store's clock: ``ATTEMPT_CLOCK_SLACK_S``)."""
+    if run.info.run_id == resumed_run_id:
+        return True
+    return bool(run.info.start_time / 1000.0 >= attempt_started_at - ATTEMPT_CLOCK_SLACK_S)
+
+
+@dataclass(frozen=True)
+class RunProgress:
+    """What a training run's tags say of its progress."""
+
+    step: int  # env steps done
+    last_sr: float | None  # SR of the latest periodic evaluation
+
+
+def run_progress(run: Run) -> RunProgress:
+    step = run.data.tags.get(STEP, "0")
+    sr = run.data.tags.get(LAST_EVAL_SR)
+    return RunProgress(int(step) if step.isdigit() else 0, float(sr) if sr else None)
