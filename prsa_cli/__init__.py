@@ -10,12 +10,6 @@ from __future__ import annotations
 __version__ = "0.1.0"
 
 
-def _register_envs() -> None:
-    try:
-        from prsa_cli.env.registration import register_envs
-    except ImportError:  # the env package is optional at build time of the skeleton
-        return
-    register_envs()
+from prsa_cli.env.registration import register_envs
 
-
-_register_envs()
+register_envs()

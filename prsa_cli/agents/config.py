@@ -34,7 +34,7 @@ class _AgentBase(BaseModel):
     # 256×2 and runs ≈ 1.5× faster, which is what fits the 45-minute budget per seed
     actor_hidden: HiddenSizes = (128, 128)
     critic_hidden: HiddenSizes = (128, 128)
-    batch_size: int = Field(256, gt=0, le=1_000_000)
+    batch_size: int = Field(256, gt=0, le=1_000_000)  # SAC and IRSAC: 128, see _SACFields
     gamma: float = Field(0.99, ge=0.0, le=1.0, description="discount factor γ")
     tau: float = Field(0.005, gt=0.0, le=1.0, description="Polyak factor: target ← (1-τ)·target + τ·online")
     buffer_size: int = Field(1_000_000, gt=0, le=100_000_000)
@@ -47,7 +47,6 @@ class _AgentBase(BaseModel):
     train_every: int = Field(2, gt=0, le=10_000, description="env steps between update phases")
     gradient_steps: int = Field(1, gt=0, le=10_000, description="gradient updates per update phase")
     threads: int = Field(1, gt=0, le=256, description="torch intra-op threads (part of the determinism key)")
-    compile: bool = Field(False, description="wrap the update in torch.compile (measured: does not pay here)")
     log_every: int = Field(100, gt=0, description="gradient updates per averaged metrics record")
 
     @model_validator(mode="after")
@@ -58,8 +57,12 @@ class _AgentBase(BaseModel):
 
 
 class _SACFields(_AgentBase):
-    lr_actor: float = Field(3e-4, gt=0.0, le=1.0)
-    lr_critic: float = Field(3e-4, gt=0.0, le=1.0)
+    # batch 128 and lr 1e-3 by measurement on `train` (issue 12, docs/agents.md "Time to a
+    # policy"): IRSAC reached SR 0.9 in 40-60k env steps on 3 of 3 seeds, at ≈ 0.55× the
+    # update time of batch 256 with lr 3e-4, which needed 80k
+    batch_size: int = Field(128, gt=0, le=1_000_000)
+    lr_actor: float = Field(1e-3, gt=0.0, le=1.0)
+    lr_critic: float = Field(1e-3, gt=0.0, le=1.0)
     lr_alpha: float = Field(3e-4, gt=0.0, le=1.0)
     alpha_init: float = Field(1.0, gt=0.0, le=1e3, description="initial entropy temperature α")
     autotune_alpha: bool = Field(True, description="learn α towards the target entropy")
@@ -93,7 +96,7 @@ class IRSACConfig(_SACFields):
     icm_sigma: float = Field(0.2, ge=0.0, le=1.0, description="σ in σ·L_FM + (1-σ)·L_IM (eq. 23)")
     lr_icm: float = Field(1e-3, gt=0.0, le=1.0)
     icm_batch_size: int | None = Field(
-        None,
+        32,  # of the 128 rows: −2.5 ms per update at 128 units, SR unchanged (docs/agents.md)
         gt=0,
         le=1_000_000,
         description="rows of each batch the ICM's losses are estimated on (r_in still covers the "

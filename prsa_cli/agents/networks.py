@@ -6,17 +6,17 @@ overhead, so the twin critics are one *ensemble*: each layer holds a stacked wei
 ``(n, in, out)`` and runs both critics in one ``torch.baddbmm``. Input encoders
 (IPAPRec, CLN) are ensembles too (one α per network; CLN as a grouped convolution).
 
-Every ``forward`` of an ensemble can run with ``frozen=True``: the weights are then
-detached, so the actor's loss back-propagates into the actions only, and autograd skips
-the weight-gradient matmuls of the critic (which the actor step would throw away).
+The actor's loss goes through the critics inside :func:`frozen`: their parameters do not
+require gradients there, so the loss back-propagates into the actions only and autograd
+skips the critics' weight-gradient matmuls (which the actor step would throw away).
 """
 
 from __future__ import annotations
 
+import contextlib
 import math
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from itertools import pairwise
-from typing import Any
 
 import torch
 import torch.nn.functional as F  # noqa: N812 (the usual alias)
@@ -29,8 +29,18 @@ _LOG_2PI = math.log(2.0 * math.pi)
 _LOG_2 = math.log(2.0)
 
 
-def _maybe_detach(t: Tensor, frozen: bool) -> Tensor:
-    return t.detach() if frozen else t
+@contextlib.contextmanager
+def frozen(module: nn.Module) -> Iterator[None]:
+    """Within the block, ``module``'s parameters do not require gradients: a loss computed
+    through it back-propagates into its inputs only (the standard SAC/TD3 actor step)."""
+    params = [p for p in module.parameters() if p.requires_grad]
+    for p in params:
+        p.requires_grad_(False)
+    try:
+        yield
+    finally:
+        for p in params:
+            p.requires_grad_(True)
 
 
 def mlp(in_dim: int, hidden: Sequence[int], out_dim: int) -> nn.Sequential:
@@ -69,13 +79,13 @@ class IPAPRec(nn.Module):
         rho0 = target + math.log(-math.expm1(-target))
         self.rho = nn.Parameter(torch.full((n_members,), rho0))
 
-    def alpha(self, frozen: bool = False) -> Tensor:
+    def alpha(self) -> Tensor:
         """The offsets α, shape ``(n,)``."""
-        return IPAPREC_ALPHA_MIN + F.softplus(_maybe_detach(self.rho, frozen))
+        return IPAPREC_ALPHA_MIN + F.softplus(self.rho)
 
-    def forward(self, obs: Tensor, frozen: bool = False) -> Tensor:
+    def forward(self, obs: Tensor) -> Tensor:
         n, (B, _) = self.n, obs.shape
-        alpha = self.alpha(frozen).view(n, 1, 1)
+        alpha = self.alpha().view(n, 1, 1)
         rec = 1.0 / (obs[:, self.lo : self.hi].unsqueeze(0) + alpha)  # (n, B, hi-lo)
         head = obs[:, : self.lo].unsqueeze(0).expand(n, B, self.lo)
         tail = obs[:, self.hi :].unsqueeze(0).expand(n, B, obs.shape[1] - self.hi)
@@ -115,13 +125,12 @@ class CLNEncoder(nn.Module):
         self.feature_dim = c_in * length
         self.out_dim = self.feature_dim + obs_dim - (hi - lo)
 
-    def forward(self, obs: Tensor, frozen: bool = False) -> Tensor:
+    def forward(self, obs: Tensor) -> Tensor:
         n, B = self.n, obs.shape[0]
         x = obs[:, self.lo : self.hi].unsqueeze(1).expand(B, n, self.hi - self.lo)  # (B, n*1, L)
         for conv in self.convs:
             assert isinstance(conv, nn.Conv1d)
-            w, b = _maybe_detach(conv.weight, frozen), conv.bias
-            x = F.relu(F.conv1d(x, w, None if b is None else _maybe_detach(b, frozen), conv.stride, groups=n))
+            x = F.relu(F.conv1d(x, conv.weight, conv.bias, conv.stride, groups=n))
         feats = x.reshape(B, n, -1).transpose(0, 1)  # (n, B, C*L')
         rest = torch.cat([obs[:, : self.lo], obs[:, self.hi :]], dim=1).unsqueeze(0).expand(n, B, -1)
         return torch.cat([feats, rest], dim=-1)
@@ -205,8 +214,8 @@ class EnsembleLinear(nn.Module):
         self.weight = nn.Parameter(torch.empty(n, in_dim, out_dim).uniform_(-bound, bound))
         self.bias = nn.Parameter(torch.empty(n, 1, out_dim).uniform_(-bound, bound))
 
-    def forward(self, x: Tensor, frozen: bool = False) -> Tensor:
-        return torch.baddbmm(_maybe_detach(self.bias, frozen), x, _maybe_detach(self.weight, frozen))
+    def forward(self, x: Tensor) -> Tensor:
+        return torch.baddbmm(self.bias, x, self.weight)
 
 
 class EnsembleCritic(nn.Module):
@@ -222,76 +231,18 @@ class EnsembleCritic(nn.Module):
         widths = [in_dim, *hidden, 1]
         self.layers = nn.ModuleList(EnsembleLinear(n, a, b) for a, b in pairwise(widths))
 
-    def forward(self, obs: Tensor, act: Tensor, frozen: bool = False) -> Tensor:
+    def forward(self, obs: Tensor, act: Tensor) -> Tensor:
         n, B = self.n, obs.shape[0]
         if self.encoder is None:
             x = torch.cat([obs, act], dim=1).unsqueeze(0).expand(n, B, -1)
         else:
-            x = torch.cat([self.encoder(obs, frozen), act.unsqueeze(0).expand(n, B, -1)], dim=-1)
+            x = torch.cat([self.encoder(obs), act.unsqueeze(0).expand(n, B, -1)], dim=-1)
         last = len(self.layers) - 1
         for i, layer in enumerate(self.layers):
-            assert isinstance(layer, EnsembleLinear)
-            x = layer(x, frozen)
+            x = layer(x)
             if i < last:
                 x = F.relu(x)
         return x.squeeze(-1)
-
-    def frozen_min(self, obs: Tensor, act: Tensor) -> Tensor:
-        """min_k Q_k(s, a), shape (B,), with the critics' weights frozen: the gradient reaches
-        ``act`` only. Same value and gradient as ``forward(obs, act, frozen=True).min(0)``,
-        but the backward runs through the minimising member of each sample only (the other
-        member's path carries zero gradient), which halves the actor step's critic work.
-        """
-        n, B = self.n, obs.shape[0]
-        with torch.no_grad():
-            feats = obs.unsqueeze(0).expand(n, B, -1) if self.encoder is None else self.encoder(obs)
-        params: list[Tensor] = []
-        for layer in self.layers:
-            assert isinstance(layer, EnsembleLinear)
-            params += [layer.weight.detach(), layer.bias.detach()]
-        out: Tensor = _FrozenEnsembleMin.apply(act, feats, *params)  # type: ignore[no-untyped-call]
-        return out
-
-
-class _FrozenEnsembleMin(torch.autograd.Function):
-    """min over an ensemble of ReLU MLPs with frozen weights; gradient w.r.t. the action
-    (the last input columns) through each sample's minimising member only."""
-
-    @staticmethod
-    def forward(ctx: Any, act: Tensor, feats: Tensor, *params: Tensor) -> Tensor:
-        n, B, _ = feats.shape
-        weights, biases = params[0::2], params[1::2]
-        x = torch.cat([feats, act.unsqueeze(0).expand(n, B, -1)], dim=-1)
-        masks = []
-        for i, (w, b) in enumerate(zip(weights, biases, strict=True)):
-            x = torch.baddbmm(b, x, w)
-            if i < len(weights) - 1:
-                x = F.relu(x)
-                masks.append(x > 0)
-        q_min, member = x.squeeze(-1).min(dim=0)
-        ctx.act_dim = act.shape[1]
-        ctx.save_for_backward(member, *masks, *weights)
-        return q_min
-
-    @staticmethod
-    def backward(ctx: Any, *grad_outputs: Tensor) -> tuple[Tensor | None, ...]:
-        grad = grad_outputs[0]
-        saved = ctx.saved_tensors
-        member, n_layers = saved[0], len(saved) // 2  # saved: member, L-1 masks, L weights
-        masks, weights = saved[1:n_layers], saved[n_layers:]
-        n, A = weights[0].shape[0], ctx.act_dim
-        d_act = grad.new_zeros(grad.shape[0], A)
-        for k in range(n):
-            rows = (member == k).nonzero().squeeze(1)
-            if rows.numel() == 0:
-                continue
-            dh = grad[rows].unsqueeze(1) * weights[-1][k, :, 0]  # d/d(last hidden)
-            for i in range(n_layers - 2, -1, -1):
-                dh = dh * masks[i][k, rows]  # ReLU'
-                w_in = weights[i][k] if i > 0 else weights[0][k, -A:]  # layer 0: action rows only
-                dh = dh @ w_in.t()
-            d_act[rows] = dh
-        return (d_act, None, *([None] * (2 * n_layers)))
 
 
 def make_encoder(

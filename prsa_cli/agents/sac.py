@@ -15,7 +15,7 @@ standard loop, as in CleanRL's ``sac_continuous_action.py``):
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Iterable
+from collections.abc import Iterable
 from typing import Any
 
 import numpy as np
@@ -27,7 +27,7 @@ from prsa_cli.agents.base import adam, check_finite, obs_tensor, polyak_update
 from prsa_cli.agents.buffer import ReplayBatch, ReplayBuffer
 from prsa_cli.agents.config import IRSACConfig, SACConfig
 from prsa_cli.agents.icm import ICM, icm_loss, intrinsic_reward
-from prsa_cli.agents.networks import EnsembleCritic, SquashedGaussianActor, make_encoder
+from prsa_cli.agents.networks import EnsembleCritic, SquashedGaussianActor, frozen, make_encoder
 
 # ---- the losses, as pure functions (unit-tested against hand computations) --------------
 
@@ -106,13 +106,6 @@ class SAC:
             self.icm_opt = adam([(self.icm.parameters(), c.lr_icm)])
 
         self.generator = torch.Generator().manual_seed(seed)  # all policy noise comes from here
-        # optional torch.compile of the network forwards used in the update (measured slower
-        # on the 2-core CPU: 17.0 vs 14.3 ms per update at 256 units, see docs/agents.md)
-        self._actor_fn: Callable[..., Any] = torch.compile(self.actor) if c.compile else self.actor
-        self._critic_fn: Callable[..., Any] = torch.compile(self.critic) if c.compile else self.critic
-        self._target_fn: Callable[..., Any] = (
-            torch.compile(self.critic_target) if c.compile else self.critic_target
-        )
 
     # ---- acting ----------------------------------------------------------------------
 
@@ -166,21 +159,22 @@ class SAC:
 
         alpha = self.log_alpha.detach().exp()
         with torch.no_grad():
-            next_action, next_log_prob = self._actor_fn(batch.next_obs, self._noise(B))
-            q_next = self._target_fn(batch.next_obs, next_action)
+            next_action, next_log_prob = self.actor(batch.next_obs, self._noise(B))
+            q_next = self.critic_target(batch.next_obs, next_action)
             target = sac_critic_target(
                 reward, batch.terminated, batch.discounts, q_next, next_log_prob, alpha
             )
 
-        q = self._critic_fn(batch.obs, batch.actions)
+        q = self.critic(batch.obs, batch.actions)
         loss_q = sac_critic_loss(q, target)
         check_finite("losses/qf", loss_q, update_index)
         self.critic_opt.zero_grad(set_to_none=True)
         loss_q.backward()  # type: ignore[no-untyped-call]
         self.critic_opt.step()
 
-        action, log_prob = self._actor_fn(batch.obs, self._noise(B))
-        min_q_pi = self.critic.frozen_min(batch.obs, action)  # gradient reaches the action only
+        action, log_prob = self.actor(batch.obs, self._noise(B))
+        with frozen(self.critic):  # the loss reaches the action only: no critic weight gradients
+            min_q_pi = self.critic(batch.obs, action).min(dim=0).values
         loss_pi = sac_actor_loss(log_prob, min_q_pi, alpha)
         check_finite("losses/actor", loss_pi, update_index)
         loss = loss_pi

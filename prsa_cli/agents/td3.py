@@ -13,7 +13,6 @@ One gradient update:
 from __future__ import annotations
 
 import copy
-from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -30,7 +29,7 @@ from prsa_cli.agents.buffer import (
     set_rng_state,
 )
 from prsa_cli.agents.config import TD3Config
-from prsa_cli.agents.networks import DeterministicActor, EnsembleCritic, make_encoder
+from prsa_cli.agents.networks import DeterministicActor, EnsembleCritic, frozen, make_encoder
 
 
 def td3_smoothed_action(next_mean: Tensor, eps: Tensor, noise_std: float, noise_clip: float) -> Tensor:
@@ -66,8 +65,6 @@ class TD3:
         self.generator = torch.Generator().manual_seed(seed)  # target smoothing noise
         self.noise_rng = np.random.default_rng([seed, 1])  # exploration noise (own stream)
         self.updates_done = 0
-        self._actor_fn: Callable[..., Any] = torch.compile(self.actor) if c.compile else self.actor
-        self._critic_fn: Callable[..., Any] = torch.compile(self.critic) if c.compile else self.critic
 
     @torch.inference_mode()
     def act(self, obs: NDArray[Any], deterministic: bool = False) -> NDArray[np.float32]:
@@ -113,7 +110,7 @@ class TD3:
             q_next = self.critic_target(batch.next_obs, next_action)
             target = td3_target(batch.rewards, batch.terminated, batch.discounts, q_next)
 
-        q = self._critic_fn(batch.obs, batch.actions)
+        q = self.critic(batch.obs, batch.actions)
         td = q - target.unsqueeze(0)  # (2, B)
         loss_q = 0.5 * (batch.weights * td.pow(2)).mean(dim=1).sum()
         check_finite("losses/qf", loss_q, update_index)
@@ -125,7 +122,8 @@ class TD3:
 
         self.updates_done += 1
         if self.updates_done % c.policy_delay == 0:
-            q_pi = self._critic_fn(batch.obs, self._actor_fn(batch.obs), frozen=True)
+            with frozen(self.critic):  # the loss reaches the actor only: no critic weight gradients
+                q_pi = self.critic(batch.obs, self.actor(batch.obs))
             loss_pi = -q_pi[0].mean()
             check_finite("losses/actor", loss_pi, update_index)
             self.actor_opt.zero_grad(set_to_none=True)

@@ -124,8 +124,16 @@ def build_agent(config: AnyAgentConfig, obs_dim: int, act_dim: int, seed: int) -
 
 
 def config_from_dict(data: Mapping[str, Any]) -> AnyAgentConfig:
-    """Parse a stored agent config (the discriminated union on ``kind``)."""
-    return _CONFIG_ADAPTER.validate_python(dict(data))
+    """Parse a stored agent config (the discriminated union on ``kind``).
+
+    Configs stored before a field changed still load as what they were trained with:
+    ``compile`` (removed: it never changed results) is dropped, and an IRSAC config without
+    ``icm_batch_size`` predates it, so its ICM used the whole batch (None).
+    """
+    doc = {k: v for k, v in data.items() if k != "compile"}
+    if doc.get("kind") == "irsac":
+        doc.setdefault("icm_batch_size", None)
+    return _CONFIG_ADAPTER.validate_python(doc)
 
 
 def spec_hash_of(config: AnyAgentConfig, obs_space: gym.spaces.Box, act_space: gym.spaces.Box) -> str:

@@ -37,13 +37,7 @@ def _register_groups() -> None:
 
     app.command("figure")(figure)
     for module_name, attr, group in groups:
-        try:
-            module = importlib.import_module(module_name)
-        except ModuleNotFoundError as exc:
-            if exc.name == module_name:  # the group has not landed yet
-                continue
-            raise
-        obj = getattr(module, attr)
+        obj = getattr(importlib.import_module(module_name), attr)  # a missing module is an error
         if group is None:
             obj(app)
         else:

@@ -1,7 +1,7 @@
 """``prsa bench``: hot-path benchmarks that print figures (never timed asserts).
 
 Each benchmark lives in ``prsa_cli/cli/bench_<name>.py`` and exposes
-``register(bench_app)``; this module only collects the ones that exist.
+``register(bench_app)``; this module collects them (a missing one is an import error).
 """
 
 from __future__ import annotations
@@ -15,10 +15,4 @@ app = typer.Typer(
 )
 
 for _name in ("sim", "env", "train", "learn", "planners"):
-    try:
-        _module = importlib.import_module(f"prsa_cli.cli.bench_{_name}")
-    except ModuleNotFoundError as _exc:
-        if _exc.name != f"prsa_cli.cli.bench_{_name}":
-            raise
-        continue
-    _module.register(app)
+    importlib.import_module(f"prsa_cli.cli.bench_{_name}").register(app)

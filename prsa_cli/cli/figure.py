@@ -50,6 +50,3 @@ def figure(
         )
     written = draw(out) if exp is None else draw(out, which=exp)
     typer.echo(f"wrote {written if written is not None else out}")
-
-
-app = figure

@@ -1,4 +1,5 @@
-"""``prsa sweep``: an experiment's configurations × seeds as parallel background jobs.
+"""``prsa sweep``: an experiment's configurations × seeds as parallel background jobs; and
+its views (the live table, or one line per change off a terminal, and the summary).
 
 Only typer is imported here; the specs, MLflow, torch and Ray are imported inside the
 command, so ``prsa --help`` stays fast.
@@ -8,10 +9,10 @@ from __future__ import annotations
 
 import signal
 import threading
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from enum import StrEnum
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
@@ -23,6 +24,11 @@ from prsa_cli.cli.common import (
     SpecArgument,
     friendly_errors,
 )
+
+if TYPE_CHECKING:
+    from rich.console import Console, RenderableType
+
+    from prsa_cli.experiments.sweep import JobState, SweepResult
 
 HELP = (
     "Train every configuration × seed of an experiment as parallel jobs, tracked in MLflow.\n\n"
@@ -112,7 +118,8 @@ def sweep(
     from rich.console import Console
 
     from prsa_cli.experiments.spec import load_experiment
-    from prsa_cli.experiments.sweep import SweepOptions, run_sweep, summary_table
+    from prsa_cli.experiments.sweep import run_sweep
+    from prsa_cli.experiments.sweep_jobs import SweepOptions
 
     resolved = load_experiment(spec, exp, overrides=set_ or (), seeds=seed, configurations=config)
     options = SweepOptions(
@@ -128,7 +135,9 @@ def sweep(
     console = Console(width=None if sys.stdout.isatty() else 160)
     stop, force = threading.Event(), threading.Event()
     with _ctrl_c(stop, force):
-        result = run_sweep(resolved, options, console=console, stop=stop, force_stop=force)
+        result = run_sweep(
+            resolved, options, view=lambda r: live_view(console, r), stop=stop, force_stop=force
+        )
     console.print(summary_table(result))
     if result.interrupted:
         console.print("interrupted: continue with the same command and --resume.", highlight=False)
@@ -140,3 +149,112 @@ def sweep(
 def register(app: typer.Typer) -> None:
     """Add ``prsa sweep`` at the top level."""
     app.command("sweep", help=HELP)(sweep)
+
+
+# =========================================================================== views
+_GROUP = {
+    "cancelled": "queued",
+    "FINISHED": "done",
+    "skipped": "done",
+    "KILLED": "failed",
+    "FAILED": "failed",
+}
+_STYLE = {"running": "cyan", "FINISHED": "green", "skipped": "green", "FAILED": "red", "KILLED": "magenta"}
+
+
+def _counts(states: Sequence[JobState]) -> dict[str, int]:
+    out = {"queued": 0, "running": 0, "done": 0, "failed": 0}
+    for s in states:
+        out[_GROUP.get(s.status, s.status)] += 1
+    return out
+
+
+def _sr(value: float | None) -> str:
+    return "" if value is None else f"{value * 100:.0f}%"
+
+
+def progress_table(result: SweepResult) -> RenderableType:
+    """The live view: job counts in the title, one row per job."""
+    from rich.table import Table
+
+    c = _counts(result.jobs)
+    table = Table(
+        title=f"sweep {result.experiment} on {result.description}: {c['queued']} queued · "
+        f"{c['running']} running · {c['done']} done · {c['failed']} failed"
+    )
+    for col in ("job", "state", "attempt", "steps", "last eval SR", "run id"):
+        table.add_column(col)
+    for s in result.jobs:
+        total = f"{s.steps:,} / {s.total_steps:,}" if s.total_steps else "eval only"
+        table.add_row(
+            s.job.name,
+            f"[{_STYLE.get(s.status, 'white')}]{s.status}[/]",
+            str(s.attempts),
+            total,
+            _sr(s.last_sr),
+            (s.run_id or "")[:12],
+        )
+    return table
+
+
+@contextmanager
+def live_view(console: Console | None, result: SweepResult) -> Iterator[Callable[[], None]]:
+    """A live table on a terminal; otherwise one line per change of a job's state."""
+    if console is not None and console.is_terminal:
+        from rich.live import Live
+
+        with Live(progress_table(result), console=console, refresh_per_second=2, transient=True) as live:
+            yield lambda: live.update(progress_table(result))
+        return
+    seen = {id(s): (s.status, s.attempts) for s in result.jobs}
+
+    def report() -> None:
+        for s in result.jobs:
+            now = (s.status, s.attempts)
+            if seen[id(s)] == now:
+                continue
+            seen[id(s)] = now
+            if console is not None:
+                note = f" ({s.message.splitlines()[0]})" if s.message else ""
+                console.print(
+                    f"{s.job.name}: {s.status} (attempt {s.attempts}, step {s.steps:,}){note}",
+                    highlight=False,
+                )
+
+    if console is not None:
+        console.print(f"sweep {result.experiment} on {result.description}", highlight=False)
+    yield report
+    report()
+
+
+def summary_table(result: SweepResult) -> RenderableType:
+    """The table printed at the end of a sweep."""
+    from rich.table import Table
+
+    c = _counts(result.jobs)
+    title = (
+        f"sweep {result.experiment}: {c['done']} done, {c['failed']} failed"
+        + (f", {c['queued']} not started" if c["queued"] else "")
+        + f" in {result.wall_s:,.0f} s"
+    )
+    table = Table(title=title)
+    for col in ("configuration", "seed", "status", "attempts", "steps", "last eval SR", "run id", "note"):
+        table.add_column(col)
+    if any(s.eval_run for s in result.jobs):
+        table.add_column("eval run")
+    for s in result.jobs:
+        status = "not started" if s.status in ("queued", "cancelled") else s.status
+        row = [
+            s.job.configuration,
+            str(s.job.seed),
+            f"[{_STYLE.get(status, 'white')}]{status}[/]",
+            str(s.attempts),
+            f"{s.steps:,}",
+            _sr(s.last_sr),
+            s.run_id or "",
+            (s.message.splitlines()[0] if s.message else "")[:80],
+        ]
+        if any(j.eval_run for j in result.jobs):
+            row.append(s.eval_run or "")
+        table.add_row(*row)
+    return table

@@ -9,7 +9,7 @@ check that the two agree.
 
 Window s of the scan is [starts[s], starts[s + 1]) (the last one ends at the last
 beam), as built by :func:`prsa_cli.env.observations.pool_starts`; ``mode``, ``a`` and
-``params`` are described next to their constants in :mod:`prsa_cli.env.observations`.
+``params`` are described next to their constants in :mod:`prsa_cli.env.observation_modes`.
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from prsa_cli.env.observations import (
+from prsa_cli.env.observation_modes import (
     MAX_THREAT,
     MIN_SCALED,
     P_INV_GOAL,

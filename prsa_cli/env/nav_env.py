@@ -233,8 +233,6 @@ class MaplessNavEnv(gym.Env[ObsType, ActType]):
         self._path = 0.0
         self._risk_total = 0.0
         self._return = 0.0
-        # eq. (26) divides by the farthest the robot can travel in one episode
-        self._max_distance = max_episode_steps * self.dt * self.robot.v_max  # [m]
 
     # ----------------------------------------------------------------------- API
 

@@ -37,6 +37,7 @@ from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, model_validator
 
 from prsa_cli.env.configs import parse_config
+from prsa_cli.env.observation_modes import MAX_THREAT, MIN_RECIPROCAL, MIN_SCALED
 from prsa_cli.errors import input_error
 
 if TYPE_CHECKING:
@@ -47,12 +48,6 @@ ObsArray = NDArray[np.float32]
 
 INV_PI = 1.0 / math.pi
 
-# Modes of the compiled observation (prsa_cli.env._kernels.observe_kernel), with its ``a``:
-MAX_THREAT = 0  # z_s = max_i α_i·exp(a·l_i), a = ln η: PRSA, eqs. (8)-(10)
-MIN_SCALED = 1  # z_s = a·min_i l_i: LN (a = 1/L_max), IPAPRec (a = 1), Raw (1-beam windows), eq. (2)
-MIN_RECIPROCAL = 2  # z_s = 1/(min_i l_i − a), a = j: Rec, eqs. (2)-(3)
-# ... and the layout of its ``params``
-P_INV_GOAL, P_INV_RANGE, P_INV_V, P_V_LOW, P_INV_W = range(5)
 ETA_PAPER = math.exp(-1.0)  # [-] distance-processing parameter η of eq. (8), section 4.2.1
 
 

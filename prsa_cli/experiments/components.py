@@ -50,22 +50,15 @@ __all__ = [
 
 
 # --------------------------------------------------------------------------- worlds
-_CONTRACT_WORLDS = ("train", "senv0", "senv1", "senv2", "senv3", "denv0")
-
-
 def builtin_worlds() -> list[str]:
     """Names of the built-in worlds (from the simulator's catalog)."""
-    try:
-        from prsa_cli.simulator.catalog import builtin_world_names
-    except ImportError:  # pragma: no cover - until the simulator lands
-        return list(_CONTRACT_WORLDS)
+    from prsa_cli.simulator.catalog import builtin_world_names
+
     return list(builtin_world_names())
 
 
 def check_world(name_or_path: str) -> None:
     """Load a world (builtin name, world TOML or ROS map YAML); raises InputError if malformed."""
-    try:
-        from prsa_cli.simulator.catalog import load_world
-    except ImportError:  # pragma: no cover - until the simulator lands
-        return
+    from prsa_cli.simulator.catalog import load_world
+
     load_world(name_or_path)

@@ -34,7 +34,7 @@ import time
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Literal
 
 from prsa_cli.errors import CheckpointError, InputError, PrsaError
 from prsa_cli.experiments.evaluation import (
@@ -58,6 +58,10 @@ if TYPE_CHECKING:
     from prsa_cli.agents.trainer import EpisodeStats, EvalResult, Trainer
 
 
+Outcome = Literal["FINISHED", "KILLED", "FAILED", "skipped"]
+"""How a training run ended: MLflow's terminal statuses, or skipped (already trained)."""
+
+
 @dataclass
 class RunResult:
     """What happened to one (configuration, seed)."""
@@ -65,7 +69,7 @@ class RunResult:
     run_id: str
     configuration: str
     seed: int
-    status: str  # FINISHED | KILLED | FAILED | skipped
+    status: Outcome
     steps: int
     last_sr: float | None = None
 
@@ -510,7 +514,7 @@ def _train(
     training = config.training
     logger = RunLogger(store.client, run_id)
     stop = threading.Event()
-    status = "FAILED"
+    status: Outcome = "FAILED"
     steps = 0
     tracker: _Tracker | None = None
     progress: _Progress | None = None

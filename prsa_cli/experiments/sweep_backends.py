@@ -27,13 +27,13 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Protocol
 
 from prsa_cli.errors import InputError
-from prsa_cli.experiments.sweep import Job, JobOutcome, machine_cpus, run_job
+from prsa_cli.experiments.sweep_jobs import Job, JobOutcome, machine_cpus, run_job
 
 if TYPE_CHECKING:
     from multiprocessing.connection import Connection
     from multiprocessing.process import BaseProcess
 
-    from prsa_cli.experiments.sweep import SweepOptions
+    from prsa_cli.experiments.sweep_jobs import SweepOptions
 
 
 @dataclass(frozen=True)

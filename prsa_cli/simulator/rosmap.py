@@ -78,9 +78,9 @@ class RosMap:
 
 
 def _yaml_error(path: Path, exc: ValidationError) -> InputError:
-    from prsa_cli.simulator.worldfile import validation_error
+    from prsa_cli.simulator.file_errors import pydantic_error
 
-    return validation_error(
+    return pydantic_error(
         path, exc, allowed={"": ROS_MAP_KEYS}, doc="see the map_server format in docs/simulator.md"
     )
 

@@ -2,7 +2,7 @@
 
 This pins the roofline of ``prsa bench train`` (its floor is peak / counted work) to an
 independent derivation, and checks that the actor step really skips the critic's
-weight-gradient matmuls and the non-minimising critic member (``EnsembleCritic.frozen_min``).
+weight-gradient matmuls (the critics are ``frozen`` there).
 """
 
 from __future__ import annotations
@@ -49,7 +49,7 @@ def test_sac_update_flops_match_the_hand_count() -> None:
             + 2 * (h * h + h)  # ... backward: input gradients of layers 2 and 3 (not of the input layer)
             + actor  # actor loss: ã ~ π(s)
             + 2 * critic  # ... min_k Q_k(s, ã), frozen weights, both members forward
-            + (h * h + h * a)  # ... backward into ã through the minimising member only
+            + 2 * critic  # ... backward into ã: input gradients of every layer, both members
             + actor  # ... actor backward: weight gradients
             + (h * h + h * 2 * a)  # ... actor backward: input gradients of layers 2 and 3
         )

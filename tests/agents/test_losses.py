@@ -11,7 +11,7 @@ import torch
 from prsa_cli.agents.buffer import ReplayBatch
 from prsa_cli.agents.config import IRSACConfig, SACConfig, TD3Config
 from prsa_cli.agents.icm import ICM, icm_loss, intrinsic_reward
-from prsa_cli.agents.networks import squashed_gaussian
+from prsa_cli.agents.networks import frozen, squashed_gaussian
 from prsa_cli.agents.sac import SAC
 from prsa_cli.agents.td3 import TD3, td3_smoothed_action
 from tests.agents.reference import (
@@ -179,8 +179,9 @@ def test_ensemble_critic_equals_separate_networks() -> None:
 
 
 @pytest.mark.parametrize("ipaprec", [False, True])
-def test_frozen_min_equals_autograd_of_the_min(ipaprec: bool) -> None:
-    """The hand-written backward of min_k Q_k (argmin member only) vs autograd."""
+def test_min_through_frozen_critics_equals_autograd_of_the_min(ipaprec: bool) -> None:
+    """min_k Q_k(s, a) inside ``frozen``: the same value and action gradient as with the
+    weights live, and no gradient reaches (or is computed for) the critics' parameters."""
     torch.manual_seed(5)
     cfg = SACConfig(critic_hidden=(6, 5), batch_size=4, buffer_size=8, ipaprec=ipaprec, lidar_slice=(0, 2))
     agent = SAC(cfg, OBS, ACT, seed=0)
@@ -190,14 +191,16 @@ def test_frozen_min_equals_autograd_of_the_min(ipaprec: bool) -> None:
     with torch.no_grad():  # centre member 1 on member 0, so each is the min for some samples
         both = agent.critic(obs, act1)
         agent.critic.layers[-1].bias[1] += (both[0] - both[1]).mean()
-    q_ref = agent.critic(obs, act1, frozen=True).min(dim=0).values
-    (q_ref * torch.arange(64.0)).sum().backward()
-    q = agent.critic.frozen_min(obs, act2)
+    q_ref = agent.critic(obs, act1).min(dim=0).values
+    (a_grad_ref,) = torch.autograd.grad((q_ref * torch.arange(64.0)).sum(), [act1])
+    with frozen(agent.critic):
+        q = agent.critic(obs, act2).min(dim=0).values
     (q * torch.arange(64.0)).sum().backward()
     torch.testing.assert_close(q, q_ref.detach())
-    assert act1.grad is not None and act2.grad is not None
-    torch.testing.assert_close(act2.grad, act1.grad, rtol=1e-5, atol=1e-6)
+    assert act2.grad is not None
+    torch.testing.assert_close(act2.grad, a_grad_ref, rtol=1e-5, atol=1e-6)
     assert all(p.grad is None for p in agent.critic.parameters())
+    assert all(p.requires_grad for p in agent.critic.parameters())  # restored after the block
     both = agent.critic(obs, act1.detach())
     assert bool((both[0] < both[1]).any()) and bool((both[1] < both[0]).any())  # both members used
 
@@ -206,9 +209,18 @@ def test_frozen_critic_passes_gradient_to_actions_only() -> None:
     agent = SAC(SACConfig(batch_size=4, buffer_size=8), OBS, ACT, seed=0)
     batch = _batch()
     act = batch.actions.clone().requires_grad_(True)
-    agent.critic(batch.obs, act, frozen=True).sum().backward()
+    with frozen(agent.critic):
+        agent.critic(batch.obs, act).sum().backward()
     assert act.grad is not None and torch.count_nonzero(act.grad) > 0
     assert all(p.grad is None for p in agent.critic.parameters())
+
+
+def test_frozen_restores_requires_grad_after_an_error() -> None:
+    agent = SAC(SACConfig(batch_size=4, buffer_size=8), OBS, ACT, seed=0)
+    with pytest.raises(RuntimeError, match="boom"), frozen(agent.critic):
+        assert not any(p.requires_grad for p in agent.critic.parameters())
+        raise RuntimeError("boom")
+    assert all(p.requires_grad for p in agent.critic.parameters())
 
 
 # ---- ICM ------------------------------------------------------------------------------------

@@ -1,0 +1,1 @@
+"""Experiments: specs, the training and evaluation runners, sweeps, tables and figures."""

@@ -1,0 +1,23 @@
+"""The spec hash of every configuration of experiments.toml is pinned: refactoring the spec
+code must not change what a run is (trained runs are found, and skipped, by this hash)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from tests.experiments.spec_hash_pins import spec_hashes
+
+PINS = Path(__file__).with_name("spec_hashes.json")
+
+
+def test_every_spec_hash_of_experiments_toml_is_unchanged() -> None:
+    pinned = json.loads(PINS.read_text())
+    current = spec_hashes()
+    assert len(pinned) >= 40  # every experiment x configuration x seed
+    changed = {k: (pinned.get(k), v) for k, v in current.items() if pinned.get(k) != v}
+    assert set(current) == set(pinned), "runs added or removed: regenerate the pins on purpose"
+    assert changed == {}, (
+        "spec hashes changed (pinned, now); if a new default is meant, regenerate with "
+        "`python -m tests.experiments.spec_hash_pins > tests/experiments/spec_hashes.json`"
+    )
