@@ -5,7 +5,7 @@ Per env step (``train_every`` = 2, ``gradient_steps`` = 1 by default: one update
 second env step, see ``docs/learning.md``):
 
     act (uniform random before ``learning_starts``) → env.step → buffer.add
-    → gradient update(s) → episode end: callbacks, maybe checkpoint → maybe evaluate
+    → gradient update(s) → episode end: callbacks (the runner evaluates there), maybe checkpoint
 
 Exact resume. Periodic checkpoints are taken only at episode boundaries, after an
 episode ends and before the env is reset. At that point the whole state of the run is
@@ -68,20 +68,6 @@ class EpisodeStats:
     info: Mapping[str, Any]
 
 
-@dataclass(frozen=True)
-class EvalResult:
-    """Deterministic (mean-action) evaluation episodes at ``global_step``."""
-
-    global_step: int
-    returns: list[float]
-    lengths: list[int]
-    infos: list[Mapping[str, Any]]
-
-    @property
-    def mean_return(self) -> float:
-        return float(np.mean(self.returns)) if self.returns else float("nan")
-
-
 @dataclass
 class TrainResult:
     status: Literal["completed", "interrupted"]
@@ -102,9 +88,6 @@ class Callback:
     def on_metrics(self, global_step: int, metrics: Mapping[str, float]) -> None:
         """Every ``log_every`` updates: means of the losses, α, r_in, ... and ``charts/SPS``."""
 
-    def on_evaluation(self, result: EvalResult) -> None:
-        """After each periodic evaluation."""
-
     def on_checkpoint(self, global_step: int, path: Path) -> None:
         """After a checkpoint file is written."""
 
@@ -124,16 +107,21 @@ def build_agent(config: AnyAgentConfig, obs_dim: int, act_dim: int, seed: int) -
 
 
 def config_from_dict(data: Mapping[str, Any]) -> AnyAgentConfig:
-    """Parse a stored agent config (the discriminated union on ``kind``).
+    """Parse an agent config (the discriminated union on ``kind``); missing fields default."""
+    return _CONFIG_ADAPTER.validate_python(dict(data))
 
-    Configs stored before a field changed still load as what they were trained with:
+
+def stored_config(data: Mapping[str, Any]) -> AnyAgentConfig:
+    """The agent config a checkpoint stored, as what it was trained with.
+
+    A checkpoint holds the whole config, so a field it lacks predates that field:
     ``compile`` (removed: it never changed results) is dropped, and an IRSAC config without
-    ``icm_batch_size`` predates it, so its ICM used the whole batch (None).
+    ``icm_batch_size`` used the whole batch for the ICM (None), whatever today's default.
     """
     doc = {k: v for k, v in data.items() if k != "compile"}
     if doc.get("kind") == "irsac":
         doc.setdefault("icm_batch_size", None)
-    return _CONFIG_ADAPTER.validate_python(doc)
+    return config_from_dict(doc)
 
 
 def spec_hash_of(config: AnyAgentConfig, obs_space: gym.spaces.Box, act_space: gym.spaces.Box) -> str:
@@ -204,7 +192,7 @@ class AgentPolicy:
 def load_policy(path: str | Path, env: gym.Env[Any, Any]) -> AgentPolicy:
     """The evaluation policy of a checkpoint (checks that its spaces fit ``env``)."""
     payload = ckpt.load_checkpoint(path)
-    config = config_from_dict(payload["agent_config"])
+    config = stored_config(payload["agent_config"])
     obs_space, act_space = _check_spaces(env)
     dims = (int(obs_space.shape[0]), int(act_space.shape[0]))
     if tuple(payload["dims"]) != dims:
@@ -262,10 +250,7 @@ class Trainer:
         checkpoint_dir: where ``ckpt_*.pt`` go (None: no checkpoints).
         checkpoint_every: env steps between checkpoints (taken at the next episode end).
         keep_last_k: how many checkpoints to keep.
-        callbacks: :class:`Callback` hooks (episode end, metrics, evaluation, checkpoint).
-        eval_env: env or factory for periodic deterministic evaluation (None: no evaluation).
-        eval_every: env steps between evaluations; eval_episodes: episodes per evaluation,
-            reset with seeds ``eval_seed, eval_seed + 1, ...`` (the same tasks every time).
+        callbacks: :class:`Callback` hooks (episode end, metrics, checkpoint).
         spec_hash: the experiment spec's hash, stored in and checked against checkpoints
             (default: a hash of the agent config and the env's spaces).
         stop_event: set it (e.g. from a SIGINT/SIGTERM handler) to stop gracefully: the
@@ -283,10 +268,6 @@ class Trainer:
         checkpoint_every: int | None = None,
         keep_last_k: int = 3,
         callbacks: Sequence[Callback] = (),
-        eval_env: EnvSource | None = None,
-        eval_every: int | None = None,
-        eval_episodes: int = 5,
-        eval_seed: int = 1_000_000,
         spec_hash: str | None = None,
         stop_event: threading.Event | None = None,
     ) -> None:
@@ -302,9 +283,6 @@ class Trainer:
         self.checkpoint_dir = None if checkpoint_dir is None else Path(checkpoint_dir)
         self.checkpoint_every, self.keep_last_k = checkpoint_every, keep_last_k
         self.callbacks = list(callbacks)
-        self._eval_source = eval_env
-        self._eval_env: gym.Env[Any, Any] | None = None
-        self.eval_every, self.eval_episodes, self.eval_seed = eval_every, eval_episodes, eval_seed
         self.spec_hash = spec_hash or spec_hash_of(config, obs_space, act_space)
         self.stop_event = stop_event or threading.Event()
         self.scaler = ActionScaler(act_space)
@@ -398,10 +376,6 @@ class Trainer:
             self._end_episode(bool(terminated), bool(truncated), info)
         else:
             self._obs = next_obs
-        if self.eval_every and self._eval_source is not None and self.global_step % self.eval_every == 0:
-            result = self.evaluate()
-            for cb in self.callbacks:
-                cb.on_evaluation(result)
 
     def _update(self) -> None:
         c = self.config
@@ -445,30 +419,6 @@ class Trainer:
             and self.global_step < self.total_steps
         ):
             self.save_checkpoint()
-
-    def evaluate(self, episodes: int | None = None) -> EvalResult:
-        """Deterministic mean-action episodes on the eval env (training RNGs untouched)."""
-        if self._eval_env is None:
-            if self._eval_source is None:
-                raise InputError("evaluate() needs an eval_env")
-            src = self._eval_source
-            self._eval_env = src() if callable(src) and not isinstance(src, gym.Env) else src
-        env = self._eval_env
-        returns: list[float] = []
-        lengths: list[int] = []
-        infos: list[Mapping[str, Any]] = []
-        for i in range(self.eval_episodes if episodes is None else episodes):
-            obs, _ = env.reset(seed=self.eval_seed + i)
-            done, ret, n = False, 0.0, 0
-            info: Mapping[str, Any] = {}
-            while not done:
-                action = self.agent.act(np.asarray(obs, np.float32), deterministic=True)
-                obs, r, term, trunc, info = env.step(self.scaler.to_env(action))
-                ret, n, done = ret + float(r), n + 1, bool(term or trunc)
-            returns.append(ret)
-            lengths.append(n)
-            infos.append(info)
-        return EvalResult(self.global_step, returns, lengths, infos)
 
     # ---- checkpoints ------------------------------------------------------------------
 

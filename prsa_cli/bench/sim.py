@@ -41,13 +41,67 @@ def _wander(ranges: np.ndarray, n: int) -> tuple[float, float]:
     return 0.5, 0.4 * math.tanh(left - right)
 
 
+def _drive(
+    sim: Any, tasks: list[Any], rng: np.random.Generator, count: int, record: bool
+) -> tuple[Any, list[Any]]:
+    """``count`` wandering steps (reset on a collision or after EPISODE_STEPS): each step's
+    time [ns], and with ``record`` the (pose, time) it reached."""
+    n = sim.lidar.n_beams
+    times = np.empty(count, dtype=np.int64)
+    visited: list[Any] = []
+    k = since_reset = 0
+    sim.reset(tasks[0].start, rng)
+    clock = time.perf_counter_ns
+    for i in range(count):
+        v, w = _wander(sim.ranges, n)
+        t0 = clock()
+        sim.step(v, w)
+        times[i] = clock() - t0
+        since_reset += 1
+        if record:
+            visited.append((sim.pose, sim.time))
+        if sim.collided or since_reset >= EPISODE_STEPS:
+            k = (k + 1) % len(tasks)
+            sim.reset(tasks[k].start, rng)
+            since_reset = 0
+    return times, visited
+
+
+def _scan_times(sim: Any, states: list[Any]) -> Any:
+    """The scanner of ``sim`` replayed over the visited states: time per scan [ns]."""
+    from prsa_cli.simulator.scene import INFO_SIZE
+
+    ranges, info = np.empty(sim.lidar.n_beams), np.empty(INFO_SIZE)
+    out = np.empty(len(states), dtype=np.int64)
+    clock = time.perf_counter_ns
+    for i, (pose, t) in enumerate(states):
+        t0 = clock()
+        sim.scan_into(pose, t, ranges, info)
+        out[i] = clock() - t0
+    return out
+
+
+def _pymunk_times(sim: Any, states: list[Any]) -> tuple[Any, float]:
+    """190 pymunk segment queries per state (the reference): time per scan [ns], and the
+    largest range difference from our scanner [m]."""
+    from prsa_cli.simulator.lidar import scan_pymunk
+    from prsa_cli.simulator.physics import OBSTACLE_FILTER
+
+    out = np.empty(len(states), dtype=np.int64)
+    max_diff = 0.0
+    clock = time.perf_counter_ns
+    for j, (pose, t) in enumerate(states):
+        sim.teleport(pose, t)  # move the reference world to this state (not timed)
+        t0 = clock()
+        ref = scan_pymunk(sim.space, pose, sim.lidar, OBSTACLE_FILTER, sim.beam_angles)
+        out[j] = clock() - t0
+        max_diff = max(max_diff, float(np.abs(ref - sim.ranges).max()))
+    return out, max_diff
+
+
 def bench_world(name: str, steps: int, reference_scans: int, seed: int = 0) -> dict[str, Any]:
     """Benchmark one world; returns timings in microseconds and throughput in steps/s."""
     from prsa_cli.simulator.catalog import load_world
-    from prsa_cli.simulator.geometry import Pose
-    from prsa_cli.simulator.lidar import scan_pymunk
-    from prsa_cli.simulator.physics import OBSTACLE_FILTER
-    from prsa_cli.simulator.scene import INFO_SIZE
     from prsa_cli.simulator.simulator import Simulator, static_arrays
     from prsa_cli.simulator.tasks import evaluation_tasks
 
@@ -56,63 +110,17 @@ def bench_world(name: str, steps: int, reference_scans: int, seed: int = 0) -> d
     sim = Simulator(world)
     rng = np.random.default_rng(seed)
     n = sim.lidar.n_beams
-
-    def drive(count: int, record: bool) -> tuple[np.ndarray, list[tuple[Pose, float]]]:
-        times = np.empty(count, dtype=np.int64)
-        visited: list[tuple[Pose, float]] = []
-        k = 0
-        since_reset = 0
-        sim.reset(tasks[0].start, rng)
-        clock = time.perf_counter_ns
-        for i in range(count):
-            v, w = _wander(sim.ranges, n)
-            t0 = clock()
-            sim.step(v, w)
-            times[i] = clock() - t0
-            since_reset += 1
-            if record:
-                visited.append((sim.pose, sim.time))
-            if sim.collided or since_reset >= EPISODE_STEPS:
-                k = (k + 1) % len(tasks)
-                sim.reset(tasks[k].start, rng)
-                since_reset = 0
-        return times, visited
-
-    drive(WARMUP_STEPS, False)  # JIT / cache load, not counted
-    step_ns, visited = drive(steps, True)
-
+    _drive(sim, tasks, rng, WARMUP_STEPS, False)  # JIT / cache load, not counted
+    step_ns, visited = _drive(sim, tasks, rng, steps, True)
     # replay the visited states through the scanners
     pick = np.linspace(0, len(visited) - 1, num=min(reference_scans, len(visited))).astype(int)
-    ranges = np.empty(n)
-    info = np.empty(INFO_SIZE)
-    scan_ns = np.empty(len(visited), dtype=np.int64)
-    clock = time.perf_counter_ns
-    for i, (pose, t) in enumerate(visited):
-        t0 = clock()
-        sim.scan_into(pose, t, ranges, info)
-        scan_ns[i] = clock() - t0
-
+    picked = [visited[i] for i in pick]
+    scan_ns = _scan_times(sim, visited)
     sim_np = Simulator(world, backend="numpy")
     sim_np.reset(tasks[0].start, rng)
-    numpy_ns = np.empty(pick.size, dtype=np.int64)
-    for j, i in enumerate(pick):
-        pose, t = visited[i]
-        t0 = clock()
-        sim_np.scan_into(pose, t, ranges, info)
-        numpy_ns[j] = clock() - t0
-
-    naive_ns = np.empty(pick.size, dtype=np.int64)
-    max_diff = 0.0
-    angles = sim.beam_angles
+    numpy_ns = _scan_times(sim_np, picked)
     sim.reset(tasks[0].start, rng)
-    for j, i in enumerate(pick):
-        pose, t = visited[i]
-        sim.teleport(pose, t)  # move the reference world to this state (not timed)
-        space = sim.space
-        t0 = clock()
-        ref = scan_pymunk(space, pose, sim.lidar, OBSTACLE_FILTER, angles)
-        naive_ns[j] = clock() - t0
-        max_diff = max(max_diff, float(np.abs(ref - sim.ranges).max()))
+    naive_ns, max_diff = _pymunk_times(sim, picked)
 
     step_us = float(np.median(step_ns)) / 1e3
     scan_us = float(np.median(scan_ns)) / 1e3

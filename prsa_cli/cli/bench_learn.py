@@ -8,12 +8,15 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 
 from prsa_cli.cli.common import SetOption, friendly_errors, print_json
 from prsa_cli.errors import input_error
+
+if TYPE_CHECKING:
+    from prsa_cli.bench.learn import LearnBenchResult
 
 
 def register(bench_app: typer.Typer) -> None:
@@ -60,36 +63,14 @@ def bench_learn_command(
     as_json: Annotated[bool, typer.Option("--json", help="Print JSON instead of tables.")] = False,
 ) -> None:
     """Train each agent per seed, evaluate every N steps on `train`, report time to SR 0.8 / 0.9."""
-    from prsa_cli.bench.learn import AGENTS, SMOKE, bench_learn, missing_peers, plan_jobs
-    from prsa_cli.experiments.spec import load_experiment
+    from prsa_cli.bench.learn import SMOKE, bench_learn, plan_jobs
 
-    chosen = [a.strip() for a in agents.split(",") if a.strip()]
-    bad = [a for a in chosen if a not in AGENTS]
-    if bad or not chosen:
-        raise input_error(None, "--agents", f"unknown agent(s) {bad}", f"choose from {','.join(AGENTS)}")
-    try:
-        seed_list = sorted({int(s) for s in seeds.split(",") if s.strip()})
-    except ValueError:
-        seed_list = []
-    if not seed_list or any(s < 0 for s in seed_list):
-        raise input_error(None, "--seeds", f"'{seeds}' is not a list of seeds", "pass e.g. --seeds 0,1,2")
-    missing = missing_peers(chosen)
-    if missing:
-        raise input_error(
-            None,
-            "--agents",
-            f"the peer package(s) {missing} are not installed",
-            "pip install -e '.[bench]', or leave the peer out of --agents",
-        )
+    chosen, seed_list = _agents(agents), _seeds(seeds)
     extra = list(overrides or [])
     if smoke:
         steps, peer_steps = SMOKE["steps"], SMOKE["steps"]
         eval_every, episodes = SMOKE["eval_every"], SMOKE["eval_episodes"]
-    if steps is None:  # the spec's own budget (validates the file and the overrides, too)
-        resolved = load_experiment(
-            spec, "table4", overrides=extra, seeds=[seed_list[0]], configurations=["prsa"]
-        )
-        steps = resolved.runs()[0].configuration.training.total_steps
+    steps = steps or _spec_budget(spec, extra, seed_list[0])
     planned = plan_jobs(
         chosen,
         seed_list,
@@ -110,22 +91,55 @@ def bench_learn_command(
         tmp.replace(out)
     if as_json:
         print_json(doc)
-        return
+    else:
+        _print_tables(result)
+
+
+def _agents(text: str) -> list[str]:
+    from prsa_cli.bench.learn import AGENTS, missing_peers
+
+    chosen = [a.strip() for a in text.split(",") if a.strip()]
+    bad = [a for a in chosen if a not in AGENTS]
+    if bad or not chosen:
+        raise input_error(None, "--agents", f"unknown agent(s) {bad}", f"choose from {','.join(AGENTS)}")
+    missing = missing_peers(chosen)
+    if missing:
+        raise input_error(
+            None,
+            "--agents",
+            f"the peer package(s) {missing} are not installed",
+            "pip install -e '.[bench]', or leave the peer out of --agents",
+        )
+    return chosen
+
+
+def _seeds(text: str) -> list[int]:
+    try:
+        seeds = sorted({int(s) for s in text.split(",") if s.strip()})
+    except ValueError:
+        seeds = []
+    if not seeds or any(s < 0 for s in seeds):
+        raise input_error(None, "--seeds", f"'{text}' is not a list of seeds", "pass e.g. --seeds 0,1,2")
+    return seeds
+
+
+def _spec_budget(spec: Path, overrides: list[str], seed: int) -> int:
+    """The spec's own training budget (resolving it validates the file and the overrides, too)."""
+    from prsa_cli.experiments.spec import load_experiment
+
+    resolved = load_experiment(spec, "table4", overrides=overrides, seeds=[seed], configurations=["prsa"])
+    return resolved.runs()[0].configuration.training.total_steps
+
+
+def _print_tables(result: LearnBenchResult) -> None:
     from rich.console import Console
     from rich.table import Table
 
     console = Console()
     runs = Table(title=f"prsa bench learn: {result.env}; SR on {result.eval_episodes} fixed train tasks")
-    for column in (
-        "agent",
-        "seed",
-        "steps → 0.8",
-        "min → 0.8",
-        "steps → 0.9",
-        "min → 0.9",
-        "final SR",
-        "train min",
-    ):
+    columns = ["agent", "seed", "steps → 0.8", "min → 0.8", "steps → 0.9", "min → 0.9"]
+    columns += ["final SR", "train min"]
+    for column in columns:
         runs.add_column(column, justify="left" if column == "agent" else "right")
     for r in result.runs:
         s8, s9 = r.steps_to["0.8"], r.steps_to["0.9"]
@@ -147,13 +161,9 @@ def bench_learn_command(
         target = ""
         if q.target is not None:
             target = f"≥ {q.target:.1f} " + ("[green]met[/]" if q.met else "[red]missed[/]")
+        ratio = "—" if q.ratio is None else f"{q.ratio:.2f}"
         ratios.add_row(
-            q.agent,
-            q.peer,
-            _minutes(q.peer_median_minutes),
-            _minutes(q.agent_worst_minutes),
-            "—" if q.ratio is None else f"{q.ratio:.2f}",
-            target,
+            q.agent, q.peer, _minutes(q.peer_median_minutes), _minutes(q.agent_worst_minutes), ratio, target
         )
     console.print(ratios)
     console.print(

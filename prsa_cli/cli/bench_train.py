@@ -6,12 +6,15 @@ stable-baselines3 are imported only when the command runs.
 
 from __future__ import annotations
 
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 
 from prsa_cli.cli.common import friendly_errors, print_json
 from prsa_cli.errors import input_error
+
+if TYPE_CHECKING:
+    from prsa_cli.bench.train import TrainBenchResult
 
 
 def register(bench_app: typer.Typer) -> None:
@@ -80,7 +83,11 @@ def bench_train_command(
     )
     if as_json:
         print_json({"benchmark": "train", **result.model_dump()})
-        return
+    else:
+        _print_table(result)
+
+
+def _print_table(result: TrainBenchResult) -> None:
     from rich.console import Console
     from rich.table import Table
 

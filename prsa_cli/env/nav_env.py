@@ -166,39 +166,7 @@ class MaplessNavEnv(gym.Env[ObsType, ActType]):
         dt: float = 0.1,
         risk_distance: float = 0.6,
     ) -> None:
-        _check(
-            isinstance(max_episode_steps, int)
-            and not isinstance(max_episode_steps, bool)
-            and max_episode_steps >= 1,
-            "max_episode_steps",
-            f"must be an integer >= 1, got {max_episode_steps!r}",
-            "give T_max in steps, e.g. 500",
-        )
-        _check(
-            math.isfinite(lidar_noise) and lidar_noise >= 0.0,
-            "lidar_noise",
-            f"must be a finite std >= 0 m, got {lidar_noise!r}",
-            "use e.g. 0.0 or 0.02",
-        )
-        _check(
-            dynamic_speed is None or (math.isfinite(dynamic_speed) and dynamic_speed >= 0.0),
-            "dynamic_speed",
-            f"must be None or a speed >= 0 m/s, got {dynamic_speed!r}",
-            "use e.g. 0.2 or 0.4, or None for the world's speeds",
-        )
-        _check(
-            math.isfinite(goal_radius) and goal_radius > 0.0,
-            "goal_radius",
-            f"must be a distance > 0 m, got {goal_radius!r}",
-            "use e.g. 0.3",
-        )
-        _check(math.isfinite(dt) and dt > 0.0, "dt", f"must be a duration > 0 s, got {dt!r}", "use e.g. 0.1")
-        _check(
-            math.isfinite(risk_distance) and risk_distance > D_COLL,
-            "risk_distance",
-            f"must be > D_coll = {D_COLL} m (eq. 25), got {risk_distance!r}",
-            "use e.g. 0.6",
-        )
+        self._check_arguments(max_episode_steps, lidar_noise, dynamic_speed, goal_radius, dt, risk_distance)
         _check(
             render_mode is None or render_mode in self.metadata["render_modes"],
             "render_mode",
@@ -233,6 +201,50 @@ class MaplessNavEnv(gym.Env[ObsType, ActType]):
         self._path = 0.0
         self._risk_total = 0.0
         self._return = 0.0
+
+    @staticmethod
+    def _check_arguments(
+        max_episode_steps: int,
+        lidar_noise: float,
+        dynamic_speed: float | None,
+        goal_radius: float,
+        dt: float,
+        risk_distance: float,
+    ) -> None:
+        """Refuse a bad constructor argument with an :class:`InputError` that names it."""
+        _check(
+            isinstance(max_episode_steps, int)
+            and not isinstance(max_episode_steps, bool)
+            and max_episode_steps >= 1,
+            "max_episode_steps",
+            f"must be an integer >= 1, got {max_episode_steps!r}",
+            "give T_max in steps, e.g. 500",
+        )
+        _check(
+            math.isfinite(lidar_noise) and lidar_noise >= 0.0,
+            "lidar_noise",
+            f"must be a finite std >= 0 m, got {lidar_noise!r}",
+            "use e.g. 0.0 or 0.02",
+        )
+        _check(
+            dynamic_speed is None or (math.isfinite(dynamic_speed) and dynamic_speed >= 0.0),
+            "dynamic_speed",
+            f"must be None or a speed >= 0 m/s, got {dynamic_speed!r}",
+            "use e.g. 0.2 or 0.4, or None for the world's speeds",
+        )
+        _check(
+            math.isfinite(goal_radius) and goal_radius > 0.0,
+            "goal_radius",
+            f"must be a distance > 0 m, got {goal_radius!r}",
+            "use e.g. 0.3",
+        )
+        _check(math.isfinite(dt) and dt > 0.0, "dt", f"must be a duration > 0 s, got {dt!r}", "use e.g. 0.1")
+        _check(
+            math.isfinite(risk_distance) and risk_distance > D_COLL,
+            "risk_distance",
+            f"must be > D_coll = {D_COLL} m (eq. 25), got {risk_distance!r}",
+            "use e.g. 0.6",
+        )
 
     # ----------------------------------------------------------------------- API
 

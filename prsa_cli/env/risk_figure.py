@@ -108,22 +108,38 @@ def draw_figure2(out: Path) -> Path:
     """Draw Figure 2 (risk maps of PRSA, LN, Rec and the 8-beam scenario) as a PNG at ``out``."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
-    from matplotlib.patches import Circle, Polygon, Wedge
-    from matplotlib.projections.polar import PolarAxes
 
     out = Path(out)
     if out.suffix.lower() != ".png":
         raise input_error(None, "--out", f"'{out}' is not a .png file", "give a file name ending in .png")
     strategies = _strategies()
     fov = math.radians(FOV_DEG)
-    angles = beam_angles(N_BEAMS, fov)
     edges = -fov / 2 + np.arange(N_BEAMS + 1) * fov / N_BEAMS  # wedge boundaries [rad]
-    radii = np.linspace(D_COLL, PLOT_RADIUS, 161)
-    centres = 0.5 * (radii[1:] + radii[:-1])
 
     fig = Figure(figsize=(13.5, 8.0), layout="constrained")
     FigureCanvasAgg(fig)
     grid = fig.add_gridspec(2, 6)
+    _draw_risk_maps(fig, grid, strategies, edges)
+    ranges = cast(beam_angles(N_BEAMS, fov))
+    _draw_scenario(fig.add_subplot(grid[1, 0:3]), strategies, edges, ranges)
+    _draw_threat_bars(fig.add_subplot(grid[1, 3:6]), strategies, ranges)
+    fig.suptitle(
+        "Risk areas of LiDAR state representations (paper Fig. 2): PRSA weighs distance by bearing, "
+        "LN and Rec by distance only",
+        fontsize=11,
+    )
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=130, bbox_inches="tight", pad_inches=0.2)
+    return out
+
+
+def _draw_risk_maps(fig: Any, grid: Any, strategies: dict[str, Any], edges: Array) -> None:
+    """Panels (a)-(c): each strategy's threat over bearing and distance, as polar maps."""
+    from matplotlib.projections.polar import PolarAxes
+
+    fov = math.radians(FOV_DEG)
+    radii = np.linspace(D_COLL, PLOT_RADIUS, 161)
+    centres = 0.5 * (radii[1:] + radii[:-1])
     mesh = None
     polar_axes = []
     for col, (name, strategy) in enumerate(strategies.items()):
@@ -140,26 +156,21 @@ def draw_figure2(out: Path) -> Path:
         polar.set_rticks([1, 2, 3, 4])
         polar.set_xticks(np.radians([-90, -45, 0, 45, 90]))
         polar.tick_params(labelsize=8)
-        letter = "abc"[col]
-        polar.set_title(f"({letter}) {name}", fontsize=11)
+        polar.set_title(f"({'abc'[col]}) {name}", fontsize=11)
     assert mesh is not None
     fig.colorbar(mesh, ax=polar_axes, location="right", shrink=0.45, label="relative threat (dark = high)")
 
-    ranges = cast(angles)
-    ax = fig.add_subplot(grid[1, 0:3])
+
+def _draw_scenario(ax: Any, strategies: dict[str, Any], edges: Array, ranges: Array) -> None:
+    """Panel (d): the 8-beam scenario, each beam drawn as thick as PRSA rates its threat."""
+    from matplotlib.patches import Circle, Polygon, Wedge
+
+    angles = beam_angles(N_BEAMS, math.radians(FOV_DEG))
     ax.set_aspect("equal")
     ax.set_title("(d) scenario: 8 evenly spaced beams", fontsize=11)
     for i in range(N_BEAMS):
-        wedge = Wedge(
-            (0.0, 0.0),
-            PLOT_RADIUS,
-            90.0 + math.degrees(edges[i]),
-            90.0 + math.degrees(edges[i + 1]),
-            facecolor="none",
-            edgecolor="0.85",
-            lw=0.6,
-        )
-        ax.add_patch(wedge)
+        start, end = 90.0 + math.degrees(edges[i]), 90.0 + math.degrees(edges[i + 1])
+        ax.add_patch(Wedge((0.0, 0.0), PLOT_RADIUS, start, end, facecolor="none", edgecolor="0.85", lw=0.6))
     prsa = threat("PRSA", strategies["PRSA"], ranges)
     for i, (a, r) in enumerate(zip(angles, ranges, strict=True)):
         px, py = _to_plot(r * math.cos(a), r * math.sin(a))
@@ -181,7 +192,9 @@ def draw_figure2(out: Path) -> Path:
     ax.set_xlabel("lateral [m] (left < 0 < right)")
     ax.set_ylabel("ahead [m]")
 
-    ax = fig.add_subplot(grid[1, 3:6])
+
+def _draw_threat_bars(ax: Any, strategies: dict[str, Any], ranges: Array) -> None:
+    """Panel (e): the threat each strategy gives each beam of the scenario."""
     ax.set_title("(e) threat per beam in (d)", fontsize=11)
     x = np.arange(1, N_BEAMS + 1)
     width = 0.27
@@ -192,12 +205,3 @@ def draw_figure2(out: Path) -> Path:
     ax.set_ylabel("relative threat in [0, 1]")
     ax.set_ylim(0.0, 1.0)
     ax.legend(fontsize=9)
-
-    fig.suptitle(
-        "Risk areas of LiDAR state representations (paper Fig. 2): PRSA weighs distance by bearing, "
-        "LN and Rec by distance only",
-        fontsize=11,
-    )
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=130, bbox_inches="tight", pad_inches=0.2)
-    return out

@@ -338,94 +338,45 @@ def evaluate_runs(
 
 
 def _evaluate(store: Store, target: Target, console: Console | None) -> EvalOutcome:
-    from prsa_cli.experiments.figures import draw_eval_trajectories
+    """One ``prsa eval`` run: every scenario's fixed tasks, logged as metrics and artifacts."""
     from prsa_cli.tracking.logger import RunLogger
-    from prsa_cli.tracking.provenance import hostname
 
-    run, spec, config = target.run, target.spec, target.spec.configuration
-    t = run.data.tags
-    labels = [s.label for s in target.scenarios]
-    eval_tags = {
-        tags.RUN_TYPE: "eval",
-        tags.SOURCE_RUN: run.info.run_id,
-        tags.PARENT: run.info.run_id,
-        tags.EXPERIMENT: t.get(tags.EXPERIMENT, ""),
-        tags.CONFIGURATION: config.name,
-        tags.SEED: str(spec.seed),
-        tags.SPEC_HASH: spec.spec_hash,
-        tags.ENVS: json.dumps(labels),
-        tags.HOST: hostname(),
-        tags.LABEL: config.display,
-        tags.CONFIG_INDEX: t.get(tags.CONFIG_INDEX, "0"),
-        tags.RUN_NAME: f"eval-{config.name}-s{spec.seed}",
-    }
-    created = store.client.create_run(run.info.experiment_id, tags=eval_tags)
-    eval_id = created.info.run_id
-    from mlflow.entities import Param
-
-    store.client.log_batch(
-        eval_id,
-        params=[
-            Param("episodes", str(target.episodes)),
-            Param("task_seed", str(target.task_seed)),
-            Param("repeats", str(target.repeats)),
-            Param("envs", ",".join(labels)),
-        ],
-    )
+    spec, config = target.spec, target.spec.configuration
+    eval_id = _create_eval_run(store, target)
     logger = RunLogger(store.client, eval_id)
     status = "FAILED"
     per_env: dict[str, dict[str, float]] = {}
+    pooled_records: list[EpisodeRecord] = []
     try:
         with tempfile.TemporaryDirectory(prefix="prsa-eval-") as tmp:
             out = Path(tmp)
-            (out / "records").mkdir()
-            (out / "trajectories").mkdir()
-            (out / "figures").mkdir()
+            for folder in ("records", "trajectories", "figures"):
+                (out / folder).mkdir()
             policy = None
             total = len(target.scenarios) * target.episodes * target.repeats
             with _EvalProgress(console, f"eval {config.display} s{spec.seed}", total) as advance:
                 for scenario in target.scenarios:
                     world = load_scenario_world(scenario)
                     env = make_env(config, world, dynamic_speed=scenario.dynamic_speed, seed=target.task_seed)
-                    if policy is None:
+                    if policy is None:  # one policy for every scenario (a model is loaded once)
                         policy = make_policy(config, target.model, env)
-                    tasks = fixed_tasks(world, target.episodes, target.task_seed)
                     episodes = run_tasks(
                         env,
                         policy,
-                        tasks,
+                        fixed_tasks(world, target.episodes, target.task_seed),
                         repeats=target.repeats,
                         seed=target.task_seed,
                         on_episode=lambda _e: advance(1),
                     )
                     env.close()
+                    _write_scenario(out, target, scenario, world, episodes)
                     records = [e.record for e in episodes]
-                    safe = _safe(scenario.label)
-                    m.write_records_json(records, out / "records" / f"{safe}.json")
-                    m.write_records_csv(records, out / "records" / f"{safe}.csv")
-                    (out / "trajectories" / f"{safe}.json").write_text(
-                        json.dumps(
-                            {
-                                "env": scenario.label,
-                                "world": scenario.world.ref,
-                                "dynamic_speed": scenario.dynamic_speed,
-                                "episodes": [e.trajectory_json() for e in episodes],
-                            }
-                        )
-                    )
-                    draw_eval_trajectories(
-                        out / "figures" / f"{safe}.png",
-                        world,
-                        [e.trajectory_json() for e in episodes[:20]],
-                        f"{config.display}, seed {spec.seed}, {scenario.label}",
-                    )
+                    pooled_records += records
                     per_env[scenario.label] = summary_metrics(records)
                     logger.log_metrics(
                         {f"{scenario.label}/{k}": v for k, v in per_env[scenario.label].items()}, 0
                     )
-            pooled = summary_metrics(
-                [r for label in labels for r in m.read_records_json(out / "records" / f"{_safe(label)}.json")]
-            )
+            pooled = summary_metrics(pooled_records)
             logger.log_metrics({f"all/{k}": v for k, v in pooled.items()}, 0)
             (out / "summary.csv").write_text(_summary_csv(per_env, pooled))
             (out / "summary.md").write_text(_summary_md(config.display, spec.seed, per_env, pooled))
@@ -438,13 +389,63 @@ def _evaluate(store: Store, target: Target, console: Console | None) -> EvalOutc
     finally:
         logger.close()
         store.client.set_terminated(eval_id, status)
-    return EvalOutcome(
-        run.info.run_id,
-        eval_id,
-        config.display,
-        spec.seed,
-        per_env,
-        _rich_summary(config.display, spec.seed, eval_id, per_env, pooled),
+    table = _rich_summary(config.display, spec.seed, eval_id, per_env, pooled)
+    return EvalOutcome(target.run.info.run_id, eval_id, config.display, spec.seed, per_env, table)
+
+
+def _create_eval_run(store: Store, target: Target) -> str:
+    """The evaluation run, a child of the training run it evaluates, with its tags and params."""
+    from mlflow.entities import Param
+
+    from prsa_cli.tracking.provenance import hostname
+
+    run, spec, config = target.run, target.spec, target.spec.configuration
+    labels = [s.label for s in target.scenarios]
+    eval_tags = {
+        tags.RUN_TYPE: "eval",
+        tags.SOURCE_RUN: run.info.run_id,
+        tags.PARENT: run.info.run_id,
+        tags.EXPERIMENT: run.data.tags.get(tags.EXPERIMENT, ""),
+        tags.CONFIGURATION: config.name,
+        tags.SEED: str(spec.seed),
+        tags.SPEC_HASH: spec.spec_hash,
+        tags.ENVS: json.dumps(labels),
+        tags.HOST: hostname(),
+        tags.LABEL: config.display,
+        tags.CONFIG_INDEX: run.data.tags.get(tags.CONFIG_INDEX, "0"),
+        tags.RUN_NAME: f"eval-{config.name}-s{spec.seed}",
+    }
+    eval_id = str(store.client.create_run(run.info.experiment_id, tags=eval_tags).info.run_id)
+    params = {"episodes": target.episodes, "task_seed": target.task_seed, "repeats": target.repeats}
+    store.client.log_batch(
+        eval_id, params=[*(Param(k, str(v)) for k, v in params.items()), Param("envs", ",".join(labels))]
+    )
+    return eval_id
+
+
+def _write_scenario(
+    out: Path, target: Target, scenario: Scenario, world: WorldSpec, episodes: Sequence[Episode]
+) -> None:
+    """One scenario's artifacts: the per-episode records, the trajectories and a figure."""
+    from prsa_cli.experiments.figures import draw_eval_trajectories
+
+    config, seed = target.spec.configuration, target.spec.seed
+    records = [e.record for e in episodes]
+    safe = _safe(scenario.label)
+    m.write_records_json(records, out / "records" / f"{safe}.json")
+    m.write_records_csv(records, out / "records" / f"{safe}.csv")
+    trajectories = {
+        "env": scenario.label,
+        "world": scenario.world.ref,
+        "dynamic_speed": scenario.dynamic_speed,
+        "episodes": [e.trajectory_json() for e in episodes],
+    }
+    (out / "trajectories" / f"{safe}.json").write_text(json.dumps(trajectories))
+    draw_eval_trajectories(
+        out / "figures" / f"{safe}.png",
+        world,
+        [e.trajectory_json() for e in episodes[:20]],
+        f"{config.display}, seed {seed}, {scenario.label}",
     )
 
 

@@ -55,7 +55,7 @@ if TYPE_CHECKING:
     from mlflow.entities import Run
     from rich.console import Console
 
-    from prsa_cli.agents.trainer import EpisodeStats, EvalResult, Trainer
+    from prsa_cli.agents.trainer import EpisodeStats, Trainer
 
 
 Outcome = Literal["FINISHED", "KILLED", "FAILED", "skipped"]
@@ -383,9 +383,6 @@ class _Tracker:
             self.progress.sps = out["charts/SPS"]
         self.logger.log_metrics(out, global_step)
         self.progress.update(global_step)
-
-    def on_evaluation(self, result: EvalResult) -> None:  # the trainer's own evaluation is not used
-        pass
 
     def on_checkpoint(self, global_step: int, path: Path) -> None:
         self.logger.set_tags({tags.CHECKPOINT: str(path), tags.CHECKPOINT_STEP: str(global_step)})

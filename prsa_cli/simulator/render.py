@@ -140,59 +140,22 @@ def render(
     img = _background(world, f, show_regions, show_paths)
     d = ImageDraw.Draw(img, "RGBA")
     line = max(1, round(0.03 * s))
-
-    for k, obs in enumerate(world.dynamic):
-        c = (
-            obs.shape.center
-            if dynamic_positions is None
-            else (float(dynamic_positions[k, 0]), float(dynamic_positions[k, 1]))
-        )
-        if isinstance(obs.shape, Circle):
-            _disc(d, f, c, obs.shape.radius, fill=DYNAMIC, outline=DYNAMIC_EDGE)
-        else:
-            d.polygon(
-                f.ps(Box(c, obs.shape.size, obs.shape.angle).vertices()), fill=DYNAMIC, outline=DYNAMIC_EDGE
-            )
-
+    _draw_dynamic(d, f, world, dynamic_positions)
     for task in tasks:
-        sx, sy, sth = task.start
-        _disc(d, f, (sx, sy), 0.12, fill=(*TASK_START, 200))
-        d.line(
-            f.ps([(sx, sy), (sx + 0.3 * math.cos(sth), sy + 0.3 * math.sin(sth))]),
-            fill=TASK_START,
-            width=line,
-        )
-        gx, gy = task.goal
-        r = 0.12
-        d.line(f.ps([(gx - r, gy - r), (gx + r, gy + r)]), fill=GOAL, width=max(2, line))
-        d.line(f.ps([(gx - r, gy + r), (gx + r, gy - r)]), fill=GOAL, width=max(2, line))
-
+        _draw_task(d, f, task, line)
     if trajectory is not None:
         pts = [(float(p[0]), float(p[1])) for p in trajectory]
         if len(pts) > 1:
             d.line(f.ps(pts), fill=TRAJECTORY, width=max(2, line), joint="curve")
-
     if goal is not None:
         _disc(d, f, goal, 0.25, fill=(*GOAL, 90), outline=GOAL, width=max(2, line))
         gx, gy = goal
         d.line(f.ps([(gx - 0.15, gy), (gx + 0.15, gy)]), fill=GOAL, width=max(2, line))
         d.line(f.ps([(gx, gy - 0.15), (gx, gy + 0.15)]), fill=GOAL, width=max(2, line))
-
     if pose is not None:
         x, y, th = (float(v) for v in pose)
         if ranges is not None and beam_angles is not None:
-            ends = [
-                (x + r * math.cos(th + a), y + r * math.sin(th + a))
-                for r, a in zip(ranges.tolist(), beam_angles.tolist(), strict=True)
-            ]
-            hit = [r < range_max for r in ranges.tolist()]
-            origin = f.p(x, y)
-            for e, h in zip(ends, hit, strict=True):
-                d.line([origin, f.p(*e)], fill=(*BEAM, 90 if h else 35), width=1)
-            for e, h in zip(ends, hit, strict=True):
-                if h:
-                    ex, ey = f.p(*e)
-                    d.rectangle((ex - 1, ey - 1, ex + 1, ey + 1), fill=BEAM_HIT)
+            _draw_scan(d, f, (x, y, th), ranges, beam_angles, range_max)
         if collision_distance is not None:
             _disc(d, f, (x, y), collision_distance, outline=(*COLLISION_RING, 160), width=1)
         _disc(d, f, (x, y), robot_radius, fill=ROBOT, outline=ROBOT_EDGE, width=max(1, line))
@@ -202,6 +165,57 @@ def render(
             width=max(2, 2 * line),
         )
     return np.asarray(img, dtype=np.uint8).copy()
+
+
+def _draw_dynamic(
+    d: ImageDraw.ImageDraw, f: _Frame, world: WorldSpec, positions: NDArray[np.float64] | None
+) -> None:
+    """The dynamic obstacles at ``positions`` (n, 2), or at their start positions."""
+    for k, obs in enumerate(world.dynamic):
+        c = obs.shape.center if positions is None else (float(positions[k, 0]), float(positions[k, 1]))
+        if isinstance(obs.shape, Circle):
+            _disc(d, f, c, obs.shape.radius, fill=DYNAMIC, outline=DYNAMIC_EDGE)
+        else:
+            d.polygon(
+                f.ps(Box(c, obs.shape.size, obs.shape.angle).vertices()), fill=DYNAMIC, outline=DYNAMIC_EDGE
+            )
+
+
+def _draw_task(d: ImageDraw.ImageDraw, f: _Frame, task: Task, line: int) -> None:
+    """A task's start (disc and heading) and goal (a cross)."""
+    sx, sy, sth = task.start
+    _disc(d, f, (sx, sy), 0.12, fill=(*TASK_START, 200))
+    d.line(
+        f.ps([(sx, sy), (sx + 0.3 * math.cos(sth), sy + 0.3 * math.sin(sth))]), fill=TASK_START, width=line
+    )
+    gx, gy = task.goal
+    r = 0.12
+    d.line(f.ps([(gx - r, gy - r), (gx + r, gy + r)]), fill=GOAL, width=max(2, line))
+    d.line(f.ps([(gx - r, gy + r), (gx + r, gy - r)]), fill=GOAL, width=max(2, line))
+
+
+def _draw_scan(
+    d: ImageDraw.ImageDraw,
+    f: _Frame,
+    pose: tuple[float, float, float],
+    ranges: NDArray[np.float64],
+    beam_angles: NDArray[np.float64],
+    range_max: float,
+) -> None:
+    """The beams (faint where they reach range_max) and their hit points."""
+    x, y, th = pose
+    ends = [
+        (x + r * math.cos(th + a), y + r * math.sin(th + a))
+        for r, a in zip(ranges.tolist(), beam_angles.tolist(), strict=True)
+    ]
+    hit = [r < range_max for r in ranges.tolist()]
+    origin = f.p(x, y)
+    for e, h in zip(ends, hit, strict=True):
+        d.line([origin, f.p(*e)], fill=(*BEAM, 90 if h else 35), width=1)
+    for e, h in zip(ends, hit, strict=True):
+        if h:
+            ex, ey = f.p(*e)
+            d.rectangle((ex - 1, ey - 1, ex + 1, ey + 1), fill=BEAM_HIT)
 
 
 def save_png(image: NDArray[np.uint8], path: str) -> None:

@@ -18,7 +18,7 @@ import torch
 
 from prsa_cli.agents import checkpoint as ckpt
 from prsa_cli.agents.config import AnyAgentConfig, IRSACConfig, SACConfig, TD3Config
-from prsa_cli.agents.trainer import Callback, EvalResult, Trainer
+from prsa_cli.agents.trainer import AgentPolicy, Callback, Trainer
 from prsa_cli.errors import CheckpointError, InputError, TrainingError
 from tests.agents.toy_env import ToyEnv
 
@@ -47,16 +47,12 @@ class Recorder(Callback):
     def __init__(self) -> None:
         self.metrics: list[tuple[int, dict[str, float]]] = []
         self.returns: list[float] = []
-        self.evals: list[EvalResult] = []
 
     def on_metrics(self, global_step: int, metrics: Mapping[str, float]) -> None:
         self.metrics.append((global_step, {k: v for k, v in metrics.items() if k != "charts/SPS"}))
 
     def on_episode_end(self, episode: Any) -> None:
         self.returns.append(episode.episode_return)
-
-    def on_evaluation(self, result: EvalResult) -> None:
-        self.evals.append(result)
 
 
 def _trainer(cfg: AnyAgentConfig, total: int, tmp: Path | None = None, seed: int = 0, **kw: Any) -> Trainer:
@@ -113,18 +109,51 @@ def test_same_seed_same_losses_and_returns_other_seed_differs(name: str) -> None
     assert recs[0].returns != recs[2].returns
 
 
+class _PeriodicEval(Callback):
+    """The runner's evaluation path: at episode ends, every ``every`` steps, the fixed tasks
+    through :func:`run_tasks` with the deterministic policy."""
+
+    def __init__(self, every: int) -> None:
+        from prsa_cli.experiments.evaluation import fixed_tasks
+        from prsa_cli.simulator.catalog import load_world
+
+        self.every, self.next = every, every
+        self.env, self.tasks = _nav_env(), fixed_tasks(load_world("train"), 2, 0)
+        self.trainer: Trainer | None = None
+        self.results: list[tuple[int, list[str]]] = []
+
+    def evaluate(self) -> list[str]:
+        from prsa_cli.experiments.evaluation import run_tasks
+
+        assert self.trainer is not None
+        policy = AgentPolicy(self.trainer.agent, self.env.action_space)
+        return [e.record.outcome for e in run_tasks(self.env, policy, self.tasks, trajectories=False)]
+
+    def on_episode_end(self, episode: Any) -> None:
+        if episode.global_step >= self.next:
+            self.results.append((episode.global_step, self.evaluate()))
+            self.next += self.every
+
+
+def _nav_env() -> Any:
+    from prsa_cli.env.nav_env import MaplessNavEnv
+    from prsa_cli.simulator.catalog import load_world
+
+    return MaplessNavEnv(world=load_world("train"), max_episode_steps=30)
+
+
 def test_evaluation_is_deterministic_and_does_not_perturb_training() -> None:
-    cfg = CONFIGS["sac-ipaprec"]
-    plain = _trainer(cfg, 60)
+    cfg = SACConfig(**{**SMALL, "learning_starts": 20})
+    plain = Trainer(_nav_env, cfg, seed=0, total_steps=120)
     plain.run()
-    rec = Recorder()
-    with_eval = _trainer(cfg, 60, callbacks=[rec], eval_env=ToyEnv, eval_every=30, eval_episodes=2)
+    evaluation = _PeriodicEval(every=50)
+    with_eval = Trainer(_nav_env, cfg, seed=0, total_steps=120, callbacks=[evaluation])
+    evaluation.trainer = with_eval
     with_eval.run()
     _assert_same_state(plain, with_eval)
-    assert [e.global_step for e in rec.evals] == [30, 60]
-    again = with_eval.evaluate()
-    assert again.returns == with_eval.evaluate().returns
-    assert again.lengths == [10, 10]
+    assert [step for step, _ in evaluation.results] == [60, 120]  # at the episode ends past 50, 100
+    again = evaluation.evaluate()
+    assert again == evaluation.evaluate() and len(again) == 2
 
 
 @pytest.mark.parametrize("name", ["sac-ipaprec", "irsac-icm-subbatch"])
