@@ -21,7 +21,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
@@ -30,6 +30,9 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 from prsa_cli.errors import InputError, input_error
 from prsa_cli.simulator.geometry import Box, StaticShape, WorldSpec
 
+# [px] the largest map image read: 8000 × 8000 cells, 400 m × 400 m at 5 cm, far beyond any
+# world the simulator steps through at speed; one limit for PGM and PNG, checked on the header
+MAX_MAP_PIXELS = 64_000_000
 ROS_MAP_KEYS = ("image", "resolution", "origin", "negate", "occupied_thresh", "free_thresh", "mode")
 
 
@@ -88,7 +91,7 @@ def _yaml_error(path: Path, exc: ValidationError) -> InputError:
 def read_ros_map(path: str | Path) -> RosMap:
     """Read and classify a map_server map; raises :class:`InputError` for a bad file."""
     import yaml
-    from PIL import Image, UnidentifiedImageError
+    from PIL import UnidentifiedImageError
 
     path = Path(path)
     try:
@@ -132,7 +135,7 @@ def read_ros_map(path: str | Path) -> RosMap:
             "put the PGM/PNG next to the YAML file or fix the 'image' path",
         )
     try:
-        with Image.open(image_path) as img:
+        with _open_image(path, meta.image, image_path) as img:
             img.load()
             arr, alpha = _pixels(img)
     except (UnidentifiedImageError, OSError, ValueError) as exc:
@@ -156,6 +159,35 @@ def read_ros_map(path: str | Path) -> RosMap:
             free &= ~transparent
     # image row 0 is the top of the map; grid row 0 is the bottom
     return RosMap(np.flipud(occupied).copy(), np.flipud(free).copy(), meta.resolution, meta.origin, path)
+
+
+def _open_image(path: Path, name: str, image_path: Path) -> Any:
+    """The image, opened lazily (header only); refused before decoding if it has more than
+    ``MAX_MAP_PIXELS`` pixels, whatever its format (PGM or PNG)."""
+    import warnings
+
+    from PIL import Image
+
+    def too_large(size: str) -> InputError:
+        return input_error(
+            path,
+            "image",
+            f"'{name}' is {size}, more than the {MAX_MAP_PIXELS:,} pixels prsa reads (a larger header "
+            "is most likely corrupt, or a decompression bomb)",
+            "crop or downsample the map (e.g. a coarser resolution)",
+        )
+
+    try:
+        with warnings.catch_warnings():  # PIL's own bomb warning, too, is a refusal here
+            warnings.simplefilter("error", Image.DecompressionBombWarning)
+            img = Image.open(image_path)
+    except (Image.DecompressionBombError, Image.DecompressionBombWarning):
+        raise too_large("a decompression bomb by PIL's own limit") from None
+    width, height = img.size
+    if width * height > MAX_MAP_PIXELS:
+        img.close()
+        raise too_large(f"{width} × {height} pixels")
+    return img
 
 
 def _pixels(img: object) -> tuple[NDArray[np.float64], NDArray[np.float64] | None]:

@@ -250,3 +250,46 @@ def test_bench_sim_json_smoke() -> None:
     assert all(d < 1e-6 for d in res["max_abs_diff_vs_pymunk_m"].values())
     code, text = run("bench", "sim", "--world", "nowhere", "--steps", "100")
     assert code == 2 and "unknown world" in text
+
+
+def _png_header(width: int, height: int) -> bytes:
+    """A PNG whose IHDR declares width × height 8-bit grey pixels, with one tiny IDAT chunk
+    (valid CRCs: PIL identifies it from the header and would decode only on load)."""
+    import struct
+    import zlib
+
+    def chunk(kind: bytes, body: bytes) -> bytes:
+        return struct.pack(">I", len(body)) + kind + body + struct.pack(">I", zlib.crc32(kind + body))
+
+    ihdr = struct.pack(">IIBBBBB", width, height, 8, 0, 0, 0, 0)
+    return (
+        b"\x89PNG\r\n\x1a\n"
+        + chunk(b"IHDR", ihdr)
+        + chunk(b"IDAT", zlib.compress(bytes(64)))
+        + chunk(b"IEND", b"")
+    )
+
+
+@pytest.mark.parametrize(
+    ("image", "data"),
+    [
+        ("bomb.pgm", b"P5\n100000 100000\n255\n" + bytes(64)),  # 1e10 pixels: PIL's own bomb error
+        ("bomb.png", _png_header(100_000, 100_000)),
+        ("big.pgm", b"P5\n9000 9000\n255\n" + bytes(64)),  # 8.1e7: under PIL's limit, over ours
+        ("big.png", _png_header(9000, 9000)),
+    ],
+)
+def test_a_map_image_over_the_pixel_limit_is_refused_before_decoding(
+    image: str, data: bytes, tmp_path: Path
+) -> None:
+    from prsa_cli.simulator.rosmap import MAX_MAP_PIXELS
+
+    (tmp_path / image).write_bytes(data)
+    yaml_path = tmp_path / "map.yaml"
+    yaml_path.write_text(f"image: {image}\nresolution: 0.05\norigin: [0.0, 0.0, 0.0]\n")
+    out = tmp_path / "m.png"
+    code, text = run("worlds", "show", str(yaml_path), "--out", str(out))
+    assert code == 2, text
+    assert "Traceback" not in text and "DecompressionBomb" not in text
+    assert str(yaml_path) in text and "'image'" in text and f"{MAX_MAP_PIXELS:,}" in text
+    assert not out.exists()  # nothing written
