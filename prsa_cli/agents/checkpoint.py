@@ -6,16 +6,25 @@ whose unpickler refuses every global outside a small allow-list, so a crafted fi
 from a shared run store) cannot run code on the loading machine: it is refused with a
 :class:`CheckpointError` instead.
 
-Layout of the payload (see ``Trainer.checkpoint_payload`` for what fills it)::
+Two kinds of file, both built by ``Trainer.checkpoint_payload`` and written by
+:func:`write_file`. A *policy* file (``model/final.pt``, the ``docs/models`` files: what
+``load_policy`` reads) holds the first block; a *resumable* checkpoint
+(``ckpt_<step>.pt``) holds both blocks. ``tests/agents/test_checkpoint.py`` compares
+this layout with what is written::
 
     format_version: int        # FORMAT_VERSION
     spec_hash: str             # the experiment spec (or agent config) it belongs to
     kind: str                  # "sac" | "irsac" | "td3"
-    counters: {global_step, n_updates, n_episodes}
+    agent_config: dict         # the whole agent config (pydantic dump)
+    dims: [obs_dim, act_dim]
+    seed: int                  # the run seed
+    threads: int               # torch threads: part of the determinism key
+    counters: {global_step, n_updates, n_episodes, n_resets, next_checkpoint}
     agent: {networks, optimizers, log_alpha, torch generator, ...}
+    ---- resumable checkpoints only
     buffer: {arrays as tensors, pos, size, rng state}
-    rng: {python, numpy (trainer), torch (global), env}
-    trainer: {episode log, metric accumulators, exact flag, ...}
+    rng: {python, numpy_trainer, torch, env}
+    trainer: {exact flag, episode log, running episode, metric accumulators}
 
 Files are named ``ckpt_<global_step:012d>.pt``; writes go to a temporary file in the
 same folder, are fsynced, then renamed over the final name (``os.replace`` is atomic on
@@ -39,6 +48,11 @@ import torch
 from prsa_cli.errors import CheckpointError
 
 FORMAT_VERSION = 1
+POLICY_SECTIONS = (  # a policy file holds these
+    *("format_version", "spec_hash", "kind", "agent_config", "dims", "seed", "threads"),
+    *("counters", "agent"),
+)
+RESUME_SECTIONS = ("buffer", "rng", "trainer")  # a resumable checkpoint adds these
 _NAME = re.compile(r"^ckpt_(\d{12})\.pt$")
 
 
@@ -87,13 +101,11 @@ def to_numpy(t: Any) -> np.ndarray[Any, Any]:
 # ---- writing -------------------------------------------------------------------------
 
 
-def save_checkpoint(directory: str | Path, step: int, payload: dict[str, Any], keep_last_k: int = 3) -> Path:
-    """Write ``payload`` atomically as ``directory/ckpt_<step>.pt``; keep the newest K."""
-    if keep_last_k < 1:
-        raise ValueError("keep_last_k must be >= 1")
-    d = Path(directory)
+def write_file(final: Path, payload: dict[str, Any]) -> Path:
+    """Write ``payload`` (with ``format_version``) atomically as ``final``: a temp file in the
+    same folder, fsynced, renamed over ``final``, then the folder fsynced."""
+    d = final.parent
     d.mkdir(parents=True, exist_ok=True)
-    final = d / checkpoint_name(step)
     tmp = d / f".{final.name}.{os.getpid()}.tmp"
     body = {"format_version": FORMAT_VERSION, **to_plain(payload)}
     try:
@@ -106,6 +118,15 @@ def save_checkpoint(directory: str | Path, step: int, payload: dict[str, Any], k
         with contextlib.suppress(FileNotFoundError):
             tmp.unlink()
     _fsync_dir(d)
+    return final
+
+
+def save_checkpoint(directory: str | Path, step: int, payload: dict[str, Any], keep_last_k: int = 3) -> Path:
+    """Write ``payload`` atomically as ``directory/ckpt_<step>.pt``; keep the newest K."""
+    if keep_last_k < 1:
+        raise ValueError("keep_last_k must be >= 1")
+    d = Path(directory)
+    final = write_file(d / checkpoint_name(step), payload)
     for old in list_checkpoints(d)[:-keep_last_k]:
         with contextlib.suppress(FileNotFoundError):
             old.unlink()

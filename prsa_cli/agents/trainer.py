@@ -422,10 +422,13 @@ class Trainer:
 
     # ---- checkpoints ------------------------------------------------------------------
 
-    def checkpoint_payload(self) -> dict[str, Any]:
-        """Everything needed to continue this run exactly (see the module docstring)."""
-        window = self._window
-        return {
+    def checkpoint_payload(self, resumable: bool = True) -> dict[str, Any]:
+        """The run as a checkpoint payload (layout: :mod:`prsa_cli.agents.checkpoint`).
+
+        ``resumable``: everything needed to continue this run exactly (see the module
+        docstring); otherwise the policy file's part only (no replay buffer, no RNG states).
+        """
+        policy = {
             "spec_hash": self.spec_hash,
             "kind": self.config.kind,
             "agent_config": self.config.model_dump(mode="json"),
@@ -440,6 +443,12 @@ class Trainer:
                 "next_checkpoint": self._next_checkpoint,
             },
             "agent": self.agent.state_dict(),
+        }
+        if not resumable:
+            return policy
+        window = self._window
+        return {
+            **policy,
             "buffer": self.buffer.state_dict(),
             "rng": {
                 "python": random.getstate(),

@@ -417,26 +417,12 @@ class _Tracker:
 
     def upload_model(self, artifact: str) -> None:
         """The policy alone (no replay buffer) as an artifact; ``load_policy`` reads it."""
-        import torch
-
         from prsa_cli.agents import checkpoint as ckpt
 
-        trainer = self.trainer
-        assert trainer is not None
-        payload = {
-            "format_version": ckpt.FORMAT_VERSION,
-            "spec_hash": trainer.spec_hash,
-            "kind": trainer.config.kind,
-            "agent_config": trainer.config.model_dump(mode="json"),
-            "dims": [trainer.obs_dim, trainer.act_dim],
-            "seed": trainer.seed,
-            "counters": {"global_step": trainer.global_step, "n_updates": trainer.n_updates},
-            "agent": ckpt.to_plain(trainer.agent.state_dict()),
-        }
+        assert self.trainer is not None
         folder, name = artifact.rsplit("/", 1)
         with tempfile.TemporaryDirectory(prefix="prsa-model-") as tmp:
-            path = Path(tmp) / name
-            torch.save(payload, path)
+            path = ckpt.write_file(Path(tmp) / name, self.trainer.checkpoint_payload(resumable=False))
             self.store.client.log_artifact(self.run_id, str(path), folder)
 
     def close(self) -> None:

@@ -125,3 +125,32 @@ def test_version_and_spec_hash_are_checked_unless_forced(tmp_path: Path) -> None
         ckpt.load_checkpoint(future, spec_hash="aaaa")
     assert ckpt.load_checkpoint(future, spec_hash="aaaa", force=True)["format_version"] == 99
     assert zipfile.is_zipfile(future)
+
+
+def _documented_layout() -> tuple[list[str], list[str]]:
+    """The top-level keys of the layout block in checkpoint.py's docstring: (policy, resume)."""
+    import re
+
+    doc = ckpt.__doc__ or ""
+    block = doc.split("::", 1)[1]
+    policy_part, resume_part = block.split("---- resumable checkpoints only", 1)
+    key = re.compile(r"^    ([a-z_]+): ", re.M)
+    return key.findall(policy_part), key.findall(resume_part)
+
+
+def test_the_documented_layout_is_what_is_written(tmp_path: Path) -> None:
+    from prsa_cli.agents.config import SACConfig
+    from prsa_cli.agents.trainer import Trainer
+    from tests.agents.toy_env import ToyEnv
+
+    policy_doc, resume_doc = _documented_layout()
+    assert policy_doc == list(ckpt.POLICY_SECTIONS) and resume_doc == list(ckpt.RESUME_SECTIONS)
+    cfg = SACConfig(actor_hidden=(8,), critic_hidden=(8,), batch_size=4, buffer_size=50, learning_starts=5)
+    trainer = Trainer(ToyEnv, cfg, seed=0, total_steps=20, checkpoint_dir=tmp_path / "ckpt")
+    trainer.run()
+    resumable = ckpt.load_checkpoint(ckpt.latest_checkpoint(tmp_path / "ckpt"))  # type: ignore[arg-type]
+    assert list(resumable) == [*policy_doc, *resume_doc]
+    policy_file = ckpt.write_file(tmp_path / "final.pt", trainer.checkpoint_payload(resumable=False))
+    assert list(ckpt.load_checkpoint(policy_file)) == policy_doc
+    counters = resumable["counters"]
+    assert set(counters) == {"global_step", "n_updates", "n_episodes", "n_resets", "next_checkpoint"}
