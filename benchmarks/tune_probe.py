@@ -43,7 +43,8 @@ def main() -> None:
 
     import torch
 
-    from prsa_cli.agents.trainer import AgentPolicy, Trainer, config_from_dict
+    from prsa_cli.agents.config import config_from_dict
+    from prsa_cli.agents.trainer import AgentPolicy, Trainer
     from prsa_cli.env.nav_env import MaplessNavEnv
     from prsa_cli.simulator.catalog import load_world
     from prsa_cli.simulator.tasks import evaluation_tasks

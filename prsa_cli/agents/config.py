@@ -11,9 +11,10 @@ are missing from our copy) are our choices; ``docs/agents.md`` says why for each
 
 from __future__ import annotations
 
-from typing import Annotated, Literal
+from collections.abc import Mapping
+from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, model_validator
 
 HiddenSizes = Annotated[
     tuple[Annotated[int, Field(gt=0, le=8192)], ...],
@@ -145,5 +146,33 @@ AgentConfig = Annotated[SACConfig | IRSACConfig | TD3Config, Field(discriminator
 """The discriminated union the experiment spec embeds."""
 
 AnyAgentConfig = SACConfig | IRSACConfig | TD3Config
+_CONFIG_ADAPTER: TypeAdapter[AnyAgentConfig] = TypeAdapter(AgentConfig)
 
-__all__ = ["AgentConfig", "AnyAgentConfig", "IRSACConfig", "SACConfig", "TD3Config"]
+
+def config_from_dict(data: Mapping[str, Any]) -> AnyAgentConfig:
+    """Parse an agent config (the discriminated union on ``kind``); missing fields default."""
+    return _CONFIG_ADAPTER.validate_python(dict(data))
+
+
+def stored_config(data: Mapping[str, Any]) -> AnyAgentConfig:
+    """The agent config a checkpoint stored, as what it was trained with.
+
+    A checkpoint holds the whole config, so a field it lacks predates that field:
+    ``compile`` (removed: it never changed results) is dropped, and an IRSAC config without
+    ``icm_batch_size`` used the whole batch for the ICM (None), whatever today's default.
+    """
+    doc = {k: v for k, v in data.items() if k != "compile"}
+    if doc.get("kind") == "irsac":
+        doc.setdefault("icm_batch_size", None)
+    return config_from_dict(doc)
+
+
+__all__ = [
+    "AgentConfig",
+    "AnyAgentConfig",
+    "IRSACConfig",
+    "SACConfig",
+    "TD3Config",
+    "config_from_dict",
+    "stored_config",
+]

@@ -38,17 +38,16 @@ import gymnasium as gym
 import numpy as np
 import torch
 from numpy.typing import NDArray
-from pydantic import TypeAdapter
 from torch import Tensor
 
 from prsa_cli.agents import checkpoint as ckpt
 from prsa_cli.agents.base import Agent
 from prsa_cli.agents.buffer import ReplayBuffer, rng_state, set_rng_state
-from prsa_cli.agents.config import AgentConfig, AnyAgentConfig, TD3Config
+from prsa_cli.agents.config import AnyAgentConfig, stored_config
+from prsa_cli.agents.factory import build_agent
 from prsa_cli.errors import CheckpointError, InputError, TrainingError
 
 EnvSource = gym.Env[Any, Any] | Callable[[], gym.Env[Any, Any]]
-_CONFIG_ADAPTER: TypeAdapter[AnyAgentConfig] = TypeAdapter(AgentConfig)
 
 
 # ---- records handed to callbacks -----------------------------------------------------------
@@ -93,35 +92,6 @@ class Callback:
 
 
 # ---- helpers -----------------------------------------------------------------------------
-
-
-def build_agent(config: AnyAgentConfig, obs_dim: int, act_dim: int, seed: int) -> Agent:
-    """The agent for a config (torch's global RNG initialises the networks)."""
-    if isinstance(config, TD3Config):
-        from prsa_cli.agents.td3 import TD3
-
-        return TD3(config, obs_dim, act_dim, seed)
-    from prsa_cli.agents.sac import SAC
-
-    return SAC(config, obs_dim, act_dim, seed)
-
-
-def config_from_dict(data: Mapping[str, Any]) -> AnyAgentConfig:
-    """Parse an agent config (the discriminated union on ``kind``); missing fields default."""
-    return _CONFIG_ADAPTER.validate_python(dict(data))
-
-
-def stored_config(data: Mapping[str, Any]) -> AnyAgentConfig:
-    """The agent config a checkpoint stored, as what it was trained with.
-
-    A checkpoint holds the whole config, so a field it lacks predates that field:
-    ``compile`` (removed: it never changed results) is dropped, and an IRSAC config without
-    ``icm_batch_size`` used the whole batch for the ICM (None), whatever today's default.
-    """
-    doc = {k: v for k, v in data.items() if k != "compile"}
-    if doc.get("kind") == "irsac":
-        doc.setdefault("icm_batch_size", None)
-    return config_from_dict(doc)
 
 
 def spec_hash_of(config: AnyAgentConfig, obs_space: gym.spaces.Box, act_space: gym.spaces.Box) -> str:

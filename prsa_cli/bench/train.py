@@ -113,7 +113,7 @@ def matmul_peak_gflop_s(hidden: int, batch: int = 256, repeats: int = 50) -> flo
 
 def bench_agent_config(kind: str, hidden: int, threads: int, warmup: int) -> AnyAgentConfig:
     """The config the bench times: SB3's SAC settings, so each side does equal work per step."""
-    from prsa_cli.agents.trainer import config_from_dict
+    from prsa_cli.agents.config import config_from_dict
 
     itd3 = (
         {"cln": True, "lidar_slice": (0, 190), "n_step": 3, "prioritized": True} if kind == "itd3" else {}

@@ -8,8 +8,8 @@ from pathlib import Path
 import pytest
 
 from prsa_cli.agents import checkpoint as ckpt
-from prsa_cli.agents.config import IRSACConfig
-from prsa_cli.agents.trainer import load_policy, stored_config
+from prsa_cli.agents.config import IRSACConfig, stored_config
+from prsa_cli.agents.trainer import load_policy
 from prsa_cli.env.nav_env import MaplessNavEnv
 from prsa_cli.experiments.evaluation import fixed_tasks, run_tasks
 from prsa_cli.simulator.catalog import load_world
