@@ -207,16 +207,25 @@ def first_crossing(points: Sequence[EvalPoint], threshold: float) -> EvalPoint |
     return next((p for p in points if p.sr >= threshold - 1e-12), None)
 
 
+class _LearnerPolicy:
+    """A learner as a ``NavigationPolicy`` (what ``run_tasks`` drives): memoryless."""
+
+    def __init__(self, learner: Learner) -> None:
+        self.learner = learner
+
+    def reset(self, env: Any = None) -> None:
+        """Learned policies keep no state between episodes."""
+
+    def act(self, obs: Any, env: Any = None) -> Any:
+        return self.learner.act(obs)
+
+
 def evaluate(learner: Learner, env: Any, tasks: Sequence[Any]) -> tuple[float, float, float]:
-    """(SR, CR, LR) of the deterministic policy on the fixed tasks."""
-    outcomes: list[str] = []
-    for i, task in enumerate(tasks):
-        obs, _ = env.reset(seed=i, options={"task": task})
-        while True:
-            obs, _, term, trunc, info = env.step(learner.act(obs))
-            if term or trunc:
-                outcomes.append(str(info["outcome"]))
-                break
+    """(SR, CR, LR) of the deterministic policy on the fixed tasks, through the project's one
+    evaluation path (:func:`prsa_cli.experiments.evaluation.run_tasks`)."""
+    from prsa_cli.experiments.evaluation import run_tasks
+
+    outcomes = [e.record.outcome for e in run_tasks(env, _LearnerPolicy(learner), tasks, trajectories=False)]
     n = max(len(outcomes), 1)
     return outcomes.count("success") / n, outcomes.count("collision") / n, outcomes.count("lost") / n
 
