@@ -284,9 +284,11 @@ def run_job(job: LearnJob, report: Callable[[str], None] | None = None) -> Learn
 _REPORTS: Any = None  # the driver's progress queue, inherited by each worker at start-up
 
 
-def _init_worker(reports: Any) -> None:
+def _init_worker(reports: Any, driver_pid: int) -> None:
     """Worker start-up: keep the progress queue, and on Linux ask for a SIGTERM when the
-    driver dies (even by SIGKILL), so a stopped benchmark leaves no training behind."""
+    driver dies (even by SIGKILL), so a stopped benchmark leaves no training behind. A
+    driver that died before the request was made (the worker was still importing) is
+    caught by the parent check right after it."""
     import ctypes
     import signal
     import sys
@@ -296,6 +298,8 @@ def _init_worker(reports: Any) -> None:
     if sys.platform.startswith("linux"):
         pr_set_pdeathsig = 1
         ctypes.CDLL(None).prctl(pr_set_pdeathsig, signal.SIGTERM)
+    if os.getppid() != driver_pid:
+        os._exit(1)
 
 
 def _run_job_reporting(job: LearnJob) -> LearnRun:
@@ -425,7 +429,7 @@ def bench_learn(
         max_workers=jobs,
         mp_context=ctx,
         initializer=_init_worker,
-        initargs=(queue,),
+        initargs=(queue, os.getpid()),
         max_tasks_per_child=1,  # a fresh process per run
     ) as pool:
         pending: set[Future[LearnRun]] = {pool.submit(_run_job_reporting, job) for job in jobs_to_run}
