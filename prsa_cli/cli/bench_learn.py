@@ -37,10 +37,10 @@ def bench_learn_command(
     seeds: Annotated[str, typer.Option("--seeds", help="Comma-separated seeds, e.g. 0,1,2.")] = "0,1,2",
     steps: Annotated[
         int | None,
-        typer.Option("--steps", min=1, help="Env steps per run of our agents [default: the spec's budget]."),
+        typer.Option("--steps", min=1, help="Env steps per run of ours (default: the spec's budget)."),
     ] = None,
     peer_steps: Annotated[
-        int | None, typer.Option("--peer-steps", min=1, help="Env steps per peer run [default: --steps].")
+        int | None, typer.Option("--peer-steps", min=1, help="Env steps per peer run (default: --steps).")
     ] = None,
     eval_every: Annotated[
         int, typer.Option("--eval-every", min=1, help="Env steps between evaluations (off the clock).")
