@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING, Annotated
 
 import typer
 
-from prsa_cli.cli.common import SetOption, friendly_errors, print_json
+from prsa_cli.cli.common import SetOption, friendly_errors, int_list, print_json
 from prsa_cli.errors import input_error
 
 if TYPE_CHECKING:
@@ -65,7 +65,8 @@ def bench_learn_command(
     """Train each agent per seed, evaluate every N steps on `train`, report time to SR 0.8 / 0.9."""
     from prsa_cli.bench.learn import SMOKE, bench_learn, plan_jobs
 
-    chosen, seed_list = _agents(agents), _seeds(seeds)
+    chosen = _agents(agents)
+    seed_list = sorted(set(int_list(seeds, "--seeds", minimum=0, example="0,1,2")))
     extra = list(overrides or [])
     if smoke:
         steps, peer_steps = SMOKE["steps"], SMOKE["steps"]
@@ -111,16 +112,6 @@ def _agents(text: str) -> list[str]:
             "pip install -e '.[bench]', or leave the peer out of --agents",
         )
     return chosen
-
-
-def _seeds(text: str) -> list[int]:
-    try:
-        seeds = sorted({int(s) for s in text.split(",") if s.strip()})
-    except ValueError:
-        seeds = []
-    if not seeds or any(s < 0 for s in seeds):
-        raise input_error(None, "--seeds", f"'{text}' is not a list of seeds", "pass e.g. --seeds 0,1,2")
-    return seeds
 
 
 def _spec_budget(spec: Path, overrides: list[str], seed: int) -> int:

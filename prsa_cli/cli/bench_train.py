@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING, Annotated
 
 import typer
 
-from prsa_cli.cli.common import friendly_errors, print_json
+from prsa_cli.cli.common import friendly_errors, int_list, print_json
 from prsa_cli.errors import input_error
 
 if TYPE_CHECKING:
@@ -20,21 +20,6 @@ if TYPE_CHECKING:
 def register(bench_app: typer.Typer) -> None:
     """Add the ``train`` command to ``prsa bench``."""
     bench_app.command("train")(bench_train_command)
-
-
-def _int_list(text: str, option: str) -> list[int]:
-    try:
-        values = [int(v) for v in text.split(",") if v.strip()]
-    except ValueError:
-        values = []
-    if not values or any(v <= 0 for v in values):
-        raise input_error(
-            None,
-            option,
-            f"'{text}' is not a comma-separated list of positive integers",
-            "pass e.g. --hidden 256,512",
-        )
-    return values
 
 
 @friendly_errors
@@ -61,7 +46,7 @@ def bench_train_command(
     """Env step + one gradient update per step, batch 256, on prsa/MaplessNav-v0 (PRSA, R1)."""
     from prsa_cli.bench.train import AGENTS, bench_train, sb3_available
 
-    sizes = _int_list(hidden, "--hidden")
+    sizes = int_list(hidden, "--hidden", minimum=1, example="256,512")
     chosen = [a.strip() for a in agents.split(",") if a.strip()]
     bad = [a for a in chosen if a not in AGENTS]
     if bad or not chosen:

@@ -45,6 +45,25 @@ def friendly_errors(func: Callable[P, R]) -> Callable[P, R]:
     return wrapper
 
 
+def int_list(text: str, option: str, *, minimum: int, example: str) -> list[int]:
+    """``"256,512"`` → ``[256, 512]``; anything else (or a value below ``minimum``) is an
+    :class:`InputError` naming ``option`` with ``example`` as the fix."""
+    from prsa_cli.errors import input_error
+
+    try:
+        values = [int(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        values = []
+    if not values or any(v < minimum for v in values):
+        raise input_error(
+            None,
+            option,
+            f"'{text}' is not a comma-separated list of integers >= {minimum}",
+            f"pass e.g. {option} {example}",
+        )
+    return values
+
+
 def print_json(obj: Any) -> None:
     """Print one JSON document on stdout (no rich markup, machine-readable)."""
     typer.echo(json.dumps(obj, indent=2, sort_keys=False, default=str))
