@@ -21,6 +21,7 @@ this layout with what is written::
     threads: int               # torch threads: part of the determinism key
     counters: {global_step, n_updates, n_episodes, n_resets, next_checkpoint}
     agent: {networks, optimizers, log_alpha, torch generator, ...}
+                               # or {actor} alone: an actor-only policy file (policy_only)
     ---- resumable checkpoints only
     buffer: {arrays as tensors, pos, size, rng state}
     rng: {python, numpy_trainer, torch, env}
@@ -96,6 +97,14 @@ def to_numpy(t: Any) -> np.ndarray[Any, Any]:
     if isinstance(t, torch.Tensor):
         return t.numpy()
     return np.asarray(t)
+
+
+def policy_only(payload: dict[str, Any]) -> dict[str, Any]:
+    """The policy sections of ``payload`` with the agent reduced to its actor: all that the
+    deterministic evaluation policy needs (what a run bundle carries by default)."""
+    out = {k: payload[k] for k in POLICY_SECTIONS if k in payload}
+    out["agent"] = {"actor": payload["agent"]["actor"]}
+    return out
 
 
 # ---- writing -------------------------------------------------------------------------

@@ -170,7 +170,11 @@ def load_policy(path: str | Path, env: gym.Env[Any, Any]) -> AgentPolicy:
             f"{path}: checkpoint is for (obs, act) dims {tuple(payload['dims'])}, env has {dims}."
         )
     agent = build_agent(config, *dims, seed=0)
-    agent.load_state_dict(payload["agent"])
+    state = payload["agent"]
+    if set(state) == {"actor"}:  # an actor-only policy file (ckpt.policy_only)
+        agent.modules["actor"].load_state_dict(state["actor"])
+    else:
+        agent.load_state_dict(state)
     return AgentPolicy(agent, act_space)
 
 

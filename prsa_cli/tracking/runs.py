@@ -59,6 +59,8 @@ ERROR = "prsa.error"
 SWEEP_WORKER_DIED = "prsa.sweep.worker_died"  # on a run whose worker died: why
 SWEEP_ATTEMPTS = "prsa.sweep.attempts"  # on a sweep's run: attempts it took
 SWEEP_SUPERSEDED = "prsa.sweep.superseded"  # on a run that could not resume: why, and by which run
+BUNDLE_ORIGIN = "prsa.bundle.origin_run"  # an imported run: its id where it was first recorded
+BUNDLE_SOURCE = "prsa.bundle.source"  # an imported run: the bundle file and its sha256
 PARENT = "mlflow.parentRunId"
 RUN_NAME = "mlflow.runName"
 
