@@ -191,10 +191,11 @@ def _add_run(store: Store, writer: BundleWriter, run: Run, full: bool, scratch: 
     from prsa_cli.agents import checkpoint as ckpt
 
     run_id = run.info.run_id
-    files, tensors = [], []
+    files: list[str] = []
+    tensors: list[str] = []
     root = _artifact_root(store, run, scratch)
-    for path in sorted(p for p in root.rglob("*") if p.is_file()) if root else []:
-        rel = path.relative_to(root).as_posix()
+    artifacts = [] if root is None else [(p, p.relative_to(root).as_posix()) for p in root.rglob("*")]
+    for path, rel in sorted(a for a in artifacts if a[0].is_file()):
         if rel.endswith(".pt"):
             if rel != tags.MODEL_ARTIFACT and not full:
                 continue  # milestone policies travel with --full only
