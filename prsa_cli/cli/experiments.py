@@ -258,7 +258,7 @@ def runs(
     ):
         view.add_column(col, no_wrap=col in ("run id", "status"))
     for r in rows:
-        kind = r.run_type + (" (eval-only)" if r.mode == "evaluation-only" else "")
+        kind = r.run_type + {"evaluation-only": " (eval-only)", "reused": " (reused)"}.get(r.mode, "")
         step = "" if r.step is None else f"{r.step:,}"
         view.add_row(
             r.run_id,

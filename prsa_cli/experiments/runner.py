@@ -36,7 +36,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal
 
-from prsa_cli.errors import CheckpointError, InputError, PrsaError
+from prsa_cli.errors import CheckpointError, InputError, NotFoundError, PrsaError
 from prsa_cli.experiments.evaluation import (
     MODEL_ARTIFACT,
     fixed_tasks,
@@ -198,7 +198,7 @@ def create_train_run(
         tags.SPEC_HASH: run_spec.spec_hash,
         tags.CONFIG_HASH: run_spec.config_hash,
         tags.ALGORITHM: config.algorithm.kind,
-        tags.MODE: "evaluation-only" if evaluation_only else "trained",
+        tags.MODE: "evaluation-only" if evaluation_only else "reused" if config.policy_from else "trained",
         tags.LABEL: config.display,
         tags.CONFIG_INDEX: str(config_index),
         tags.REPORT: report.model_dump_json(),
@@ -248,9 +248,16 @@ def train_run(
     config_index: int,
     console: Console | None = None,
 ) -> RunResult:
-    """Create the run of one (configuration, seed) and train it (or record it, for a planner)."""
-    run_id = create_train_run(store, run_spec, parent_id=parent_id, report=report, config_index=config_index)
+    """Create the run of one (configuration, seed) and train it (or record it, for a planner,
+    or take its policy from another run, for a ``policy_from`` configuration)."""
     config = run_spec.configuration
+    if config.policy_from is not None:
+        source = policy_source(store, run_spec)  # before the run exists: a missing source creates nothing
+        run_id = create_train_run(
+            store, run_spec, parent_id=parent_id, report=report, config_index=config_index
+        )
+        return _reuse_policy(store, run_id, run_spec, source, console)
+    run_id = create_train_run(store, run_spec, parent_id=parent_id, report=report, config_index=config_index)
     if config.evaluation_only:
         store.client.set_terminated(run_id, "FINISHED")
         if console is not None:
@@ -261,6 +268,81 @@ def train_run(
             )
         return RunResult(run_id, config.name, run_spec.seed, "FINISHED", 0)
     return _train(store, run_id, run_spec, checkpoint=None, console=console)
+
+
+# =========================================================================== reuse
+def policy_source(store: Store, run_spec: RunSpec) -> Run:
+    """The newest complete training run that ``policy_from`` names, at this seed, with the same
+    training (its logged spec is compared, so a run trained with other settings never counts)."""
+    config = run_spec.configuration
+    assert config.policy_from is not None
+    exp_name, config_name = config.policy_from.split("/")
+    fix = (
+        f"Fix: train it first (prsa train experiments.toml --exp {exp_name} --config {config_name} "
+        f"--seed {run_spec.seed}, or prsa sweep experiments.toml --exp {exp_name}), or import its bundle."
+    )
+    exp = store.experiment(exp_name)
+    candidates = (
+        [] if exp is None else tags.training_runs_of(store, exp.experiment_id, config_name, run_spec.seed)
+    )
+    wanted = config.training_identity()
+    for run in candidates:
+        if not tags.is_complete(store, run):
+            continue
+        spec_path = store.fetch_artifact(run, "spec.json")
+        if spec_path is None:
+            continue
+        theirs = load_run_spec(spec_path.read_text(encoding="utf-8"), f"run {run.info.run_id}: spec.json")
+        if theirs.configuration.training_identity() == wanted:
+            return run
+    raise NotFoundError(
+        f"{run_spec.experiment}/{config.name} seed {run_spec.seed} takes its policy from "
+        f"{config.policy_from}, which has no finished run with the same training at that seed. {fix}"
+    )
+
+
+def _reuse_policy(
+    store: Store, run_id: str, run_spec: RunSpec, source: Run, console: Console | None
+) -> RunResult:
+    """Fill run ``run_id`` with the policy files and training curves of ``source`` and finish it."""
+    from mlflow.entities import Metric, RunTag
+
+    src = source.info.run_id
+    status = "FAILED"
+    try:
+        metrics = [
+            Metric(key, m.value, m.timestamp, m.step)
+            for key in source.data.metrics
+            for m in store.client.get_metric_history(src, key)
+        ]
+        for start in range(0, len(metrics), 1000):  # MLflow's limit per batch
+            store.client.log_batch(run_id, metrics=metrics[start : start + 1000])
+        with tempfile.TemporaryDirectory(prefix="prsa-reuse-") as tmp:
+            for name in store.list_artifacts(source, "model"):
+                path = store.fetch_artifact(source, name, Path(tmp) / "download")
+                if path is not None and path.is_file():
+                    (Path(tmp) / "model").mkdir(exist_ok=True)
+                    (Path(tmp) / "model" / Path(name).name).write_bytes(path.read_bytes())
+            store.client.log_artifacts(run_id, str(Path(tmp) / "model"), "model")
+        progress = tags.run_progress(source)
+        copied = {
+            tags.POLICY_FROM: src,
+            tags.STEP: str(progress.step),
+            **({tags.LAST_EVAL_SR: f"{progress.last_sr}"} if progress.last_sr is not None else {}),
+        }
+        store.client.log_batch(run_id, tags=[RunTag(k, v) for k, v in copied.items()])
+        status = "FINISHED"
+    finally:
+        store.client.set_terminated(run_id, status)
+    if console is not None:
+        console.print(
+            f"{run_spec.configuration.display} seed {run_spec.seed}: run {run_id} takes the policy of "
+            f"{run_spec.configuration.policy_from} run {src} (not trained again).",
+            highlight=False,
+        )
+    return RunResult(
+        run_id, run_spec.configuration.name, run_spec.seed, "FINISHED", progress.step, progress.last_sr
+    )
 
 
 # =========================================================================== resume
@@ -286,6 +368,11 @@ def resume_run(run_id: str, *, checkpoint: Path | None = None, console: Console 
         )
     if run.data.tags.get(tags.MODE) == "evaluation-only":
         raise InputError(f"run {rid} is evaluation-only (a planner); there is nothing to resume.")
+    if run.data.tags.get(tags.MODE) == "reused":
+        raise InputError(
+            f"run {rid} was not trained: it takes its policy from another run (policy_from). Fix: run "
+            "prsa train again for its experiment; it makes a new run once the source run is trained."
+        )
     spec_path = store.fetch_artifact(run, "spec.json")
     if spec_path is None:
         raise CheckpointError(f"run {rid} has no spec.json artifact; it cannot be resumed.")

@@ -35,7 +35,8 @@ SEED = "prsa.seed"
 SPEC_HASH = "prsa.spec_hash"
 CONFIG_HASH = "prsa.config_hash"
 ALGORITHM = "prsa.algorithm"
-MODE = "prsa.mode"  # trained | evaluation-only
+MODE = "prsa.mode"  # trained | evaluation-only | reused
+POLICY_FROM = "prsa.policy_from"  # a reused run: the training run whose policy and curves it took
 SOURCE_RUN = "prsa.source_run"  # eval run -> the train run it evaluated
 ENVS = "prsa.envs"  # eval run: comma-separated env labels
 HOST = "prsa.host"
@@ -203,6 +204,19 @@ def training_runs(store: Store, experiment_id: str, spec_hash: str) -> list[Run]
         store.client.search_runs(
             [experiment_id],
             filter_string=f"tags.`{SPEC_HASH}` = '{spec_hash}' and tags.`{RUN_TYPE}` = 'train'",
+            order_by=["attributes.start_time DESC"],
+            max_results=1000,
+        )
+    )
+
+
+def training_runs_of(store: Store, experiment_id: str, configuration: str, seed: int) -> list[Run]:
+    """The training runs of one configuration at one seed (any spec hash), newest first."""
+    return list(
+        store.client.search_runs(
+            [experiment_id],
+            filter_string=f"tags.`{RUN_TYPE}` = 'train' and tags.`{CONFIGURATION}` = '{configuration}' "
+            f"and tags.`{SEED}` = '{seed}'",
             order_by=["attributes.start_time DESC"],
             max_results=1000,
         )

@@ -96,11 +96,51 @@ def load_experiment(
     context = f"experiment '{name}'"
     _reject_nonfinite(resolved, origin_of, shown, context)
     spec = _validate(resolved, origin_of, spec_path, shown, context)
+    problems = list(_check_policy_sources(spec, spec_path, shown, origin_of))
     if check_files:
-        problems = list(_check_worlds(spec, shown, origin_of))
-        if problems:
-            raise SpecError(shown, problems, context)
+        problems += list(_check_worlds(spec, shown, origin_of))
+    if problems:
+        raise SpecError(shown, problems, context)
     return spec
+
+
+def _check_policy_sources(
+    spec: ExperimentSpec, spec_path: Path, shown: str, origin_of: OriginOf
+) -> Iterable[SpecProblem]:
+    """Each ``policy_from`` names a trained configuration of this file with the same training."""
+    for i, config in enumerate(spec.configurations):
+        if config.policy_from is None:
+            continue
+        key = origin_of(("configurations", i, "policy_from"))
+        exp_name, config_name = config.policy_from.split("/")
+        try:
+            source_spec = load_experiment(
+                spec_path, exp_name, configurations=[config_name], check_files=False
+            )
+        except SpecError as exc:
+            yield SpecProblem(
+                shown, key, f"cannot use {config.policy_from}: {exc.problems[0]}", config.policy_from, True
+            )
+            continue
+        source = source_spec.configurations[0]
+        why = None
+        if source_spec.tracking_name != exp_name:
+            why = f"its runs are kept in experiment '{source_spec.tracking_name}'; name that one"
+        elif source.policy_from is not None or source.evaluation_only:
+            why = "it is not trained itself (a planner, or it takes its policy from elsewhere too)"
+        elif missing := sorted(set(spec.seeds) - set(source_spec.seeds)):
+            why = f"it has no seed(s) {missing}"
+        else:
+            mine, theirs = config.training_identity(), source.training_identity()
+            differ = [k for k in mine if mine[k] != theirs[k]]
+            if differ:
+                why = (
+                    f"it trains with other {', '.join(differ)}; only the same training's policy can be reused"
+                )
+        if why:
+            yield SpecProblem(
+                shown, key, f"cannot take the policy of {config.policy_from}: {why}", config.policy_from, True
+            )
 
 
 def _top_level(data: Mapping[str, Any], shown: str) -> tuple[dict[str, Any], dict[str, Any]]:

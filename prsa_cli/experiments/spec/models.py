@@ -11,8 +11,10 @@ from pydantic import (
     BaseModel,
     ConfigDict,
     Field,
+    SerializerFunctionWrapHandler,
     ValidationInfo,
     field_validator,
+    model_serializer,
     model_validator,
 )
 
@@ -36,6 +38,8 @@ METRICS = ("SR", "CR", "LR", "MNR", "MNS", "R_Ae", "MND", "MNT")
 MetricName = Literal["SR", "CR", "LR", "MNR", "MNS", "R_Ae", "MND", "MNT"]
 DEFAULT_METRICS: tuple[MetricName, ...] = ("SR", "CR", "LR", "MNR")
 NAME_RE = r"^[A-Za-z0-9][A-Za-z0-9_.+-]{0,63}$"
+POLICY_FROM_RE = r"^[A-Za-z0-9][A-Za-z0-9_.+-]{0,63}/[A-Za-z0-9][A-Za-z0-9_.+-]{0,63}$"
+TRAINING_IDENTITY = ("env", "observation", "reward", "algorithm")  # + training.total_steps
 MAX_SEED = 2**31 - 1
 
 KeyPath = tuple[str | int, ...]
@@ -236,6 +240,28 @@ class ConfigurationSpec(_Strict):
     algorithm: AlgorithmConfig = DEFAULT_ALGORITHM
     training: TrainingSpec
     evaluation: EvaluationSpec
+    policy_from: str | None = Field(
+        None,
+        pattern=POLICY_FROM_RE,
+        description="'EXPERIMENT/CONFIGURATION': this configuration is not trained; each seed takes the "
+        "policy (and the training curves) of that configuration's run at the same seed, which must "
+        "have the same env, observation, reward, algorithm and step budget. The paper evaluates one "
+        "trained IRSAC+PRSA+R1 policy in Tables 3 and 4 and Figs 10 and 11.",
+    )
+
+    @model_serializer(mode="wrap")
+    def _omit_unset_policy_from(self, handler: SerializerFunctionWrapHandler) -> dict[str, Any]:
+        # left out when unset, so the spec hashes of every trained configuration stay as they were
+        data: dict[str, Any] = handler(self)
+        if data.get("policy_from") is None:
+            data.pop("policy_from", None)
+        return data
+
+    def training_identity(self) -> dict[str, Any]:
+        """What decides the trained policy (periodic evaluation and checkpoints do not)."""
+        doc = {k: getattr(self, k).model_dump(mode="json") for k in TRAINING_IDENTITY}
+        doc["training.total_steps"] = self.training.total_steps
+        return doc
 
     @property
     def display(self) -> str:
