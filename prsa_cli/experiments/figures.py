@@ -27,6 +27,7 @@ import numpy as np
 from prsa_cli.errors import NotFoundError
 from prsa_cli.experiments.tables import (
     METRICS,
+    EvalSet,
     Layout,
     collect_eval_sets,
     latest_train_runs,
@@ -94,11 +95,28 @@ def _mean_std(series: Sequence[tuple[np.ndarray, np.ndarray]]) -> tuple[np.ndarr
     return xs.mean(axis=0), ys.mean(axis=0), std
 
 
-def _save(fig: Any, out: Path) -> Path:
+def _save(fig: Any, out: Path, rows: Sequence[dict[str, Any]] | None = None, suffix: str = "") -> Path:
+    """Write the PNG, and ``rows`` -- the numbers it plots -- as ``<out stem><suffix>.csv`` beside it."""
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=130, bbox_inches="tight")
     _plt().close(fig)
+    if rows is not None:
+        write_rows(out.with_name(f"{out.stem}{suffix}.csv"), rows)
     return out
+
+
+def write_rows(path: Path, rows: Sequence[dict[str, Any]]) -> Path:
+    """``rows`` as CSV (columns in first-seen order; floats as Python writes them)."""
+    import csv
+    import io
+
+    columns: list[str] = list(dict.fromkeys(k for row in rows for k in row))
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=columns, lineterminator="\n")
+    writer.writeheader()
+    writer.writerows(rows)
+    path.write_text(buffer.getvalue())
+    return path
 
 
 def _need(runs: Sequence[Run], layout: Layout) -> None:
@@ -118,6 +136,7 @@ def draw_figure7(out: Path, which: str = "7") -> Path:
     window = layout.report.window if layout.report else 12
     plt = _plt()
     fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    rows: list[dict[str, Any]] = []
     for key, ax, ylabel in (
         ("train/R_Ae", axes[0], "R_Ae (eq. 24)"),
         ("train/total_risk", axes[1], "total navigation risk Σ R_I"),
@@ -139,6 +158,18 @@ def draw_figure7(out: Path, which: str = "7") -> Path:
             if x.size:
                 ax.plot(x, y, label=label)
                 ax.fill_between(x, y - s, y + s, alpha=0.2)
+            rows += [
+                {
+                    "metric": key,
+                    "configuration": label,
+                    "window": i,
+                    "env_step": float(x[i]),
+                    "mean": float(y[i]),
+                    "std": float(s[i]),
+                    "n_seeds": len(series),
+                }
+                for i in range(x.size)
+            ]
         ax.set_xlabel("env steps")
         ax.set_ylabel(ylabel)
         ax.grid(alpha=0.3)
@@ -147,7 +178,7 @@ def draw_figure7(out: Path, which: str = "7") -> Path:
     fig.suptitle(
         f"{layout.title}\n(mean ± std over seeds; each point averages {window} episodes)", fontsize=9
     )
-    return _save(fig, out)
+    return _save(fig, out, rows)
 
 
 # =========================================================================== Fig. 8
@@ -192,9 +223,13 @@ def draw_trajectories(
 
 
 def draw_figure8(out: Path, which: str = "8", max_episodes: int = 10) -> Path:
-    """Trajectories per (env, configuration), from the latest evaluation of the lowest seed."""
-    from prsa_cli.simulator.catalog import load_world
+    """Trajectories per (env, configuration): the first ``max_episodes`` tasks of the lowest
+    seed as paths, and where every episode of every seed ended in failure (small markers),
+    so that the places where a policy collides or stalls stand out.
 
+    Writes ``<out>.csv`` (outcomes per panel and seed) and ``<out>-failures.csv`` (the end
+    point of each failed episode).
+    """
     store, layout = _open(which)
     sets, _ = collect_eval_sets(store, layout.tracking)
     if not sets:
@@ -208,29 +243,77 @@ def draw_figure8(out: Path, which: str = "8", max_episodes: int = 10) -> Path:
     fig, axes = plt.subplots(
         len(envs), len(configs), figsize=(3.2 * len(configs), 3.2 * len(envs)), squeeze=False
     )
-    eval_runs: dict[str, Run] = {}
+    summary: list[dict[str, Any]] = []
+    failures: list[dict[str, Any]] = []
     for i, env in enumerate(envs):
         for j, label in enumerate(configs):
-            ax = axes[i][j]
             mine = sorted((s for s in sets if s.env == env and s.label == label), key=lambda s: s.seed)
-            if not mine:
-                ax.axis("off")
-                continue
-            chosen = mine[0]
-            run = eval_runs.get(chosen.eval_run) or store.client.get_run(chosen.eval_run)
-            eval_runs[chosen.eval_run] = run
-            path = store.fetch_artifact(run, f"trajectories/{_safe(env)}.json")
-            if path is None:
-                ax.axis("off")
-                continue
-            data = json.loads(path.read_text())
-            draw_trajectories(ax, load_world(data["world"]), data["episodes"], max_episodes)
-            ax.set_title(f"{label} — {env} (seed {chosen.seed})", fontsize=8)
-            ax.tick_params(labelsize=6)
+            _figure8_panel(axes[i][j], store, mine, max_episodes, summary, failures)
     fig.suptitle(
-        f"{layout.title}\nblue: success, x: collision, ▲: lost; first {max_episodes} tasks", fontsize=9
+        f"{layout.title}\nblue: success, x: collision, ▲: lost (large: the paths drawn; small: every "
+        f"failure of every seed); first {max_episodes} tasks drawn",
+        fontsize=9,
     )
-    return _save(fig, out)
+    _save(fig, out, summary)
+    write_rows(out.with_name(f"{out.stem}-failures.csv"), failures)
+    return out
+
+
+def _figure8_panel(
+    ax: Axes,
+    store: Store,
+    mine: Sequence[EvalSet],
+    max_episodes: int,
+    summary: list[dict[str, Any]],
+    failures: list[dict[str, Any]],
+) -> None:
+    """One (env, configuration) panel of Fig. 8; appends its rows to ``summary`` and ``failures``."""
+    from prsa_cli.simulator.catalog import load_world
+
+    logged = [
+        (chosen, data) for chosen in mine if (data := _trajectories(store, chosen.eval_run, chosen.env))
+    ]
+    if not logged:
+        ax.axis("off")
+        return
+    first, data = logged[0]
+    env, label = first.env, first.label
+    draw_trajectories(ax, load_world(data["world"]), data["episodes"], max_episodes)
+    n_fail = 0
+    for chosen, seed_data in logged:
+        episodes = seed_data["episodes"]
+        outcomes = [e["outcome"] for e in episodes]
+        counts = {o: outcomes.count(o) for o in ("success", "collision", "lost")}
+        summary.append(
+            {"env": env, "configuration": label, "seed": chosen.seed, "episodes": len(episodes), **counts}
+        )
+        for ep in episodes:
+            if ep["outcome"] == "success" or not ep["xy"]:
+                continue
+            n_fail += 1
+            x, y = ep["xy"][-1]
+            failures.append(
+                {
+                    "env": env,
+                    "configuration": label,
+                    "seed": chosen.seed,
+                    "task_id": ep["task_id"],
+                    "repeat": ep.get("repeat", 0),
+                    "outcome": ep["outcome"],
+                    "x": x,
+                    "y": y,
+                }
+            )
+            marker, color = ("x", "tab:red") if ep["outcome"] == "collision" else ("^", "tab:purple")
+            ax.plot([x], [y], marker=marker, color=color, ms=3, alpha=0.5, ls="none")
+    ax.set_title(f"{label} — {env}\npaths: seed {first.seed}; {n_fail} failures, all seeds", fontsize=7)
+    ax.tick_params(labelsize=6)
+
+
+def _trajectories(store: Store, eval_run: str, env: str) -> dict[str, Any] | None:
+    run = store.client.get_run(eval_run)
+    path = store.fetch_artifact(run, f"trajectories/{_safe(env)}.json")
+    return None if path is None else dict(json.loads(path.read_text()))
 
 
 def _safe(name: str) -> str:
@@ -300,10 +383,24 @@ def draw_figure9(out: Path, which: str = "9") -> Path:
     fig, axes = plt.subplots(1, n, figsize=(3.6 * n, 3.4), squeeze=False)
     groups = _by_config(runs)
     colors = [f"C{i}" for i in range(len(groups))]
+    rows: list[dict[str, Any]] = []
     for ax, env in zip(axes[0], envs, strict=False):
         for color, (label, group) in zip(colors, groups, strict=True):
             seeds = [_history(store, r, f"eval/{env}/SR") for r in group]
-            _plot_seeds(ax, seeds, _mean_std(seeds), color, 100.0, f"{label} ({len(group)} seeds)")
+            aggregate = _mean_std(seeds)
+            _plot_seeds(ax, seeds, aggregate, color, 100.0, f"{label} ({len(group)} seeds)")
+            x, y, sd = aggregate
+            rows += [
+                {
+                    "configuration": label,
+                    "env": env,
+                    "env_step": float(x[i]),
+                    "SR_mean_%": 100.0 * float(y[i]),
+                    "SR_std_%": 100.0 * float(sd[i]),
+                    "n_seeds": len(seeds),
+                }
+                for i in range(x.size)
+            ]
         ax.set_title(env)
         ax.set_xlabel("env steps")
         ax.set_ylim(-5, 105)
@@ -321,7 +418,7 @@ def draw_figure9(out: Path, which: str = "9") -> Path:
     fig.suptitle(
         f"{layout.title}\n(thin: each seed; bold and band: mean ± std over seeds)", fontsize=9, y=1.06
     )
-    return _save(fig, out)
+    return _save(fig, out, rows)
 
 
 # =========================================================================== Figs. 10 and 11
@@ -329,6 +426,7 @@ def _bars(out: Path, which: str, default_metrics: Sequence[str]) -> Path:
     store, layout = _open(which)
     metrics = list(layout.report.metrics) if layout.report else list(default_metrics)
     table = table_from_store(store, layout, metrics=metrics)
+    rows: list[dict[str, Any]] = []
     envs = list(dict.fromkeys(r.env for r in table.rows))
     configs = list(dict.fromkeys(r.configuration for r in table.rows))
     plt = _plt()
@@ -342,6 +440,21 @@ def _bars(out: Path, which: str, default_metrics: Sequence[str]) -> Path:
                 cell = row.cells[metric] if row else None
                 means.append(cell.mean if cell and math.isfinite(cell.mean) else np.nan)
                 stds.append(cell.std if cell and math.isfinite(cell.std) else 0.0)
+                if cell is not None:
+                    rows.append(
+                        {
+                            "configuration": label,
+                            "env": env,
+                            "metric": metric,
+                            "mean": cell.mean,
+                            "std": cell.std,
+                            "iqm": cell.iqm,
+                            "ci_low": cell.ci_low,
+                            "ci_high": cell.ci_high,
+                            "n_seeds": cell.n,
+                            "per_seed": json.dumps(list(cell.per_seed)),
+                        }
+                    )
             xs = np.arange(len(envs)) + (j - (len(configs) - 1) / 2) * width
             ax.bar(xs, means, width, yerr=stds, capsize=2, label=label)
         unit = METRICS[metric].unit
@@ -350,7 +463,7 @@ def _bars(out: Path, which: str, default_metrics: Sequence[str]) -> Path:
         ax.grid(axis="y", alpha=0.3)
     axes[0][0].legend(fontsize=7)
     fig.suptitle(f"{layout.title}\n(mean ± std over seeds, from the per-episode records)", fontsize=9)
-    return _save(fig, out)
+    return _save(fig, out, rows)
 
 
 def draw_figure10(out: Path, which: str = "10") -> Path:

@@ -143,6 +143,32 @@ def test_train_eval_table(seeded_store: Path, tiny_spec: Path, tmp_path: Path) -
     ):
         png = draw(tmp_path / f"{draw.__name__}.png", which="tiny")
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+        assert png.with_suffix(".csv").is_file()  # the table behind the figure
+
+    # the tables behind the figures hold what was plotted: the bars are the table's cells,
+    # the trajectory panels count the records' outcomes
+    with (tmp_path / "draw_figure10.csv").open() as fh:
+        bars = list(csv.DictReader(fh))
+    assert bars and all(
+        float(b["mean"])
+        == pytest.approx(float(np.mean(values[b["configuration"], b["env"], b["metric"]])), abs=1e-9)
+        for b in bars
+        if b["metric"] in RATES or b["metric"] in OTHERS
+    )
+    with (tmp_path / "draw_figure8.csv").open() as fh:
+        panels = list(csv.DictReader(fh))
+    drawn: dict[tuple[str, str], list[float]] = defaultdict(list)
+    for panel in panels:
+        drawn[panel["configuration"], panel["env"]].append(
+            100.0 * int(panel["success"]) / int(panel["episodes"])
+        )
+    assert drawn and all(
+        sorted(sr) == pytest.approx(sorted(values[(*key, "SR")])) for key, sr in drawn.items()
+    )
+    with (tmp_path / "draw_figure9.csv").open() as fh:
+        curve = list(csv.DictReader(fh))
+    irsac = [r for r in curve if r["configuration"] == "IRSAC" and r["env"] == "train"]
+    assert [float(r["env_step"]) for r in irsac] == sorted(float(r["env_step"]) for r in irsac) and irsac
 
 
 def _write_ros_map(folder: Path) -> Path:
