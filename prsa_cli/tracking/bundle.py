@@ -5,8 +5,9 @@ a bundle (:mod:`.bundle_format`): every selected run with its parents (configura
 runs) and its evaluation runs, their status, start and end times, tags, params,
 metric histories and artifacts. The final policy ``model/final.pt`` travels as the
 actor alone (what evaluation needs); ``--full`` keeps the whole agent (critics,
-optimizers), the milestone policies and the newest local checkpoint with its replay
-buffer, so an imported run can also be resumed.
+optimizers), the milestone policies, the newest local checkpoint with its replay
+buffer (so an imported run can also be resumed) and the evaluation figures (PNG),
+which are otherwise left out: ``prsa figure`` draws them again from the trajectories.
 
 Import writes the runs of one or more bundles into the current store (the embedded
 one or an ``mlflow server``). MLflow gives every created run a new id, so each
@@ -37,11 +38,13 @@ from prsa_cli.tracking.bundle_format import (
     BundleRun,
     BundleWriter,
     metrics_doc,
+    pack_trajectories,
     read_bundle,
     read_metrics,
     read_tensor_file,
     run_member,
     tensor_file_bytes,
+    unpack_trajectories,
 )
 from prsa_cli.tracking.store import Store, local_dir
 
@@ -193,6 +196,7 @@ def _add_run(store: Store, writer: BundleWriter, run: Run, full: bool, scratch: 
     run_id = run.info.run_id
     files: list[str] = []
     tensors: list[str] = []
+    packed_files: list[str] = []
     root = _artifact_root(store, run, scratch)
     artifacts = [] if root is None else [(p, p.relative_to(root).as_posix()) for p in root.rglob("*")]
     for path, rel in sorted(a for a in artifacts if a[0].is_file()):
@@ -205,6 +209,11 @@ def _add_run(store: Store, writer: BundleWriter, run: Run, full: bool, scratch: 
                 tensor_file_bytes(payload if full else ckpt.policy_only(payload)),
             )
             tensors.append(rel)
+        elif rel.endswith(".png") and not full:
+            continue  # evaluation figures: drawn again from the trajectories by prsa figure
+        elif rel.startswith("trajectories/") and (packed := pack_trajectories(path.read_bytes())):
+            writer.add(run_member(run_id, "packed", rel + TENSOR_SUFFIX), packed)
+            packed_files.append(rel)
         else:
             writer.add(run_member(run_id, "artifacts", rel), path.read_bytes())
             files.append(rel)
@@ -234,6 +243,7 @@ def _add_run(store: Store, writer: BundleWriter, run: Run, full: bool, scratch: 
         artifacts=files,
         tensor_artifacts=tensors,
         local_checkpoints=local,
+        packed_artifacts=packed_files,
     )
     writer.add_json(run_member(run_id, "run.json"), doc.model_dump(mode="json"))
 
@@ -258,6 +268,9 @@ def import_bundles(paths: Sequence[Path]) -> list[ImportReport]:
             for run in bundle.runs.values():
                 for member in _tensor_members(run):
                     read_tensor_file(bundle.member(member), f"{bundle.path}: {member}")
+                for rel in run.packed_artifacts:
+                    member = run_member(run.run_id, "packed", rel + TENSOR_SUFFIX)
+                    unpack_trajectories(bundle.member(member).read_bytes(), f"{bundle.path}: {member}")
         store = Store.open(create=True)
         return [_import_one(store, bundle) for bundle in bundles]
 
@@ -354,6 +367,11 @@ def _create_run(
             target = staged / rel
             target.parent.mkdir(parents=True, exist_ok=True)
             shutil.copyfile(bundle.member(run_member(run.run_id, "artifacts", rel)), target)
+        for rel in run.packed_artifacts:
+            member = run_member(run.run_id, "packed", rel + TENSOR_SUFFIX)
+            target = staged / rel
+            target.parent.mkdir(parents=True, exist_ok=True)
+            target.write_bytes(unpack_trajectories(bundle.member(member).read_bytes(), member))
         for rel in run.tensor_artifacts:
             member = run_member(run.run_id, "tensors", rel + TENSOR_SUFFIX)
             ckpt.write_file(staged / rel, read_tensor_file(bundle.member(member), member))

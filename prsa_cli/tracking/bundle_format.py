@@ -11,6 +11,9 @@ whole, before anything is written, if any member breaks a rule below. Layout::
     runs/<run id>/tensors/<path>.st     a torch checkpoint artifact (``model/final.pt``, ...),
                                         re-encoded as safetensors: tensors + a JSON skeleton
     runs/<run id>/local/<name>.st       with ``--full``: the newest resumable checkpoint
+    runs/<run id>/packed/<path>.st      a trajectories JSON artifact, packed: the paths as
+                                        delta-coded integer millimetres (6x smaller), unpacked
+                                        on import to the very same bytes (checked on export)
 
 Torch checkpoints (zipped pickles) travel as safetensors: :func:`encode_tree` splits a
 checkpoint's nested dict into flat named tensors and a JSON skeleton that points at
@@ -97,6 +100,7 @@ class BundleRun(_Strict):
     artifacts: list[str]  # artifact paths carried as files
     tensor_artifacts: list[str]  # artifact paths (torch checkpoints) carried as safetensors
     local_checkpoints: list[str]  # resumable checkpoint file names (--full)
+    packed_artifacts: list[str] = []  # trajectories JSON artifacts carried packed (pack_trajectories)
 
 
 @dataclass(frozen=True)
@@ -226,6 +230,63 @@ def _safetensors_metadata(data: bytes, where: str) -> dict[str, str]:
     if not isinstance(meta, dict) or not all(isinstance(v, str) for v in meta.values()):
         raise _bad(where, "the safetensors file has no string metadata")
     return meta
+
+
+# =========================================================================== trajectories
+def pack_trajectories(text: bytes) -> bytes | None:
+    """A ``trajectories/<env>.json`` artifact as a safetensors file, or ``None`` when packing
+    would not give back the same bytes (then the file travels as it is).
+
+    The xy paths are rounded to millimetres when logged, so they are exact integers in mm;
+    they are stored as per-step differences (small numbers that compress well), and the
+    rest of the document as a JSON skeleton.
+    """
+    from safetensors.numpy import save
+
+    try:
+        doc = json.loads(text)
+        paths = [np.asarray(ep["xy"], dtype=np.float64).reshape(-1, 2) for ep in doc["episodes"]]
+    except (ValueError, KeyError, TypeError):
+        return None
+    for ep in doc["episodes"]:
+        ep["xy"] = None
+    lengths = np.array([len(p) for p in paths], dtype=np.int64)
+    metres = np.concatenate(paths) if paths else np.zeros((0, 2))
+    joined = np.rint(metres * 1000.0).astype(np.int64)
+    deltas = np.diff(joined, axis=0, prepend=np.zeros((1, 2), dtype=np.int64))
+    deltas = deltas.astype(np.int16 if np.abs(deltas).max(initial=0) < 2**15 else np.int32)  # steps are mm
+    negative_zero = np.flatnonzero((metres == 0.0) & np.signbit(metres)).astype(
+        np.int64
+    )  # "-0.0" in the JSON
+    packed = save(
+        {"xy_delta_mm": deltas, "lengths": lengths, "negative_zero": negative_zero},
+        metadata={TREE_METADATA_KEY: json.dumps(doc)},
+    )
+    return packed if unpack_trajectories(packed, "<export>") == text else None
+
+
+def unpack_trajectories(data: bytes, where: str) -> bytes:
+    """The inverse of :func:`pack_trajectories`: the original JSON bytes."""
+    from safetensors import SafetensorError
+    from safetensors.numpy import load
+
+    try:
+        doc = json.loads(_safetensors_metadata(data, where)[TREE_METADATA_KEY])
+        arrays = load(data)
+        xy = np.cumsum(arrays["xy_delta_mm"].astype(np.int64), axis=0) / 1000.0
+        flat = xy.reshape(-1)
+        flat[arrays["negative_zero"]] = -0.0
+        lengths = arrays["lengths"]
+        episodes = doc["episodes"]
+    except (SafetensorError, KeyError, json.JSONDecodeError, TypeError, IndexError, ValueError) as exc:
+        raise _bad(where, f"a packed trajectories file is malformed ({type(exc).__name__})") from None
+    if len(lengths) != len(episodes) or int(lengths.sum()) != len(xy) or (lengths < 0).any():
+        raise _bad(where, "a packed trajectories file does not add up (episode lengths and points differ)")
+    start = 0
+    for ep, n in zip(episodes, lengths.tolist(), strict=True):
+        ep["xy"] = xy[start : start + n].tolist()
+        start += n
+    return json.dumps(doc).encode()
 
 
 # =========================================================================== writing
@@ -466,6 +527,7 @@ def _read_run(root: Path, run_id: str, manifest: Manifest, where: str) -> Bundle
     needed += [run_member(run_id, "artifacts", a) for a in run.artifacts]
     needed += [run_member(run_id, "tensors", a + TENSOR_SUFFIX) for a in run.tensor_artifacts]
     needed += [run_member(run_id, "local", c + TENSOR_SUFFIX) for c in run.local_checkpoints]
+    needed += [run_member(run_id, "packed", a + TENSOR_SUFFIX) for a in run.packed_artifacts]
     for member in needed:
         check_member_name(member, where)
         if member not in manifest.members:

@@ -417,3 +417,38 @@ def test_export_errors_are_clear(source: Source, tmp_path: Path, monkeypatch: py
         assert result.exit_code == 2, (args, result.output)
         assert expected in result.output.replace("\n", " ") and "Traceback" not in result.output
     assert not (tmp_path / "x.zip").exists()
+
+
+def test_trajectories_pack_to_the_same_bytes() -> None:
+    doc = {
+        "env": "senv1",
+        "world": "senv1",
+        "dynamic_speed": None,
+        "episodes": [
+            {
+                "task_id": 0,
+                "repeat": 0,
+                "start": [0.1234567, 2.0, 3.1],
+                "goal": [1.0, 2.0],
+                "outcome": "lost",
+                "note": None,
+                "xy": [[0.713, 5.902], [-0.0, 0.0], [-5.187, -0.008], [30.0, -30.0]],
+            },
+            {
+                "task_id": 1,
+                "repeat": 0,
+                "start": [0, 0, 0],
+                "goal": [1, 1],
+                "outcome": "success",
+                "note": None,
+                "xy": [],
+            },
+        ],
+    }
+    text = json.dumps(doc).encode()
+    packed = bf.pack_trajectories(text)
+    assert packed is not None and bf.unpack_trajectories(packed, "t") == text
+    assert bf.pack_trajectories(b"{not json") is None
+    assert (
+        bf.pack_trajectories(json.dumps({**doc, "episodes": [{"xy": [[0.0001, 1.0]]}]}).encode()) is None
+    )  # not mm
