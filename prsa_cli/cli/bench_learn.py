@@ -86,10 +86,9 @@ def bench_learn_command(
     result = bench_learn(planned, jobs=jobs, progress=lambda line: typer.echo(line, err=True))
     doc = {"benchmark": "learn", "smoke": smoke, **result.model_dump()}
     if out is not None:
-        out.parent.mkdir(parents=True, exist_ok=True)
-        tmp = out.with_name(out.name + ".tmp")
-        tmp.write_text(json.dumps(doc, indent=2) + "\n")
-        tmp.replace(out)
+        from prsa_cli.fileio import atomic_write
+
+        atomic_write(out, json.dumps(doc, indent=2) + "\n")
     if as_json:
         print_json(doc)
     else:

@@ -287,6 +287,63 @@ def _metrics_text(metrics: dict[str, float]) -> str:
     return ", ".join(parts)
 
 
+# =========================================================================== cost
+@friendly_errors
+def cost(
+    exp: Annotated[
+        list[str] | None, typer.Option("--exp", "-e", help="Only these MLflow experiments (repeatable).")
+    ] = None,
+    out: Annotated[
+        Path | None, typer.Option("--out", "-o", help="Also write the table as Markdown here.")
+    ] = None,
+    json_: Annotated[bool, typer.Option("--json", help="Print JSON instead of a rich table.")] = False,
+) -> None:
+    """Wall time of the finished runs per configuration, from each run's own start and end times.
+
+    Training and evaluation are summed separately; a run that reused another run's policy
+    (policy_from) took no training and is only counted.
+    """
+    from prsa_cli.tracking.cost import cost_markdown, costs, totals
+    from prsa_cli.tracking.store import Store
+
+    rows = costs(Store.open(create=False), exp)
+    if out is not None:
+        from prsa_cli.fileio import atomic_write
+
+        atomic_write(out, cost_markdown(rows))
+    if json_:
+        print_json({"rows": [r.as_json() for r in rows], "total": totals(rows).as_json()})
+        return
+    from rich.table import Table
+
+    view = Table(title="wall time of the finished runs (minutes)")
+    for col in (
+        "experiment",
+        "configuration",
+        "trained",
+        "reused",
+        "train wall",
+        "train CPU",
+        "evals",
+        "eval wall",
+    ):
+        view.add_column(col, justify="left" if col in ("experiment", "configuration") else "right")
+    for r in [*rows, totals(rows)]:
+        view.add_row(
+            r.experiment,
+            r.configuration,
+            str(r.trained),
+            str(r.reused),
+            f"{r.train_s / 60:.1f}",
+            f"{r.train_cpu_s / 60:.1f}",
+            str(r.evaluations),
+            f"{r.eval_s / 60:.1f}",
+        )
+    _console().print(view)
+    if out is not None:
+        _console().print(f"wrote {out}", highlight=False)
+
+
 # =========================================================================== resume
 @friendly_errors
 def resume(
@@ -346,6 +403,7 @@ def register(app: typer.Typer) -> None:
     app.command("eval")(evaluate)
     app.command("table")(table)
     app.command("runs")(runs)
+    app.command("cost")(cost)
     app.command("resume")(resume)
     app.command("schema")(schema)
     app.command("validate")(validate)

@@ -34,6 +34,7 @@ from prsa_cli.experiments.tables import (
     resolve_layout,
     table_from_store,
 )
+from prsa_cli.fileio import atomic_write
 from prsa_cli.tracking import runs as tags
 
 if TYPE_CHECKING:
@@ -115,7 +116,7 @@ def write_rows(path: Path, rows: Sequence[dict[str, Any]]) -> Path:
     writer = csv.DictWriter(buffer, fieldnames=columns, lineterminator="\n")
     writer.writeheader()
     writer.writerows(rows)
-    path.write_text(buffer.getvalue())
+    atomic_write(path, buffer.getvalue())
     return path
 
 

@@ -28,6 +28,7 @@ from prsa_cli.env.metrics import EpisodeRecord
 from prsa_cli.errors import NotFoundError
 from prsa_cli.experiments.spec import ReportSpec
 from prsa_cli.experiments.stats import Summary, summarize
+from prsa_cli.fileio import atomic_write
 from prsa_cli.tracking import runs as tags
 
 if TYPE_CHECKING:
@@ -252,7 +253,7 @@ class Table:
         written = []
         for suffix, text in ((".md", self.to_markdown()), (".csv", self.to_csv()), (".tex", self.to_latex())):
             path = out_dir / f"{stem}{suffix}"
-            path.write_text(text, encoding="utf-8")
+            atomic_write(path, text)
             written.append(path)
         return written
 

@@ -93,6 +93,13 @@ def test_import_into_a_fresh_store_gives_the_same_table_and_no_duplicates(
             source.tables / f"tiny.{suffix}"
         ).read_bytes()
 
+    # the cost comes from the runs' own start and end times, which travel with them
+    imported_cost = json.loads(_invoke("cost", "--json"))
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("PRSA_RUNS_DIR", str(source.runs))
+        assert json.loads(_invoke("cost", "--json")) == imported_cost
+    assert imported_cost["total"]["trained"] == 2 and imported_cost["total"]["evaluations"] == 4
+
     rows = _rows()
     again = json.loads(_invoke("import", str(source.bundle), "--json"))["bundles"][0]
     assert again["imported"] == {} and again["already_there"] == 10

@@ -98,6 +98,10 @@ def test_reused_runs_take_the_policy_and_curves_and_train_nothing(seeded_store: 
         "train", str(spec), "--exp", "elsewhere"
     )  # a second call: nothing new
 
+    cost = {(r["experiment"], r["configuration"]): r for r in json.loads(_invoke("cost", "--json"))["rows"]}
+    assert cost["elsewhere", "irsac"]["reused"] == 2 and cost["elsewhere", "irsac"]["train_min"] == 0.0
+    assert cost["tiny", "irsac"]["trained"] == 2 and cost["tiny", "irsac"]["train_min"] > 0.0
+
     _invoke("eval", "--exp", "elsewhere")  # on its own evaluation envs
     _invoke("table", "elsewhere", "--spec", str(spec), "--out", str(tmp_path / "t"))
     assert "senv1" in (tmp_path / "t" / "elsewhere.md").read_text()
