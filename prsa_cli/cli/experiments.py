@@ -344,6 +344,35 @@ def cost(
         _console().print(f"wrote {out}", highlight=False)
 
 
+# =========================================================================== claims
+@friendly_errors
+def claims(
+    out: Annotated[
+        Path | None, typer.Option("--out", "-o", help="Also write the claims as Markdown here.")
+    ] = None,
+    json_: Annotated[bool, typer.Option("--json", help="Print JSON instead of a summary.")] = False,
+) -> None:
+    """Check the paper's claims against the tracked runs: each comparison with its 95 % CI
+    over seeds, and a verdict (reproduced, not reproduced, mixed, or pending while runs are
+    missing) by one rule for all claims (see prsa_cli/experiments/claims.py)."""
+    from prsa_cli.experiments.claims import check_claims, claims_markdown
+    from prsa_cli.tracking.store import Store
+
+    results = check_claims(Store.open(create=False))
+    if out is not None:
+        from prsa_cli.fileio import atomic_write
+
+        atomic_write(out, claims_markdown(results))
+    if json_:
+        print_json([r.as_json() for r in results])
+        return
+    console = _console()
+    for r in results:
+        console.print(f"{r.claim.key}: [bold]{r.verdict}[/]" + (f" ({r.magnitude})" if r.magnitude else ""))
+    if out is not None:
+        console.print(f"wrote {out}", highlight=False)
+
+
 # =========================================================================== resume
 @friendly_errors
 def resume(
@@ -404,6 +433,7 @@ def register(app: typer.Typer) -> None:
     app.command("table")(table)
     app.command("runs")(runs)
     app.command("cost")(cost)
+    app.command("claims")(claims)
     app.command("resume")(resume)
     app.command("schema")(schema)
     app.command("validate")(validate)
