@@ -70,6 +70,7 @@ def train(
 
     results = train_experiment(resolved, force=force, console=console)
     _print_results(console, results)
+    _print_runs_page(console, resolved.tracking_name)
     interrupted = [r for r in results if r.status == "KILLED"]
     if interrupted:
         raise typer.Exit(130)
@@ -170,6 +171,23 @@ def evaluate(
     )
     for result in results:
         console.print(result.table)
+    for experiment in dict.fromkeys(r.experiment for r in results if r.experiment):
+        _print_runs_page(console, experiment)
+
+
+def _print_runs_page(console: Console, experiment: str) -> None:
+    """Where to browse the runs: MLflow's runs table (not its GenAI view) of ``experiment``."""
+    from prsa_cli.tracking.store import Store, is_embedded, runs_page_url, tracking_uri
+
+    found = Store.open(create=False).experiment(experiment)
+    if found is None:
+        return
+    hint = (
+        f" (start the UI first: mlflow ui --backend-store-uri {tracking_uri()} --host 127.0.0.1 --port 5000)"
+        if is_embedded(tracking_uri())
+        else ""
+    )
+    console.print(f"runs: {runs_page_url(found.experiment_id)}{hint}", highlight=False, soft_wrap=True)
 
 
 # =========================================================================== table

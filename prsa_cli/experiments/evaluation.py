@@ -188,6 +188,7 @@ class EvalOutcome:
     seed: int
     metrics: dict[str, dict[str, float]]  # env -> metric -> value
     table: RichTable
+    experiment: str = ""  # the MLflow experiment of the evaluated run
 
 
 def parse_envs(text: str, config: ConfigurationSpec, map_file: Path | None) -> list[Scenario]:
@@ -389,8 +390,10 @@ def _evaluate(store: Store, target: Target, console: Console | None) -> EvalOutc
     finally:
         logger.close()
         store.client.set_terminated(eval_id, status)
+        tags.span_children(store, eval_id)
     table = _rich_summary(config.display, spec.seed, eval_id, per_env, pooled)
-    return EvalOutcome(target.run.info.run_id, eval_id, config.display, spec.seed, per_env, table)
+    experiment = target.run.data.tags.get(tags.EXPERIMENT, "")
+    return EvalOutcome(target.run.info.run_id, eval_id, config.display, spec.seed, per_env, table, experiment)
 
 
 def _create_eval_run(store: Store, target: Target) -> str:

@@ -260,6 +260,7 @@ def train_run(
     run_id = create_train_run(store, run_spec, parent_id=parent_id, report=report, config_index=config_index)
     if config.evaluation_only:
         store.client.set_terminated(run_id, "FINISHED")
+        tags.span_children(store, run_id)
         if console is not None:
             console.print(
                 f"{config.display} seed {run_spec.seed}: evaluation-only run {run_id} recorded "
@@ -334,6 +335,7 @@ def _reuse_policy(
         status = "FINISHED"
     finally:
         store.client.set_terminated(run_id, status)
+        tags.span_children(store, run_id)
     if console is not None:
         console.print(
             f"{run_spec.configuration.display} seed {run_spec.seed}: run {run_id} takes the policy of "
@@ -634,6 +636,7 @@ def _train(
         logger.set_tags({tags.STEP: str(steps)} if steps else {})
         errors = logger.close()
         store.client.set_terminated(run_id, status)
+        tags.span_children(store, run_id)
         if errors and console is not None:
             console.print(f"warning: {len(errors)} metric batch(es) could not be written: {errors[0]}")
     if console is not None:

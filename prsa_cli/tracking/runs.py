@@ -210,6 +210,37 @@ def training_runs(store: Store, experiment_id: str, spec_hash: str) -> list[Run]
     )
 
 
+def span_children(store: Store, run_id: str) -> None:
+    """End the configuration run above ``run_id`` (a training or evaluation run that just
+    ended) no earlier than its last descendant, so that its duration spans its seeds.
+
+    The configuration run is created before its seeds, so its start already precedes theirs.
+    The end is the maximum over all descendants, recomputed each time, so two seeds ending
+    at once cannot leave it short.
+    """
+    try:
+        run = store.client.get_run(run_id)
+        top = run
+        while top.data.tags.get(RUN_TYPE) != "config" and top.data.tags.get(PARENT):
+            top = store.client.get_run(top.data.tags[PARENT])
+        if top.data.tags.get(RUN_TYPE) != "config":
+            return
+        exp = [top.info.experiment_id]
+        seeds = store.client.search_runs(
+            exp, filter_string=f"tags.`{PARENT}` = '{top.info.run_id}'", max_results=1000
+        )
+        ends = [r.info.end_time for r in seeds if r.info.end_time]
+        for seed_run in seeds:
+            below = store.client.search_runs(
+                exp, filter_string=f"tags.`{PARENT}` = '{seed_run.info.run_id}'", max_results=1000
+            )
+            ends += [r.info.end_time for r in below if r.info.end_time]
+        if ends and (top.info.end_time or 0) < max(ends):
+            store.client.set_terminated(top.info.run_id, "FINISHED", end_time=max(ends))
+    except Exception:  # bookkeeping for the UI only: never fail a run over it
+        return
+
+
 def training_runs_of(store: Store, experiment_id: str, configuration: str, seed: int) -> list[Run]:
     """The training runs of one configuration at one seed (any spec hash), newest first."""
     return list(

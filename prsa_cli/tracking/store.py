@@ -40,6 +40,21 @@ RUNS_DIR_ENV = "PRSA_RUNS_DIR"
 TRACKING_URI_ENV = "MLFLOW_TRACKING_URI"
 ARTIFACT_REL_TAG = "prsa.artifact_location_rel"
 PRSA_EXPERIMENT_TAG = "prsa.experiment"
+EXPERIMENT_KIND_TAG = "mlflow.experimentKind"
+EXPERIMENT_KIND = "custom_model_development"
+
+
+def runs_page_url(experiment_id: str, ui: str | None = None) -> str:
+    """The MLflow UI page of an experiment's runs table.
+
+    MLflow 3 opens an experiment in its GenAI view unless the URL asks for the machine
+    learning one (the ``mlflow.experimentKind`` tag alone does not switch it). ``ui`` is the
+    UI's address: the tracking server's for an ``http(s)`` store, else where ``mlflow ui``
+    serves by default (the README's command).
+    """
+    uri = tracking_uri()
+    base = ui or (uri.rstrip("/") if uri.startswith(("http://", "https://")) else "http://127.0.0.1:5000")
+    return f"{base}/#/experiments/{experiment_id}?workflowType=machine_learning"
 
 
 class TrackingError(PrsaError):
@@ -155,9 +170,14 @@ class Store:
                 if found is not None:
                     if found.lifecycle_stage == "deleted":
                         self.client.restore_experiment(found.experiment_id)
+                    if found.tags.get(EXPERIMENT_KIND_TAG) is None:  # made by an older prsa
+                        self.client.set_experiment_tag(
+                            found.experiment_id, EXPERIMENT_KIND_TAG, EXPERIMENT_KIND
+                        )
                     return str(found.experiment_id)
                 location: str | None = None
-                tags = {PRSA_EXPERIMENT_TAG: name}
+                # the kind makes MLflow (and other tools) treat it as model training, not GenAI
+                tags = {PRSA_EXPERIMENT_TAG: name, EXPERIMENT_KIND_TAG: EXPERIMENT_KIND}
                 if is_embedded(self.uri):
                     rel = Path("artifacts") / _safe_name(name)
                     location = str(runs_dir() / rel)
