@@ -30,6 +30,7 @@ def _register_groups() -> None:
     groups: list[tuple[str, str, str | None]] = [
         ("prsa_cli.cli.worlds", "app", "worlds"),
         ("prsa_cli.cli.bench", "app", "bench"),
+        ("prsa_cli.cli.policies", "app", "policies"),
         ("prsa_cli.cli.experiments", "register", None),
         ("prsa_cli.cli.sweep", "register", None),
         ("prsa_cli.cli.bundle", "register", None),

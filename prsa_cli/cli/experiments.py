@@ -148,17 +148,47 @@ def evaluate(
     task_seed: Annotated[
         int | None, typer.Option("--task-seed", min=0, help="Seed of the task lists (default: the spec's).")
     ] = None,
+    model: Annotated[
+        str | None,
+        typer.Option(
+            "--model",
+            "-m",
+            help="Evaluate a shipped policy (prsa policies list) or a .safetensors policy file.",
+        ),
+    ] = None,
+    out: Annotated[
+        Path | None,
+        typer.Option("--out", "-o", help="With --model: write records, trajectories and figures here."),
+    ] = None,
+    log: Annotated[
+        bool,
+        typer.Option(
+            "--log", help="With --model: also record the evaluation in MLflow (experiment 'policies')."
+        ),
+    ] = False,
 ) -> None:
     """Evaluate runs on each env's fixed task list with the deterministic policy.
 
     Logs an evaluation run under each training run: per-episode records (CSV and
     JSON), trajectories, summary metrics and tables (CSV, Markdown). Prints a table.
+    With --model, evaluates a policy file instead, without any run (unless --log).
     """
     from prsa_cli.errors import InputError
     from prsa_cli.experiments.evaluation import evaluate_runs
 
+    if model is not None:
+        if run or exp:
+            raise InputError(
+                "--model evaluates a policy file; it does not take --run or --exp. Fix: drop one."
+            )
+        _evaluate_model(model, envs, map_, episodes, task_seed, out, log)
+        return
+    if out is not None or log:
+        raise InputError("--out and --log go with --model. Fix: drop them, or give --model NAME.")
     if not run and not exp:
-        raise InputError("give --run ID (repeatable) or --exp NAME. Fix: see prsa runs for run ids.")
+        raise InputError(
+            "give --run ID (repeatable), --exp NAME or --model NAME. Fix: see prsa runs for run ids."
+        )
     console = _console()
     results = evaluate_runs(
         run_ids=run or [],
@@ -173,6 +203,41 @@ def evaluate(
         console.print(result.table)
     for experiment in dict.fromkeys(r.experiment for r in results if r.experiment):
         _print_runs_page(console, experiment)
+
+
+def _evaluate_model(
+    model: str,
+    envs: str,
+    map_: Path | None,
+    episodes: int | None,
+    task_seed: int | None,
+    out: Path | None,
+    log: bool,
+) -> None:
+    from prsa_cli.experiments.model_eval import (
+        POLICIES_EXPERIMENT,
+        evaluate_policy_file,
+        log_policy_evaluation,
+    )
+    from prsa_cli.policies import resolve
+
+    policy = resolve(model)
+    console = _console()
+    if log:
+        eval_run = log_policy_evaluation(
+            policy, envs=envs, map_file=map_, episodes=episodes, task_seed=task_seed, console=console
+        )
+        console.print(
+            f"logged evaluation run {eval_run} in MLflow experiment '{POLICIES_EXPERIMENT}'", highlight=False
+        )
+        _print_runs_page(console, POLICIES_EXPERIMENT)
+        return
+    result = evaluate_policy_file(
+        policy, envs=envs, map_file=map_, episodes=episodes, task_seed=task_seed, out=out, console=console
+    )
+    console.print(result.table)
+    if out is not None:
+        console.print(f"wrote records, trajectories and figures under {out}", highlight=False)
 
 
 def _print_runs_page(console: Console, experiment: str) -> None:

@@ -370,7 +370,7 @@ def _evaluate(store: Store, target: Target, console: Console | None) -> EvalOutc
                         on_episode=lambda _e: advance(1),
                     )
                     env.close()
-                    _write_scenario(out, target, scenario, world, episodes)
+                    write_scenario(out, config.display, spec.seed, scenario, world, episodes)
                     records = [e.record for e in episodes]
                     pooled_records += records
                     per_env[scenario.label] = summary_metrics(records)
@@ -391,7 +391,7 @@ def _evaluate(store: Store, target: Target, console: Console | None) -> EvalOutc
         logger.close()
         store.client.set_terminated(eval_id, status)
         tags.span_children(store, eval_id)
-    table = _rich_summary(config.display, spec.seed, eval_id, per_env, pooled)
+    table = rich_summary(config.display, spec.seed, eval_id, per_env, pooled)
     experiment = target.run.data.tags.get(tags.EXPERIMENT, "")
     return EvalOutcome(target.run.info.run_id, eval_id, config.display, spec.seed, per_env, table, experiment)
 
@@ -426,13 +426,12 @@ def _create_eval_run(store: Store, target: Target) -> str:
     return eval_id
 
 
-def _write_scenario(
-    out: Path, target: Target, scenario: Scenario, world: WorldSpec, episodes: Sequence[Episode]
+def write_scenario(
+    out: Path, display: str, seed: int, scenario: Scenario, world: WorldSpec, episodes: Sequence[Episode]
 ) -> None:
     """One scenario's artifacts: the per-episode records, the trajectories and a figure."""
     from prsa_cli.experiments.figures import draw_eval_trajectories
 
-    config, seed = target.spec.configuration, target.spec.seed
     records = [e.record for e in episodes]
     safe = _safe(scenario.label)
     m.write_records_json(records, out / "records" / f"{safe}.json")
@@ -448,7 +447,7 @@ def _write_scenario(
         out / "figures" / f"{safe}.png",
         world,
         [e.trajectory_json() for e in episodes[:20]],
-        f"{config.display}, seed {seed}, {scenario.label}",
+        f"{display}, seed {seed}, {scenario.label}",
     )
 
 
@@ -489,7 +488,7 @@ def _summary_md(
     return "\n".join(lines) + "\n"
 
 
-def _rich_summary(
+def rich_summary(
     config: str, seed: int, eval_id: str, per_env: dict[str, dict[str, float]], pooled: dict[str, float]
 ) -> RichTable:
     from rich.table import Table as RichTable

@@ -37,6 +37,7 @@ CONFIG_HASH = "prsa.config_hash"
 ALGORITHM = "prsa.algorithm"
 MODE = "prsa.mode"  # trained | evaluation-only | reused
 POLICY_FROM = "prsa.policy_from"  # a reused run: the training run whose policy and curves it took
+POLICY_SHA = "prsa.policy_sha256"  # a shipped-policy run (prsa eval --model --log): its policy file
 SOURCE_RUN = "prsa.source_run"  # eval run -> the train run it evaluated
 ENVS = "prsa.envs"  # eval run: comma-separated env labels
 HOST = "prsa.host"
