@@ -22,7 +22,7 @@ RUN pip install torch==2.13.0 --index-url https://download.pytorch.org/whl/cpu
 WORKDIR /app
 COPY pyproject.toml README.md ./
 COPY prsa_cli ./prsa_cli
-RUN pip install . && rm -rf build prsa.egg-info
+RUN pip install ".[onnx]" && rm -rf build prsa.egg-info
 COPY experiments.toml ./
 
 # Runs are logged with the commit they came from; there is no .git in the image.

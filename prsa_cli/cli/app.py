@@ -34,6 +34,7 @@ def _register_groups() -> None:
         ("prsa_cli.cli.experiments", "register", None),
         ("prsa_cli.cli.sweep", "register", None),
         ("prsa_cli.cli.bundle", "register", None),
+        ("prsa_cli.cli.deploy", "register", None),
     ]
     from prsa_cli.cli.figure import figure
 

@@ -347,6 +347,11 @@ class MaplessNavEnv(gym.Env[ObsType, ActType]):
             info["episode_record"] = self.episode_record(outcome)
         return obs, reward, terminated, truncated, info
 
+    @property
+    def goal(self) -> tuple[float, float]:
+        """The current episode's goal (x, y) [m]."""
+        return self._goal
+
     def render(self) -> NDArray[np.uint8] | None:
         """Top-down RGB image (H, W, 3) of the world, robot, beams, goal and path."""
         if self.render_mode is None:

@@ -297,6 +297,11 @@ class Observation(ABC):
         self._weights = np.ones(self.n_beams)
         self._mode, self._a = self._kernel_mode()
 
+    @property
+    def beam_weights(self) -> FloatArray:
+        """The per-beam weights applied before pooling (PRSA's bearing weights β; ones otherwise)."""
+        return np.asarray(self._weights, dtype=np.float64).copy()
+
     def space(self) -> spaces.Box:
         """The observation space: a float32 Box with per-element bounds."""
         from gymnasium import spaces  # here, so that the configs stay import-light for specs

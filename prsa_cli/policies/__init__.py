@@ -25,6 +25,7 @@ if TYPE_CHECKING:
     from rich.console import Console
 
     from prsa_cli.agents.policy_file import PolicyFile
+    from prsa_cli.experiments.spec import RunSpec
 
 PACKAGE_DIR = Path(__file__).resolve().parent / "shipped"
 DIR_ENV = "PRSA_POLICIES_DIR"  # another catalog folder (tests, a lab's own policies)
@@ -34,6 +35,8 @@ def shipped_dir() -> Path:
     """The catalog folder: ``$PRSA_POLICIES_DIR`` if set, else the package's ``shipped/``."""
     raw = os.environ.get(DIR_ENV)
     return Path(raw).expanduser().resolve() if raw else PACKAGE_DIR
+
+
 NAME_RE = r"^[a-z0-9][a-z0-9._-]{0,63}$"
 
 
@@ -88,39 +91,14 @@ def add_policy(run_id: str, name: str, description: str, console: Console | None
     its SR on the fixed tasks of ``train`` and of its spec's evaluation envs."""
     import re
 
-    from prsa_cli.agents import checkpoint as ckpt
-    from prsa_cli.agents.policy_file import write_policy_file
-    from prsa_cli.experiments.evaluation import MODEL_ARTIFACT
-    from prsa_cli.experiments.spec import load_run_spec
     from prsa_cli.fileio import atomic_write
-    from prsa_cli.tracking import runs as tags
-    from prsa_cli.tracking.store import Store
 
     if not re.match(NAME_RE, name):
         raise InputError(f"--name {name}: use lower-case letters, digits, '.', '_' and '-' (at most 64).")
-    store = Store.open(create=False)
-    run = tags.get_run(store, run_id)
-    if not tags.is_complete(store, run) or run.data.tags.get(tags.RUN_TYPE) != "train":
-        raise NotFoundError(
-            f"run {run_id} is not a finished training run with a final policy (see prsa runs)."
-        )
-    model, spec_path = store.fetch_artifact(run, MODEL_ARTIFACT), store.fetch_artifact(run, "spec.json")
-    if model is None or spec_path is None:
-        raise NotFoundError(f"run {run_id} has no {MODEL_ARTIFACT} or spec.json artifact.")
-    run_spec = load_run_spec(spec_path.read_text(encoding="utf-8"), f"run {run_id}: spec.json")
-    config = run_spec.configuration
-    env = _env_of(run_spec.model_dump(mode="json"), config.env.world.ref)
-    file = f"{name}.safetensors"
-    origin = run.data.tags.get(tags.BUNDLE_ORIGIN, run.info.run_id)
     folder = shipped_dir()
-    write_policy_file(
-        folder / file,
-        ckpt.policy_only(ckpt.load_checkpoint(model)),
-        run_spec=run_spec.model_dump(mode="json"),
-        action_low=env.action_space.low.tolist(),
-        action_high=env.action_space.high.tolist(),
-        source_run=origin,
-    )
+    file = f"{name}.safetensors"
+    run_spec, origin = policy_file_of_run(run_id, folder / file)
+    config = run_spec.configuration
     labels = ["train", *[s.label for s in config.evaluation.envs if s.label != "train"]]
     measured = {label: evaluate_sr(resolve(str(folder / file)), label, console) for label in labels}
     entry = PolicyEntry(
@@ -144,6 +122,40 @@ def add_policy(run_id: str, name: str, description: str, console: Console | None
     doc = {"policies": [e.as_json() for e in sorted(entries, key=lambda e: e.name)]}
     atomic_write(folder / "catalog.json", json.dumps(doc, indent=1, sort_keys=True) + "\n")
     return entry
+
+
+def policy_file_of_run(run_id: str, path: Path) -> tuple[RunSpec, str]:
+    """Write the final policy of training run ``run_id`` as a policy file at ``path``;
+    returns the run's spec and its origin id (the id it had where it was trained)."""
+    from prsa_cli.agents import checkpoint as ckpt
+    from prsa_cli.agents.policy_file import write_policy_file
+    from prsa_cli.experiments.evaluation import MODEL_ARTIFACT
+    from prsa_cli.experiments.spec import load_run_spec
+    from prsa_cli.tracking import runs as tags
+    from prsa_cli.tracking.store import Store
+
+    store = Store.open(create=False)
+    run = tags.get_run(store, run_id)
+    if not tags.is_complete(store, run) or run.data.tags.get(tags.RUN_TYPE) != "train":
+        raise NotFoundError(
+            f"run {run_id} is not a finished training run with a final policy (see prsa runs)."
+        )
+    model, spec_path = store.fetch_artifact(run, MODEL_ARTIFACT), store.fetch_artifact(run, "spec.json")
+    if model is None or spec_path is None:
+        raise NotFoundError(f"run {run_id} has no {MODEL_ARTIFACT} or spec.json artifact.")
+    run_spec = load_run_spec(spec_path.read_text(encoding="utf-8"), f"run {run_id}: spec.json")
+    env = _env_of(run_spec.model_dump(mode="json"), run_spec.configuration.env.world.ref)
+    origin = run.data.tags.get(tags.BUNDLE_ORIGIN, run.info.run_id)
+    write_policy_file(
+        path,
+        ckpt.policy_only(ckpt.load_checkpoint(model)),
+        run_spec=run_spec.model_dump(mode="json"),
+        action_low=env.action_space.low.tolist(),
+        action_high=env.action_space.high.tolist(),
+        source_run=origin,
+    )
+    env.close()
+    return run_spec, origin
 
 
 def _env_of(run_spec: dict[str, Any], world: str) -> Any:
