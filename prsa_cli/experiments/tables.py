@@ -61,7 +61,15 @@ METRICS: dict[str, MetricDef] = {
 }
 
 # ``prsa table N``: the paper's numbering → the experiment declared in experiments.toml
-TABLE_EXPERIMENTS = {"3": "table3", "4": "table4", "7": "fig7", "9": "fig9", "10": "fig10", "11": "fig11"}
+TABLE_EXPERIMENTS = {
+    "3": "table3",
+    "4": "table4",
+    "7": "fig7",
+    "8": "fig8",
+    "9": "fig9",
+    "10": "fig10",
+    "11": "fig11",
+}
 
 
 def metric_value(name: str, records: Sequence[EpisodeRecord]) -> float:

@@ -112,3 +112,16 @@ def test_the_claims_name_configurations_of_experiments_toml() -> None:
         for comparison in claim.comparisons:
             assert {comparison.a, comparison.b} - {None} <= names, (claim.key, comparison)
             assert set(comparison.envs) <= labels, (claim.key, comparison.envs, labels)
+
+
+def test_every_paper_number_names_an_experiment_of_experiments_toml() -> None:
+    """``prsa table N`` / ``prsa figure N`` resolve N through TABLE_EXPERIMENTS (Fig. 8 was missing)."""
+    from pathlib import Path
+
+    from prsa_cli.cli.figure import FIGURES
+    from prsa_cli.experiments.spec import experiment_names
+    from prsa_cli.experiments.tables import TABLE_EXPERIMENTS
+
+    names = set(experiment_names(Path(__file__).resolve().parents[2] / "experiments.toml"))
+    assert {str(n) for n in FIGURES if n != 2} <= set(TABLE_EXPERIMENTS)
+    assert set(TABLE_EXPERIMENTS.values()) <= names
