@@ -146,16 +146,23 @@ def main() -> None:
         regenerate()
         return
     BUNDLES.mkdir(parents=True, exist_ok=True)
+    pending: list[Path] = []  # exported, not yet committed (a regeneration failed)
     while True:
-        written = [p for key in done_configurations() if (p := export(*key)) is not None]
-        if written:
-            regenerate()
-            if args.commit:
-                names = ", ".join(p.stem for p in written)
-                commit(
-                    [*written, *(HERE / g for g in GENERATED)],
-                    f"reproduction: bundle(s) {names}, regenerated",
-                )
+        try:
+            pending += [p for key in done_configurations() if (p := export(*key)) is not None]
+            if pending:
+                regenerate()
+                if args.commit:
+                    names = ", ".join(p.stem for p in pending)
+                    commit(
+                        [*pending, *(HERE / g for g in GENERATED)],
+                        f"reproduction: bundle(s) {names}, regenerated",
+                    )
+                pending = []
+        except SystemExit as exc:  # one failed command: say so, and try again on the next round
+            if not args.watch:
+                raise
+            print(f"{time.strftime('%H:%M:%S')} {exc}", flush=True)
         if not args.watch:
             return
         time.sleep(args.watch)
