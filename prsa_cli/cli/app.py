@@ -35,6 +35,7 @@ def _register_groups() -> None:
         ("prsa_cli.cli.sweep", "register", None),
         ("prsa_cli.cli.bundle", "register", None),
         ("prsa_cli.cli.deploy", "register", None),
+        ("prsa_cli.cli.mission", "register", None),
     ]
     from prsa_cli.cli.figure import figure
 

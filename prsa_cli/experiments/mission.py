@@ -1,0 +1,235 @@
+"""Multi-waypoint missions (paper section 5.5): start at a point, visit targets in order, return.
+
+A mission is a sequence of legs. Leg i starts where the robot is and has waypoint i as its
+goal; when the robot comes within the goal radius, the goal switches to the next waypoint
+and the robot drives on from where it stands (its heading kept, its speed reset: a new
+leg is a new env episode). A leg that ends in a collision or runs out of time (T_max)
+is recorded as a failure, and the robot is then *placed at that waypoint*, heading for
+the next one, and the mission goes on: the paper's "manual intervention", counted as a
+failure.
+
+Per leg and in total: SR, CR, LR, MND (path length [m] of the successful legs), MNT (their
+time [s]) and MNS (eq. 26), from the env's per-episode records.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from prsa_cli.errors import InputError
+
+if TYPE_CHECKING:
+    from prsa_cli.env.metrics import EpisodeRecord
+    from prsa_cli.experiments.spec import ConfigurationSpec
+    from prsa_cli.simulator.geometry import WorldSpec
+
+WAYPOINT_CLEARANCE = 0.4  # [m] free space a waypoint needs around it: > D_COLL (0.35 m)
+PLANNERS = ("apf", "movebase")
+
+
+@dataclass(frozen=True)
+class Leg:
+    index: int
+    start: tuple[float, float, float]  # [m, m, rad]
+    goal: tuple[float, float]  # [m]
+    record: EpisodeRecord
+    xy: list[tuple[float, float]]
+    intervention: bool  # the robot was placed at the goal afterwards (the leg failed)
+
+
+@dataclass(frozen=True)
+class MissionResult:
+    world: str
+    policy: str
+    waypoints: list[tuple[float, float]]
+    legs: list[Leg]
+    totals: dict[str, float]
+
+
+def parse_waypoints(text: str, *, close_loop: bool = True) -> list[tuple[float, float]]:
+    """``"x,y;x,y;..."`` [m] → points; the first is the start. ``close_loop`` appends the start
+    again unless the list already ends there (a mission returns)."""
+    points: list[tuple[float, float]] = []
+    for i, part in enumerate(p for p in text.replace(" ", "").split(";") if p):
+        fields = part.split(",")
+        try:
+            if len(fields) != 2:
+                raise ValueError
+            x, y = float(fields[0]), float(fields[1])
+        except ValueError:
+            raise InputError(
+                f"--waypoints: waypoint {i + 1} '{part}' is not 'x,y' in metres. "
+                'Fix: write them as "x1,y1;x2,y2;...", e.g. "1,1;4,1;4,3".'
+            ) from None
+        if not (math.isfinite(x) and math.isfinite(y)):
+            raise InputError(
+                f"--waypoints: waypoint {i + 1} '{part}' is not finite. Fix: give numbers in metres."
+            )
+        points.append((x, y))
+    if len(points) < 2:
+        raise InputError(
+            f"--waypoints: a mission needs a start and at least one target, got {len(points)} point(s). "
+            'Fix: give at least two, e.g. "1,1;4,1".'
+        )
+    if close_loop and math.dist(points[0], points[-1]) > 1e-9:
+        points.append(points[0])
+    return points
+
+
+def check_waypoints(world: WorldSpec, points: Sequence[tuple[float, float]], source: str) -> None:
+    """Every waypoint inside the map and at least WAYPOINT_CLEARANCE from every obstacle."""
+    from prsa_cli.simulator.tasks import static_distance
+
+    x0, y0, x1, y1 = world.bounds
+    problems = []
+    clearance = static_distance(world, np.asarray(points, dtype=np.float64))
+    for i, ((x, y), free) in enumerate(zip(points, clearance.tolist(), strict=True)):
+        if not (x0 <= x <= x1 and y0 <= y <= y1):
+            limits = f"x in [{x0:g}, {x1:g}], y in [{y0:g}, {y1:g}]"
+            problems.append(f"waypoint {i + 1} ({x:g}, {y:g}) is off the map ({limits})")
+        elif free < WAYPOINT_CLEARANCE:
+            where = "inside an obstacle" if free < 0 else f"{free:.2f} m from an obstacle"
+            problems.append(
+                f"waypoint {i + 1} ({x:g}, {y:g}) is {where}; it needs {WAYPOINT_CLEARANCE} m of free space"
+            )
+    if problems:
+        raise InputError(
+            f"--waypoints on {source}: " + "; ".join(problems) + ". Fix: move them into free space "
+            "(prsa worlds show WORLD_OR_MAP --out map.png draws the map with its axes)."
+        )
+
+
+def planner_configuration(kind: str) -> ConfigurationSpec:
+    """A configuration that runs planner ``kind`` (evaluation only) with the default env."""
+    from prsa_cli.experiments.spec import ConfigurationSpec
+
+    return ConfigurationSpec.model_validate(
+        {
+            "name": kind,
+            "algorithm": {"kind": kind},
+            "training": {"total_steps": 1},
+            "evaluation": {"envs": [{"label": "train", "world": {"kind": "builtin", "name": "train"}}]},
+        }
+    )
+
+
+def run_mission(
+    world: WorldSpec,
+    world_name: str,
+    policy_name: str,
+    waypoints: Sequence[tuple[float, float]],
+    *,
+    max_leg_steps: int | None = None,
+    seed: int = 0,
+) -> MissionResult:
+    """Drive ``policy_name`` (a shipped policy, a policy file, or ``apf`` / ``movebase``) through
+    the waypoints in order; see the module docstring for failures."""
+    from prsa_cli.env import metrics as m
+    from prsa_cli.experiments.evaluation import make_env, make_policy
+    from prsa_cli.simulator.geometry import Pose, Task
+
+    if policy_name in PLANNERS:
+        config = planner_configuration(policy_name)
+        policy_file = None
+    else:
+        from prsa_cli.experiments.spec import RunSpec
+        from prsa_cli.policies import resolve
+
+        policy_file = resolve(policy_name)
+        config = RunSpec.model_validate(policy_file.run_spec).configuration
+    if max_leg_steps is not None:
+        config = config.model_copy(
+            update={"env": config.env.model_copy(update={"max_episode_steps": max_leg_steps})}
+        )
+    env = make_env(config, world, seed=seed)
+    if policy_file is not None:
+        from prsa_cli.agents.policy_file import load_policy_file
+
+        policy: Any = load_policy_file(policy_file, env)
+    else:
+        policy = make_policy(config, None, env)
+    legs: list[Leg] = []
+    pose = (*waypoints[0], _heading(waypoints[0], waypoints[1]))
+    for i, goal in enumerate(waypoints[1:], start=1):
+        task = Task(start=Pose(*pose), goal=goal)
+        obs, _ = env.reset(seed=seed + i, options={"task": task, "task_id": i})
+        policy.reset(env)
+        xy = [(float(pose[0]), float(pose[1]))]
+        while True:
+            obs, _, terminated, truncated, info = env.step(policy.act(obs, env))
+            x, y, theta = env.sim.pose
+            xy.append((float(x), float(y)))
+            if terminated or truncated:
+                break
+        record = info["episode_record"]
+        failed = record.outcome != "success"
+        legs.append(Leg(i, (float(pose[0]), float(pose[1]), float(pose[2])), goal, record, xy, failed))
+        if failed:  # manual intervention: placed at the waypoint, facing the next one
+            after = waypoints[i + 1] if i + 1 < len(waypoints) else goal
+            pose = (*goal, _heading(goal, after) if after != goal else float(theta))
+        else:
+            pose = (float(x), float(y), float(theta))
+    env.close()
+    records = [leg.record for leg in legs]
+    summary = m.summarize(records)
+    interventions = float(sum(leg.intervention for leg in legs))
+    totals = {"SR": summary.sr, "CR": summary.cr, "LR": summary.lr, "MND": summary.mnd, "MNT": summary.mnt}
+    totals |= {"MNS": summary.mns, "legs": float(len(legs)), "interventions": interventions}
+    return MissionResult(world_name, policy_name, list(waypoints), legs, totals)
+
+
+def _heading(a: tuple[float, float], b: tuple[float, float]) -> float:
+    return math.atan2(b[1] - a[1], b[0] - a[0])
+
+
+def draw_mission(result: MissionResult, world: WorldSpec, out: Path) -> Path:
+    """The mission's legs on the map: green succeeded, red collided, purple ran out of time;
+    dashed black: the manual intervention after a failed leg."""
+    from prsa_cli.experiments.figures import _plt, _save, draw_world
+
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(6, 6))
+    draw_world(ax, world)
+    colors = {"success": "tab:green", "collision": "tab:red", "lost": "tab:purple"}
+    for leg in result.legs:
+        xy = np.asarray(leg.xy)
+        ax.plot(xy[:, 0], xy[:, 1], color=colors.get(leg.record.outcome, "k"), lw=1.4)
+        if leg.intervention:
+            ax.plot([xy[-1, 0], leg.goal[0]], [xy[-1, 1], leg.goal[1]], "k--", lw=1.0)
+    for i, (x, y) in enumerate(result.waypoints[:-1] if _closed(result) else result.waypoints):
+        ax.plot([x], [y], marker="o", color="tab:blue", ms=7)
+        ax.annotate(str(i), (x, y), textcoords="offset points", xytext=(5, 5), fontsize=8)
+    t = result.totals
+    ax.set_title(
+        f"{result.policy} on {result.world}: {int(t['legs'])} legs, SR {100 * t['SR']:.0f} %, "
+        f"{int(t['interventions'])} intervention(s)",
+        fontsize=8,
+    )
+    rows = [leg_row(leg) for leg in result.legs]
+    return _save(fig, out, rows)
+
+
+def _closed(result: MissionResult) -> bool:
+    return len(result.waypoints) > 2 and math.dist(result.waypoints[0], result.waypoints[-1]) < 1e-9
+
+
+def leg_row(leg: Leg) -> dict[str, Any]:
+    r = leg.record
+    return {
+        "leg": leg.index,
+        "from_x": leg.start[0],
+        "from_y": leg.start[1],
+        "goal_x": leg.goal[0],
+        "goal_y": leg.goal[1],
+        "outcome": r.outcome,
+        "path_m": r.path_length,
+        "time_s": r.time,
+        "score": r.score,
+        "intervention": leg.intervention,
+    }
