@@ -119,9 +119,7 @@ def export_runs(
             _add_run(store, writer, run, full, Path(tmp) / run.info.run_id)
             kind = run.data.tags.get(tags.RUN_TYPE, "other")
             counts[kind] = counts.get(kind, 0) + 1
-    from prsa_cli.tracking.provenance import git_state
-
-    size = writer.write(out, experiments=[experiment], runs=list(chosen), full=full, commit=git_state()[0])
+    size = writer.write(out, experiments=[experiment], runs=list(chosen), full=full)
     return ExportReport(out, experiment, counts, [r.info.run_id for r in unfinished], size)
 
 

@@ -80,7 +80,7 @@ class Manifest(_Strict):
     format: Literal["prsa-bundle"]
     version: int
     created_utc: str
-    prsa_git_commit: str
+    prsa_version: str  # of the exporter (each run's own tags keep the commit it was trained at)
     full: bool
     experiments: list[str]
     runs: list[str]
@@ -305,7 +305,9 @@ class BundleWriter:
     def add_json(self, name: str, doc: Any) -> None:
         self.add(name, (json.dumps(doc, indent=1, sort_keys=True) + "\n").encode())
 
-    def write(self, out: Path, *, experiments: list[str], runs: list[str], full: bool, commit: str) -> int:
+    def write(self, out: Path, *, experiments: list[str], runs: list[str], full: bool) -> int:
+        from prsa_cli import __version__ as prsa_version
+
         members = {
             name: MemberInfo(size=len(data), sha256=hashlib.sha256(data).hexdigest())
             for name, data in sorted(self._members.items())
@@ -314,7 +316,7 @@ class BundleWriter:
             format=BUNDLE_FORMAT,
             version=BUNDLE_VERSION,
             created_utc="",  # left empty: the same runs must give the same bytes
-            prsa_git_commit=commit,
+            prsa_version=prsa_version,
             full=full,
             experiments=sorted(experiments),
             runs=sorted(runs),
@@ -500,7 +502,7 @@ def _read_manifest(data: bytes, where: str) -> Manifest:
         raise _bad(
             where,
             f"bundle format version {version!r}; this prsa reads version {BUNDLE_VERSION}",
-            "import it with the prsa version that wrote it (see the manifest's prsa_git_commit), "
+            "import it with the prsa version that wrote it (see the manifest's prsa_version), "
             "or export it again with this one",
         )
     try:
