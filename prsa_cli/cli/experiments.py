@@ -117,6 +117,22 @@ def _print_results(console: Console, results: list[Any]) -> None:
 
 
 # =========================================================================== eval
+ModelOption = Annotated[
+    str | None,
+    typer.Option(
+        "--model", "-m", help="Evaluate a shipped policy (prsa policies list) or a .safetensors policy file."
+    ),
+]
+ModelOutOption = Annotated[
+    Path | None,
+    typer.Option("--out", "-o", help="With --model: write records, trajectories and figures here."),
+]
+ModelLogOption = Annotated[
+    bool,
+    typer.Option("--log", help="With --model: also record the evaluation in MLflow (experiment 'policies')."),
+]
+
+
 @friendly_errors
 def evaluate(
     run: Annotated[
@@ -148,24 +164,9 @@ def evaluate(
     task_seed: Annotated[
         int | None, typer.Option("--task-seed", min=0, help="Seed of the task lists (default: the spec's).")
     ] = None,
-    model: Annotated[
-        str | None,
-        typer.Option(
-            "--model",
-            "-m",
-            help="Evaluate a shipped policy (prsa policies list) or a .safetensors policy file.",
-        ),
-    ] = None,
-    out: Annotated[
-        Path | None,
-        typer.Option("--out", "-o", help="With --model: write records, trajectories and figures here."),
-    ] = None,
-    log: Annotated[
-        bool,
-        typer.Option(
-            "--log", help="With --model: also record the evaluation in MLflow (experiment 'policies')."
-        ),
-    ] = False,
+    model: ModelOption = None,
+    out: ModelOutOption = None,
+    log: ModelLogOption = False,
 ) -> None:
     """Evaluate runs on each env's fixed task list with the deterministic policy.
 
