@@ -232,3 +232,15 @@ def mlflow_server(fast_tmp: Path, store_template: Path) -> Iterator[str]:
             proc.wait(timeout=30)
         except subprocess.TimeoutExpired:
             os.killpg(proc.pid, signal.SIGKILL)
+
+
+def invoke(*args: str, code: int = 0) -> str:
+    """Run ``prsa ARGS`` in-process; check the exit code and that no traceback was shown."""
+    from typer.testing import CliRunner
+
+    from prsa_cli.cli.app import app
+
+    result = CliRunner().invoke(app, list(args))
+    assert result.exit_code == code, result.output
+    assert "Traceback" not in result.output
+    return result.output

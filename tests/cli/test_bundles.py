@@ -27,15 +27,9 @@ from prsa_cli.cli.app import app
 from prsa_cli.env import metrics as m
 from prsa_cli.tracking import bundle_format as bf
 from tests.cli.conftest import TINY_SPEC
+from tests.cli.conftest import invoke as _invoke
 
 pytestmark = pytest.mark.timeout(600)
-
-
-def _invoke(*args: str) -> str:
-    result = CliRunner().invoke(app, list(args))
-    assert result.exit_code == 0, result.output
-    assert "Traceback" not in result.output
-    return result.output
 
 
 @dataclass(frozen=True)

@@ -10,19 +10,11 @@ import math
 from pathlib import Path
 
 import pytest
-from typer.testing import CliRunner
 
-from prsa_cli.cli.app import app
 from prsa_cli.experiments.mission import parse_waypoints
+from tests.cli.conftest import invoke as _invoke
 
 pytestmark = pytest.mark.timeout(600)
-
-
-def _invoke(*args: str, code: int = 0) -> str:
-    result = CliRunner().invoke(app, list(args))
-    assert result.exit_code == code, result.output
-    assert "Traceback" not in result.output
-    return result.output
 
 
 def test_an_apf_mission_visits_every_waypoint_and_returns(tmp_path: Path) -> None:

@@ -9,20 +9,12 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-from typer.testing import CliRunner
 
-from prsa_cli.cli.app import app
 from prsa_cli.env import metrics as m
 from tests.cli.conftest import TINY_SPEC
+from tests.cli.conftest import invoke as _invoke
 
 pytestmark = pytest.mark.timeout(600)
-
-
-def _invoke(*args: str, code: int = 0) -> str:
-    result = CliRunner().invoke(app, list(args))
-    assert result.exit_code == code, result.output
-    assert "Traceback" not in result.output
-    return result.output
 
 
 @pytest.fixture(scope="module")

@@ -14,6 +14,7 @@ from typer.testing import CliRunner
 
 from prsa_cli.cli.app import app
 from tests.cli.conftest import TINY_SPEC
+from tests.cli.conftest import invoke as _invoke
 
 SHARED = (
     TINY_SPEC
@@ -50,13 +51,6 @@ label = "IRSAC (tiny's policy)"
 policy_from = "tiny/irsac"
 """
 )
-
-
-def _invoke(*args: str, code: int = 0) -> str:
-    result = CliRunner().invoke(app, list(args))
-    assert result.exit_code == code, result.output
-    assert "Traceback" not in result.output
-    return result.output
 
 
 def test_reused_runs_take_the_policy_and_curves_and_train_nothing(seeded_store: Path, tmp_path: Path) -> None:
