@@ -41,6 +41,15 @@ def _check(ok: bool, field: str, problem: str, fix: str) -> None:
         raise input_error(None, field, problem, fix)
 
 
+def nearest_beams(n_sensor: int, n_seen: int) -> NDArray[np.intp]:
+    """For each of ``n_seen`` beams spread over the field of view, the index of the sensor beam
+    (of ``n_sensor``, same field of view, right to left) nearest in bearing."""
+    if n_seen == 1 or n_sensor == 1:
+        return np.full(n_seen, (n_sensor - 1) // 2, dtype=np.intp)
+    fraction = np.linspace(0.0, 1.0, n_seen)
+    return np.rint(fraction * (n_sensor - 1)).astype(np.intp)
+
+
 class MaplessNavEnv(gym.Env[ObsType, ActType]):
     r"""Drive a differential-drive robot to a goal point using only its LiDAR, goal bearing and velocity.
 
@@ -141,6 +150,13 @@ class MaplessNavEnv(gym.Env[ObsType, ActType]):
     * ``robot``, ``lidar``: override the paper's robot and LiDAR (``lidar_noise`` then
       sets the noise of ``lidar``); ``dt``: control period [s] (default 0.1);
       ``risk_distance``: D_risk of R_I, eq. (25) [m] (default 0.6).
+    * ``v_cap``: cap on the commanded linear speed [m/s] after eq. (13) (the real robot of
+      section 5.5 runs at 0.25 m/s); the observation still normalises v by ``robot.v_max``,
+      as in training. None: no cap.
+    * ``scan_beams``: the observation sees the scan resampled to this many beams, each the
+      sensor beam nearest in bearing over the same field of view: a Raw policy trained on
+      190 beams driving a 731-beam LiDAR. Pooled observations need none (give them
+      ``sectors`` instead). None: the observation sees every beam.
 
     ## Version History
 
@@ -165,6 +181,8 @@ class MaplessNavEnv(gym.Env[ObsType, ActType]):
         lidar: LidarConfig | None = None,
         dt: float = 0.1,
         risk_distance: float = 0.6,
+        v_cap: float | None = None,
+        scan_beams: int | None = None,
     ) -> None:
         self._check_arguments(max_episode_steps, lidar_noise, dynamic_speed, goal_radius, dt, risk_distance)
         _check(
@@ -178,7 +196,21 @@ class MaplessNavEnv(gym.Env[ObsType, ActType]):
         self.robot = robot if robot is not None else RobotConfig()
         base_lidar = lidar if lidar is not None else LidarConfig()
         self.lidar = base_lidar.model_copy(update={"noise_std": lidar_noise}) if lidar_noise else base_lidar
-        self.obs_strategy = make_observation(observation, self.lidar, self.robot)
+        _check(v_cap is None or v_cap > 0.0, "v_cap", f"must be > 0 m/s, got {v_cap}", "use e.g. 0.25")
+        _check(
+            scan_beams is None or scan_beams >= 1,
+            "scan_beams",
+            f"must be >= 1, got {scan_beams}",
+            "use e.g. 190",
+        )
+        self.v_cap = None if v_cap is None else float(v_cap)  # [m/s] cap on the commanded linear speed
+        # scan_beams: the observation sees the scan resampled (nearest bearing) to this many beams over
+        # the same field of view, e.g. a Raw policy trained on 190 beams driving a 731-beam LiDAR
+        seen = (
+            self.lidar if scan_beams is None else self.lidar.model_copy(update={"n_beams": int(scan_beams)})
+        )
+        self._scan_index = None if scan_beams is None else nearest_beams(self.lidar.n_beams, int(scan_beams))
+        self.obs_strategy = make_observation(observation, seen, self.robot)
         self.reward_strategy = make_reward(reward, self.lidar)
         self.sim = Simulator(self.world, self.robot, self.lidar, dt=dt, dynamic_speed=dynamic_speed)
         self.sampler = TaskSampler(self.world)
@@ -300,7 +332,8 @@ class MaplessNavEnv(gym.Env[ObsType, ActType]):
             "running", d_goal, phi_goal, d_min, risk_index(d_min, sim.collided, self.risk_distance, D_COLL),
             dict.fromkeys(self.reward_strategy.components, 0.0),
         )  # fmt: skip
-        return self.obs_strategy.observe(sim.ranges, d_goal, phi_goal, sim.v, sim.w), info
+        ranges = sim.ranges if self._scan_index is None else sim.ranges[self._scan_index]
+        return self.obs_strategy.observe(ranges, d_goal, phi_goal, sim.v, sim.w), info
 
     def step(self, action: ActType) -> tuple[ObsType, SupportsFloat, bool, bool, dict[str, Any]]:
         """Apply one action for ``dt``; see the class docstring for the episode end and ``info``."""
@@ -309,6 +342,8 @@ class MaplessNavEnv(gym.Env[ObsType, ActType]):
         a_v, a_w = self._parse_action(action)
         robot = self.robot
         v_cmd, w_cmd = action_to_velocity(a_v, a_w, robot.v_min, robot.v_max, robot.w_max)  # eq. (13)
+        if self.v_cap is not None and v_cmd > self.v_cap:
+            v_cmd = self.v_cap
 
         sim = self.sim
         x0, y0, _ = sim.pose
@@ -340,7 +375,8 @@ class MaplessNavEnv(gym.Env[ObsType, ActType]):
 
         terminated = outcome == "collision" or outcome == "success"
         truncated = outcome == "lost"
-        obs = self.obs_strategy.observe(sim.ranges, d_goal, phi_goal, sim.v, sim.w)
+        ranges = sim.ranges if self._scan_index is None else sim.ranges[self._scan_index]
+        obs = self.obs_strategy.observe(ranges, d_goal, phi_goal, sim.v, sim.w)
         info = self._info(outcome, d_goal, phi_goal, d_min, r_i, parts, bearing)
         if terminated or truncated:
             self._done = True

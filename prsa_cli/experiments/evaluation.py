@@ -87,20 +87,43 @@ def make_env(
     *,
     dynamic_speed: float | None = None,
     seed: int | None = None,
+    scenario: Scenario | None = None,
 ) -> MaplessNavEnv:
-    """The navigation env of a configuration, in ``world`` (a scenario's speed overrides the env's)."""
+    """The navigation env of a configuration, in ``world``; a scenario's speed overrides the env's,
+    and its sensor, speed cap and T_max (``lidar_beams``, ``v_cap``, ``max_episode_steps``) apply."""
     from prsa_cli.env.nav_env import MaplessNavEnv
+    from prsa_cli.simulator.lidar import LidarConfig
 
     env = config.env
     kwargs: dict[str, Any] = {}
     if env.goal_radius is not None:
         kwargs["goal_radius"] = env.goal_radius
     speed = dynamic_speed if dynamic_speed is not None else env.dynamic_speed
+    observation: Any = config.observation
+    t_max = env.max_episode_steps
+    if scenario is not None:
+        if scenario.dynamic_speed is not None and dynamic_speed is None:
+            speed = scenario.dynamic_speed
+        if scenario.max_episode_steps is not None:
+            t_max = scenario.max_episode_steps
+        if scenario.v_cap is not None:
+            kwargs["v_cap"] = scenario.v_cap
+        if scenario.lidar_beams is not None:
+            trained = LidarConfig()
+            kwargs["lidar"] = trained.model_copy(update={"n_beams": scenario.lidar_beams})
+            if observation.kind == "raw":
+                kwargs["scan_beams"] = trained.n_beams  # every training bearing, from the nearest beam
+            else:  # the same sectors over the same angles, each pooling more beams
+                from prsa_cli.env.observations import make_observation
+
+                sectors = make_observation(observation, trained).scan_size
+                fields = observation.model_dump(exclude={"k", "sectors"})
+                observation = {**fields, "sectors": sectors, "strict_pooling": False}
     return MaplessNavEnv(
         world=world,
-        observation=config.observation,
+        observation=observation,
         reward=config.reward,
-        max_episode_steps=env.max_episode_steps,
+        max_episode_steps=t_max,
         lidar_noise=env.lidar_noise,
         dynamic_speed=speed,
         seed=seed,
@@ -148,6 +171,41 @@ def run_tasks(
             if on_episode is not None:
                 on_episode(episode)
     return out
+
+
+def run_scenario(
+    env: MaplessNavEnv,
+    policy: Any,
+    scenario: Scenario,
+    world: WorldSpec,
+    *,
+    episodes: int,
+    task_seed: int,
+    repeats: int = 1,
+    on_episode: Callable[[Episode], None] | None = None,
+) -> list[Episode]:
+    """A scenario's episodes: its fixed task list (``repeats`` times), or with ``waypoints`` its
+    mission, one episode per leg (:mod:`prsa_cli.experiments.mission`), ``repeats`` times."""
+    if scenario.waypoints is None:
+        tasks = fixed_tasks(world, episodes, task_seed)
+        return run_tasks(env, policy, tasks, repeats=repeats, seed=task_seed, on_episode=on_episode)
+    from prsa_cli.experiments.mission import drive_legs
+
+    out: list[Episode] = []
+    for repeat in range(repeats):
+        for leg in drive_legs(env, policy, scenario.waypoints, seed=task_seed + 1000 * repeat):
+            episode = Episode(
+                leg.record, repeat, leg.xy, "placed at the waypoint" if leg.intervention else None
+            )
+            out.append(episode)
+            if on_episode is not None:
+                on_episode(episode)
+    return out
+
+
+def scenario_episodes(scenario: Scenario, episodes: int) -> int:
+    """Episodes one pass over ``scenario`` runs: its task list, or its mission's legs."""
+    return episodes if scenario.waypoints is None else len(scenario.waypoints) - 1
 
 
 def summary_metrics(records: Sequence[EpisodeRecord]) -> dict[str, float]:
@@ -354,19 +412,21 @@ def _evaluate(store: Store, target: Target, console: Console | None) -> EvalOutc
             for folder in ("records", "trajectories", "figures"):
                 (out / folder).mkdir()
             policy = None
-            total = len(target.scenarios) * target.episodes * target.repeats
+            total = sum(scenario_episodes(sc, target.episodes) for sc in target.scenarios) * target.repeats
             with _EvalProgress(console, f"eval {config.display} s{spec.seed}", total) as advance:
                 for scenario in target.scenarios:
                     world = load_scenario_world(scenario)
-                    env = make_env(config, world, dynamic_speed=scenario.dynamic_speed, seed=target.task_seed)
+                    env = make_env(config, world, seed=target.task_seed, scenario=scenario)
                     if policy is None:  # one policy for every scenario (a model is loaded once)
                         policy = make_policy(config, target.model, env)
-                    episodes = run_tasks(
+                    episodes = run_scenario(
                         env,
                         policy,
-                        fixed_tasks(world, target.episodes, target.task_seed),
+                        scenario,
+                        world,
+                        episodes=target.episodes,
+                        task_seed=target.task_seed,
                         repeats=target.repeats,
-                        seed=target.task_seed,
                         on_episode=lambda _e: advance(1),
                     )
                     env.close()

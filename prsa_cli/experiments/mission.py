@@ -26,6 +26,7 @@ from prsa_cli.errors import InputError
 
 if TYPE_CHECKING:
     from prsa_cli.env.metrics import EpisodeRecord
+    from prsa_cli.env.nav_env import MaplessNavEnv
     from prsa_cli.experiments.spec import ConfigurationSpec
     from prsa_cli.simulator.geometry import WorldSpec
 
@@ -132,7 +133,6 @@ def run_mission(
     the waypoints in order; see the module docstring for failures."""
     from prsa_cli.env import metrics as m
     from prsa_cli.experiments.evaluation import make_env, make_policy
-    from prsa_cli.simulator.geometry import Pose, Task
 
     if policy_name in PLANNERS:
         config = planner_configuration(policy_name)
@@ -154,11 +154,26 @@ def run_mission(
         policy: Any = load_policy_file(policy_file, env)
     else:
         policy = make_policy(config, None, env)
+    legs = drive_legs(env, policy, waypoints, seed=seed)
+    env.close()
+    records = [leg.record for leg in legs]
+    summary = m.summarize(records)
+    interventions = float(sum(leg.intervention for leg in legs))
+    totals = {"SR": summary.sr, "CR": summary.cr, "LR": summary.lr, "MND": summary.mnd, "MNT": summary.mnt}
+    totals |= {"MNS": summary.mns, "legs": float(len(legs)), "interventions": interventions}
+    return MissionResult(world_name, policy_name, list(waypoints), legs, totals)
+
+
+def drive_legs(
+    env: MaplessNavEnv, policy: Any, waypoints: Sequence[tuple[float, float]], *, seed: int = 0
+) -> list[Leg]:
+    """The legs of a mission in ``env`` (one episode each); see the module docstring."""
+    from prsa_cli.simulator.geometry import Pose, Task
+
     legs: list[Leg] = []
     pose = (*waypoints[0], _heading(waypoints[0], waypoints[1]))
     for i, goal in enumerate(waypoints[1:], start=1):
-        task = Task(start=Pose(*pose), goal=goal)
-        obs, _ = env.reset(seed=seed + i, options={"task": task, "task_id": i})
+        obs, _ = env.reset(seed=seed + i, options={"task": Task(start=Pose(*pose), goal=goal), "task_id": i})
         policy.reset(env)
         xy = [(float(pose[0]), float(pose[1]))]
         while True:
@@ -175,13 +190,7 @@ def run_mission(
             pose = (*goal, _heading(goal, after) if after != goal else float(theta))
         else:
             pose = (float(x), float(y), float(theta))
-    env.close()
-    records = [leg.record for leg in legs]
-    summary = m.summarize(records)
-    interventions = float(sum(leg.intervention for leg in legs))
-    totals = {"SR": summary.sr, "CR": summary.cr, "LR": summary.lr, "MND": summary.mnd, "MNT": summary.mnt}
-    totals |= {"MNS": summary.mns, "legs": float(len(legs)), "interventions": interventions}
-    return MissionResult(world_name, policy_name, list(waypoints), legs, totals)
+    return legs
 
 
 def _heading(a: tuple[float, float], b: tuple[float, float]) -> float:

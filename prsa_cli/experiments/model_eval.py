@@ -19,12 +19,11 @@ from typing import TYPE_CHECKING
 
 from prsa_cli.experiments.evaluation import (
     Episode,
-    fixed_tasks,
     load_scenario_world,
     make_env,
     parse_envs,
     rich_summary,
-    run_tasks,
+    run_scenario,
     summary_metrics,
     write_scenario,
 )
@@ -71,10 +70,10 @@ def evaluate_policy_file(
     all_episodes: dict[str, list[Episode]] = {}
     for scenario in scenarios:
         world = load_scenario_world(scenario)
-        env = make_env(config, world, dynamic_speed=scenario.dynamic_speed, seed=seed)
+        env = make_env(config, world, seed=seed, scenario=scenario)
         agent = load_policy_file(policy, env)
-        done = run_tasks(
-            env, agent, fixed_tasks(world, n, seed), repeats=config.evaluation.repeats, seed=seed
+        done = run_scenario(
+            env, agent, scenario, world, episodes=n, task_seed=seed, repeats=config.evaluation.repeats
         )
         env.close()
         all_episodes[scenario.label] = done

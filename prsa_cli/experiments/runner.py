@@ -487,7 +487,7 @@ class _Tracker:
             self._eval_envs = []
             for scenario in self.training.eval_envs:
                 world = load_scenario_world(scenario)
-                env = make_env(config, world, dynamic_speed=scenario.dynamic_speed, seed=0)
+                env = make_env(config, world, seed=0, scenario=scenario)
                 tasks = fixed_tasks(world, self.training.eval_episodes, config.evaluation.task_seed)
                 self._eval_envs.append((scenario.label, env, tasks))
         out: dict[str, float] = {}

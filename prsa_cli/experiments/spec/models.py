@@ -135,6 +135,32 @@ class Scenario(_Strict):
     label: str = Field(pattern=r"^[A-Za-z0-9][A-Za-z0-9_.@+-]{0,63}$")
     world: WorldRef
     dynamic_speed: float | None = Field(None, ge=0.0, le=5.0, description="[m/s]")
+    lidar_beams: int | None = Field(
+        None,
+        ge=2,
+        le=100_000,
+        description="beams of the evaluation LiDAR over the training field of view (the paper's robot: 731); "
+        "pooled observations keep the training sectors, Raw sees the nearest beam of each training bearing",
+    )
+    v_cap: float | None = Field(None, gt=0.0, le=5.0, description="cap on the commanded linear speed [m/s]")
+    max_episode_steps: int | None = Field(
+        None, ge=1, le=1_000_000, description="T_max here [steps] (a leg's)"
+    )
+    waypoints: list[tuple[float, float]] | None = Field(
+        None,
+        min_length=2,
+        max_length=1000,
+        description="[m] a mission instead of the fixed task list: the start, then each waypoint in order",
+    )
+
+    @model_serializer(mode="wrap")
+    def _omit_unset(self, handler: SerializerFunctionWrapHandler) -> dict[str, Any]:
+        # the fields added after the first runs are left out when unset: older spec hashes stay valid
+        data: dict[str, Any] = handler(self)
+        for key in ("lidar_beams", "v_cap", "max_episode_steps", "waypoints"):
+            if data.get(key) is None:
+                data.pop(key, None)
+        return data
 
     @model_validator(mode="before")
     @classmethod
@@ -202,6 +228,16 @@ class TrainingSpec(_Strict):
         if late:
             raise ValueError(f"milestones {late} lie beyond total_steps = {self.total_steps}")
         return self
+
+    @field_validator("eval_envs")
+    @classmethod
+    def _no_missions(cls, envs: list[Scenario]) -> list[Scenario]:
+        missions = [s.label for s in envs if s.waypoints is not None]
+        if missions:
+            raise ValueError(
+                f"periodic evaluation runs task lists, not missions: drop the waypoints of {missions}"
+            )
+        return envs
 
 
 class EvaluationSpec(_Strict):
