@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 
@@ -49,7 +49,11 @@ def mission(
     points = parse_waypoints(waypoints, close_loop=not no_return)
     spec = load_world(world)
     check_waypoints(spec, points, world)
-    result = run_mission(spec, world, policy, points, max_leg_steps=max_leg_steps, seed=seed)
+    from prsa_cli.experiments.mission import PLANNERS
+    from prsa_cli.policies import resolve
+
+    driver = policy if policy in PLANNERS else resolve(policy)
+    result = run_mission(spec, world, driver, points, max_leg_steps=max_leg_steps, seed=seed)
     draw_mission(result, spec, out)
     if json_:
         print_json(
@@ -63,6 +67,10 @@ def mission(
             }
         )
         return
+    _print_mission(result, world, policy, out)
+
+
+def _print_mission(result: Any, world: str, policy: str, out: Path) -> None:
     from rich.console import Console
     from rich.table import Table
 

@@ -189,7 +189,7 @@ def run_scenario(
     if scenario.waypoints is None:
         tasks = fixed_tasks(world, episodes, task_seed)
         return run_tasks(env, policy, tasks, repeats=repeats, seed=task_seed, on_episode=on_episode)
-    from prsa_cli.experiments.mission import drive_legs
+    from prsa_cli.experiments.legs import drive_legs
 
     out: list[Episode] = []
     for repeat in range(repeats):

@@ -25,23 +25,14 @@ import numpy as np
 from prsa_cli.errors import InputError
 
 if TYPE_CHECKING:
-    from prsa_cli.env.metrics import EpisodeRecord
-    from prsa_cli.env.nav_env import MaplessNavEnv
+    from prsa_cli.agents.policy_file import PolicyFile
     from prsa_cli.experiments.spec import ConfigurationSpec
     from prsa_cli.simulator.geometry import WorldSpec
 
+from prsa_cli.experiments.legs import Leg, drive_legs
+
 WAYPOINT_CLEARANCE = 0.4  # [m] free space a waypoint needs around it: > D_COLL (0.35 m)
 PLANNERS = ("apf", "movebase")
-
-
-@dataclass(frozen=True)
-class Leg:
-    index: int
-    start: tuple[float, float, float]  # [m, m, rad]
-    goal: tuple[float, float]  # [m]
-    record: EpisodeRecord
-    xy: list[tuple[float, float]]
-    intervention: bool  # the robot was placed at the goal afterwards (the leg failed)
 
 
 @dataclass(frozen=True)
@@ -123,25 +114,28 @@ def planner_configuration(kind: str) -> ConfigurationSpec:
 def run_mission(
     world: WorldSpec,
     world_name: str,
-    policy_name: str,
+    policy: PolicyFile | str,
     waypoints: Sequence[tuple[float, float]],
     *,
     max_leg_steps: int | None = None,
     seed: int = 0,
 ) -> MissionResult:
-    """Drive ``policy_name`` (a shipped policy, a policy file, or ``apf`` / ``movebase``) through
-    the waypoints in order; see the module docstring for failures."""
+    """Drive ``policy`` (a policy file, or ``"apf"`` / ``"movebase"``) through the waypoints in
+    order; see the module docstring for failures."""
     from prsa_cli.env import metrics as m
     from prsa_cli.experiments.evaluation import make_env, make_policy
 
-    if policy_name in PLANNERS:
-        config = planner_configuration(policy_name)
+    if isinstance(policy, str):
+        if policy not in PLANNERS:
+            raise InputError(f"--policy {policy}: not a planner; planners are {', '.join(PLANNERS)}.")
+        config = planner_configuration(policy)
         policy_file = None
+        policy_name = policy
     else:
         from prsa_cli.experiments.spec import RunSpec
-        from prsa_cli.policies import resolve
 
-        policy_file = resolve(policy_name)
+        policy_file = policy
+        policy_name = policy.path.stem
         config = RunSpec.model_validate(policy_file.run_spec).configuration
     if max_leg_steps is not None:
         config = config.model_copy(
@@ -151,10 +145,10 @@ def run_mission(
     if policy_file is not None:
         from prsa_cli.agents.policy_file import load_policy_file
 
-        policy: Any = load_policy_file(policy_file, env)
+        driver: Any = load_policy_file(policy_file, env)
     else:
-        policy = make_policy(config, None, env)
-    legs = drive_legs(env, policy, waypoints, seed=seed)
+        driver = make_policy(config, None, env)
+    legs = drive_legs(env, driver, waypoints, seed=seed)
     env.close()
     records = [leg.record for leg in legs]
     summary = m.summarize(records)
@@ -162,39 +156,6 @@ def run_mission(
     totals = {"SR": summary.sr, "CR": summary.cr, "LR": summary.lr, "MND": summary.mnd, "MNT": summary.mnt}
     totals |= {"MNS": summary.mns, "legs": float(len(legs)), "interventions": interventions}
     return MissionResult(world_name, policy_name, list(waypoints), legs, totals)
-
-
-def drive_legs(
-    env: MaplessNavEnv, policy: Any, waypoints: Sequence[tuple[float, float]], *, seed: int = 0
-) -> list[Leg]:
-    """The legs of a mission in ``env`` (one episode each); see the module docstring."""
-    from prsa_cli.simulator.geometry import Pose, Task
-
-    legs: list[Leg] = []
-    pose = (*waypoints[0], _heading(waypoints[0], waypoints[1]))
-    for i, goal in enumerate(waypoints[1:], start=1):
-        obs, _ = env.reset(seed=seed + i, options={"task": Task(start=Pose(*pose), goal=goal), "task_id": i})
-        policy.reset(env)
-        xy = [(float(pose[0]), float(pose[1]))]
-        while True:
-            obs, _, terminated, truncated, info = env.step(policy.act(obs, env))
-            x, y, theta = env.sim.pose
-            xy.append((float(x), float(y)))
-            if terminated or truncated:
-                break
-        record = info["episode_record"]
-        failed = record.outcome != "success"
-        legs.append(Leg(i, (float(pose[0]), float(pose[1]), float(pose[2])), goal, record, xy, failed))
-        if failed:  # manual intervention: placed at the waypoint, facing the next one
-            after = waypoints[i + 1] if i + 1 < len(waypoints) else goal
-            pose = (*goal, _heading(goal, after) if after != goal else float(theta))
-        else:
-            pose = (float(x), float(y), float(theta))
-    return legs
-
-
-def _heading(a: tuple[float, float], b: tuple[float, float]) -> float:
-    return math.atan2(b[1] - a[1], b[0] - a[0])
 
 
 def draw_mission(result: MissionResult, world: WorldSpec, out: Path) -> Path:

@@ -1,0 +1,61 @@
+"""Driving one waypoint after another: the legs of a mission, one env episode each.
+
+Shared by ``prsa mission`` (:mod:`.mission`) and the mission scenarios of ``prsa eval``
+(:func:`prsa_cli.experiments.evaluation.run_scenario`). A leg that fails (collision, or out
+of time) is followed by a manual intervention: the robot is placed at the leg's waypoint,
+facing the next one.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from prsa_cli.env.metrics import EpisodeRecord
+    from prsa_cli.env.nav_env import MaplessNavEnv
+
+
+@dataclass(frozen=True)
+class Leg:
+    index: int
+    start: tuple[float, float, float]  # [m, m, rad]
+    goal: tuple[float, float]  # [m]
+    record: EpisodeRecord
+    xy: list[tuple[float, float]]
+    intervention: bool  # the robot was placed at the goal afterwards (the leg failed)
+
+
+def drive_legs(
+    env: MaplessNavEnv, policy: Any, waypoints: Sequence[tuple[float, float]], *, seed: int = 0
+) -> list[Leg]:
+    """The legs of a mission in ``env`` (one episode each); see the module docstring."""
+    from prsa_cli.simulator.geometry import Pose, Task
+
+    legs: list[Leg] = []
+    pose = (*waypoints[0], heading(waypoints[0], waypoints[1]))
+    for i, goal in enumerate(waypoints[1:], start=1):
+        obs, _ = env.reset(seed=seed + i, options={"task": Task(start=Pose(*pose), goal=goal), "task_id": i})
+        policy.reset(env)
+        xy = [(float(pose[0]), float(pose[1]))]
+        while True:
+            obs, _, terminated, truncated, info = env.step(policy.act(obs, env))
+            x, y, theta = env.sim.pose
+            xy.append((float(x), float(y)))
+            if terminated or truncated:
+                break
+        record = info["episode_record"]
+        failed = record.outcome != "success"
+        legs.append(Leg(i, (float(pose[0]), float(pose[1]), float(pose[2])), goal, record, xy, failed))
+        if failed:  # manual intervention: placed at the waypoint, facing the next one
+            after = waypoints[i + 1] if i + 1 < len(waypoints) else goal
+            pose = (*goal, heading(goal, after) if after != goal else float(theta))
+        else:
+            pose = (float(x), float(y), float(theta))
+    return legs
+
+
+def heading(a: tuple[float, float], b: tuple[float, float]) -> float:
+    return math.atan2(b[1] - a[1], b[0] - a[0])
