@@ -1,0 +1,65 @@
+"""Enforced safety: a shield that replaces risky commands (:mod:`.shield`), and a policy
+wrapper that puts it between any navigation policy and the env (:class:`ShieldedPolicy`)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from prsa_cli.env.kinematics import action_to_velocity, velocity_to_action
+from prsa_cli.safety.shield import Decision, SafetyShield, ShieldConfig
+
+__all__ = ["Decision", "SafetyShield", "ShieldConfig", "ShieldedPolicy", "shield_for"]
+
+
+def shield_for(env: Any, config: ShieldConfig | None = None) -> SafetyShield:
+    """The shield of a :class:`~prsa_cli.env.nav_env.MaplessNavEnv`'s robot and LiDAR."""
+    robot, lidar = env.robot, env.lidar
+    return SafetyShield(
+        n_beams=lidar.n_beams, fov_deg=lidar.fov_deg, v_min=robot.v_min, v_max=robot.v_max,
+        w_max=robot.w_max, dt=env.dt, decel=robot.accel_lin, config=config,
+    )  # fmt: skip
+
+
+class ShieldedPolicy:
+    """``policy`` with every action passed through the shield; counts interventions per episode.
+
+    Actions are the env's normalised a ∈ [-1, 1]²: mapped to (v, ω) with eq. (13), filtered
+    on the current scan, and mapped back.
+    """
+
+    def __init__(self, policy: Any, shield: SafetyShield) -> None:
+        self.policy, self.shield = policy, shield
+        self.steps = 0
+        self.interventions = 0
+        self.change_total = 0.0
+
+    def reset(self, env: Any = None) -> None:
+        self.steps = self.interventions = 0
+        self.change_total = 0.0
+        self.policy.reset(env)
+
+    def act(self, obs: Any, env: Any) -> np.ndarray[Any, Any]:
+        a = np.asarray(self.policy.act(obs, env), dtype=np.float64)
+        robot = env.robot
+        v, w = action_to_velocity(float(np.clip(a[0], -1, 1)), float(np.clip(a[1], -1, 1)),
+                                  robot.v_min, robot.v_max, robot.w_max)  # fmt: skip
+        decision = self.shield.filter(env.sim.ranges, v, w)
+        self.steps += 1
+        if not decision.intervened:
+            return a.astype(np.float32)
+        self.interventions += 1
+        self.change_total += decision.change
+        return np.asarray(
+            velocity_to_action(decision.v, decision.w, robot.v_min, robot.v_max, robot.w_max),
+            dtype=np.float32,
+        )
+
+    @property
+    def intervention_rate(self) -> float:
+        return self.interventions / self.steps if self.steps else 0.0
+
+    @property
+    def mean_change(self) -> float:
+        return self.change_total / self.interventions if self.interventions else 0.0

@@ -1,0 +1,92 @@
+"""The safety shield: its output is always within the robot's limits and admissible (a
+property test over random scans and commands), a hand-worked wall case, and the closed
+loop: full speed ahead in senv2 for 50 episodes with the shield hits no static obstacle."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from prsa_cli.env.nav_env import MaplessNavEnv
+from prsa_cli.safety import SafetyShield, ShieldedPolicy, shield_for
+
+LIMITS = {"v_min": 0.0, "v_max": 0.5, "w_max": 0.8}
+
+
+def _shield() -> SafetyShield:
+    return SafetyShield(n_beams=190, fov_deg=190.0, dt=0.1, **LIMITS)
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    ranges=st.lists(st.floats(0.15, 8.0), min_size=190, max_size=190),
+    v=st.floats(-1.0, 1.0),
+    w=st.floats(-2.0, 2.0),
+)
+def test_the_output_is_within_limits_and_admissible(ranges: list[float], v: float, w: float) -> None:
+    shield = _shield()
+    scan = np.asarray(ranges)
+    out = shield.filter(scan, v, w)
+    assert LIMITS["v_min"] <= out.v <= LIMITS["v_max"] and -LIMITS["w_max"] <= out.w <= LIMITS["w_max"]
+    points = shield._points(scan)
+    assert shield.admissible(out.v, out.w, points)  # a standing rotation always is, so one always exists
+    clipped = (min(max(v, 0.0), 0.5), min(max(w, -0.8), 0.8))
+    if shield.admissible(*clipped, points):
+        assert (out.v, out.w) == clipped and not out.intervened  # a safe command passes unchanged
+
+
+def test_a_wall_ahead_by_hand() -> None:
+    shield = _shield()
+    # a wall 0.42 m straight ahead: one step at 0.5 m/s ends 0.05 m on, 0.37 m from it (< 0.40 needed)
+    angles = shield.angles
+    ranges = np.where(np.abs(angles) < 1e-9, 0.42, 8.0)
+    ranges = np.minimum(
+        ranges, np.where(np.abs(np.cos(angles)) > 1e-6, 0.42 / np.maximum(np.cos(angles), 1e-6), 8.0)
+    )
+    ranges = np.clip(ranges, 0.15, 8.0)
+    out = shield.filter(ranges, 0.5, 0.0)
+    assert out.intervened and out.v < 0.5
+    travelled = shield.horizon(out.v)
+    assert 0.42 - travelled >= shield.clearance - 1e-9 or abs(out.w) > 0  # stops short, or turns away
+    far = shield.filter(np.full(190, 3.0), 0.5, 0.0)
+    assert not far.intervened and (far.v, far.w) == (0.5, 0.0)
+    assert shield.horizon(0.5) == pytest.approx(0.05)
+
+
+class FullSpeedAhead:
+    def reset(self, env: object = None) -> None: ...
+
+    def act(self, obs: object, env: object = None) -> np.ndarray:
+        return np.array([1.0, 0.0], dtype=np.float32)
+
+
+def test_full_speed_ahead_with_the_shield_hits_no_static_obstacle() -> None:
+    env = MaplessNavEnv("senv2", max_episode_steps=300, seed=0)
+    shielded = ShieldedPolicy(FullSpeedAhead(), shield_for(env))
+    outcomes, interventions = [], 0
+    for episode in range(50):
+        obs, _ = env.reset(seed=episode)
+        shielded.reset(env)
+        while True:
+            obs, _, terminated, truncated, info = env.step(shielded.act(obs, env))
+            if terminated or truncated:
+                break
+        outcomes.append(info["episode_record"].outcome)
+        interventions += shielded.interventions
+    assert "collision" not in outcomes, outcomes
+    assert interventions > 0  # the shield did act
+
+    unshielded = []
+    for episode in range(10):  # the same policy without the shield does collide
+        obs, _ = env.reset(seed=episode)
+        while True:
+            obs, _, terminated, truncated, info = env.step(FullSpeedAhead().act(obs))
+            if terminated or truncated:
+                break
+        unshielded.append(info["episode_record"].outcome)
+    assert "collision" in unshielded
+    assert math.isfinite(shielded.mean_change)
