@@ -127,6 +127,12 @@ ModelOutOption = Annotated[
     Path | None,
     typer.Option("--out", "-o", help="With --model: write records, trajectories and figures here."),
 ]
+ShieldOption = Annotated[
+    str,
+    typer.Option(
+        "--shield", help="on: pass every action of --model through the safety shield (docs/safety.md)."
+    ),
+]
 ModelLogOption = Annotated[
     bool,
     typer.Option("--log", help="With --model: also record the evaluation in MLflow (experiment 'policies')."),
@@ -167,6 +173,7 @@ def evaluate(
     model: ModelOption = None,
     out: ModelOutOption = None,
     log: ModelLogOption = False,
+    shield: ShieldOption = "off",
 ) -> None:
     """Evaluate runs on each env's fixed task list with the deterministic policy.
 
@@ -182,10 +189,10 @@ def evaluate(
             raise InputError(
                 "--model evaluates a policy file; it does not take --run or --exp. Fix: drop one."
             )
-        _evaluate_model(model, envs, map_, episodes, task_seed, out, log)
+        _evaluate_model(model, envs, map_, episodes, task_seed, out, log, on_off(shield, "--shield"))
         return
-    if out is not None or log:
-        raise InputError("--out and --log go with --model. Fix: drop them, or give --model NAME.")
+    if out is not None or log or shield != "off":
+        raise InputError("--out, --log and --shield go with --model. Fix: drop them, or give --model NAME.")
     if not run and not exp:
         raise InputError(
             "give --run ID (repeatable), --exp NAME or --model NAME. Fix: see prsa runs for run ids."
@@ -206,6 +213,14 @@ def evaluate(
         _print_runs_page(console, experiment)
 
 
+def on_off(value: str, option: str) -> bool:
+    from prsa_cli.errors import InputError
+
+    if value not in ("on", "off"):
+        raise InputError(f"{option} {value}: say on or off.")
+    return value == "on"
+
+
 def _evaluate_model(
     model: str,
     envs: str,
@@ -214,6 +229,7 @@ def _evaluate_model(
     task_seed: int | None,
     out: Path | None,
     log: bool,
+    shield: bool,
 ) -> None:
     from prsa_cli.experiments.model_eval import (
         POLICIES_EXPERIMENT,
@@ -224,6 +240,10 @@ def _evaluate_model(
 
     policy = resolve(model)
     console = _console()
+    if log and shield:
+        from prsa_cli.errors import InputError
+
+        raise InputError("--log records unshielded evaluations only, for now. Fix: drop --shield or --log.")
     if log:
         eval_run = log_policy_evaluation(
             policy, envs=envs, map_file=map_, episodes=episodes, task_seed=task_seed, console=console
@@ -234,9 +254,16 @@ def _evaluate_model(
         _print_runs_page(console, POLICIES_EXPERIMENT)
         return
     result = evaluate_policy_file(
-        policy, envs=envs, map_file=map_, episodes=episodes, task_seed=task_seed, out=out, console=console
-    )
+        policy, envs=envs, map_file=map_, episodes=episodes, task_seed=task_seed, out=out, console=console,
+        shield=shield,
+    )  # fmt: skip
     console.print(result.table)
+    for label, values in result.per_env.items() if shield else ():
+        console.print(
+            f"shield on {label}: intervened on {100 * values['shield_rate']:.1f} % of the steps, "
+            f"mean change of action {values['shield_change']:.3f}",
+            highlight=False,
+        )
     if out is not None:
         console.print(f"wrote records, trajectories and figures under {out}", highlight=False)
 

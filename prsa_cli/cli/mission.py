@@ -32,6 +32,9 @@ def mission(
     seed: Annotated[
         int, typer.Option("--seed", help="Seed of the env (LiDAR noise, dynamic obstacles).")
     ] = 0,
+    shield: Annotated[
+        str, typer.Option("--shield", help="on: pass every action through the safety shield.")
+    ] = "off",
     json_: Annotated[bool, typer.Option("--json", help="Print JSON instead of tables.")] = False,
 ) -> None:
     """Visit the waypoints in order (and return to the start). A failed leg is recorded and the
@@ -53,7 +56,10 @@ def mission(
     from prsa_cli.policies import resolve
 
     driver = policy if policy in PLANNERS else resolve(policy)
-    result = run_mission(spec, world, driver, points, max_leg_steps=max_leg_steps, seed=seed)
+    from prsa_cli.cli.experiments import on_off
+
+    shielded = on_off(shield, "--shield")
+    result = run_mission(spec, world, driver, points, max_leg_steps=max_leg_steps, seed=seed, shield=shielded)
     draw_mission(result, spec, out)
     if json_:
         print_json(

@@ -26,6 +26,7 @@ class Leg:
     record: EpisodeRecord
     xy: list[tuple[float, float]]
     intervention: bool  # the robot was placed at the goal afterwards (the leg failed)
+    shield_interventions: int = 0  # steps of the leg whose action the safety shield replaced
 
 
 def drive_legs(
@@ -48,7 +49,8 @@ def drive_legs(
                 break
         record = info["episode_record"]
         failed = record.outcome != "success"
-        legs.append(Leg(i, (float(pose[0]), float(pose[1]), float(pose[2])), goal, record, xy, failed))
+        start = (float(pose[0]), float(pose[1]), float(pose[2]))
+        legs.append(Leg(i, start, goal, record, xy, failed, int(getattr(policy, "interventions", 0))))
         if failed:  # manual intervention: placed at the waypoint, facing the next one
             after = waypoints[i + 1] if i + 1 < len(waypoints) else goal
             pose = (*goal, heading(goal, after) if after != goal else float(theta))

@@ -119,6 +119,7 @@ def run_mission(
     *,
     max_leg_steps: int | None = None,
     seed: int = 0,
+    shield: bool = False,
 ) -> MissionResult:
     """Drive ``policy`` (a policy file, or ``"apf"`` / ``"movebase"``) through the waypoints in
     order; see the module docstring for failures."""
@@ -148,6 +149,10 @@ def run_mission(
         driver: Any = load_policy_file(policy_file, env)
     else:
         driver = make_policy(config, None, env)
+    if shield:
+        from prsa_cli.safety import ShieldedPolicy, shield_for
+
+        driver = ShieldedPolicy(driver, shield_for(env))
     legs = drive_legs(env, driver, waypoints, seed=seed)
     env.close()
     records = [leg.record for leg in legs]
@@ -155,6 +160,7 @@ def run_mission(
     interventions = float(sum(leg.intervention for leg in legs))
     totals = {"SR": summary.sr, "CR": summary.cr, "LR": summary.lr, "MND": summary.mnd, "MNT": summary.mnt}
     totals |= {"MNS": summary.mns, "legs": float(len(legs)), "interventions": interventions}
+    totals["shield_interventions"] = float(sum(leg.shield_interventions for leg in legs))
     return MissionResult(world_name, policy_name, list(waypoints), legs, totals)
 
 
@@ -202,4 +208,5 @@ def leg_row(leg: Leg) -> dict[str, Any]:
         "time_s": r.time,
         "score": r.score,
         "intervention": leg.intervention,
+        "shield_interventions": leg.shield_interventions,
     }

@@ -11,11 +11,13 @@ by the ordinary ``prsa eval`` path, so ``prsa table policies`` works on it.
 
 from __future__ import annotations
 
+import functools
 import hashlib
+import json
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from prsa_cli.experiments.evaluation import (
     Episode,
@@ -56,8 +58,14 @@ def evaluate_policy_file(
     task_seed: int | None = None,
     out: Path | None = None,
     console: Console | None = None,
+    shield: bool = False,
 ) -> ModelEvaluation:
-    """Every scenario's fixed tasks with the deterministic policy; nothing is tracked."""
+    """Every scenario's fixed tasks with the deterministic policy; nothing is tracked.
+
+    ``shield``: every action passes the safety shield (:mod:`prsa_cli.safety`); ``per_env``
+    then also holds ``shield_rate`` (interventions per step) and ``shield_change`` (the mean
+    change of action when it intervened), and ``--out`` gets ``shield/<env>.json`` per episode.
+    """
     from prsa_cli.agents.policy_file import load_policy_file
     from prsa_cli.experiments.spec import RunSpec
 
@@ -71,20 +79,47 @@ def evaluate_policy_file(
     for scenario in scenarios:
         world = load_scenario_world(scenario)
         env = make_env(config, world, seed=seed, scenario=scenario)
-        agent = load_policy_file(policy, env)
+        agent: Any = load_policy_file(policy, env)
+        stats: list[dict[str, float]] = []
+        if shield:
+            from prsa_cli.safety import ShieldedPolicy, shield_for
+
+            agent = ShieldedPolicy(agent, shield_for(env))
         done = run_scenario(
-            env, agent, scenario, world, episodes=n, task_seed=seed, repeats=config.evaluation.repeats
-        )
+            env, agent, scenario, world, episodes=n, task_seed=seed, repeats=config.evaluation.repeats,
+            on_episode=functools.partial(_record_shield, stats, agent) if shield else None,
+        )  # fmt: skip
         env.close()
         all_episodes[scenario.label] = done
         per_env[scenario.label] = summary_metrics([e.record for e in done])
+        if shield:
+            per_env[scenario.label].update(_shield_summary(stats))
         if out is not None:
             for folder in ("records", "trajectories", "figures"):
                 (out / folder).mkdir(parents=True, exist_ok=True)
             write_scenario(out, policy.path.stem, spec.seed, scenario, world, done)
+            if shield:
+                from prsa_cli.fileio import atomic_write
+
+                atomic_write(out / "shield" / f"{scenario.label}.json", json.dumps(stats, indent=1) + "\n")
     pooled = summary_metrics([e.record for eps in all_episodes.values() for e in eps])
     table = rich_summary(policy.path.stem, spec.seed, f"none: {policy.path.name}", per_env, pooled)
     return ModelEvaluation(policy, per_env, pooled, table, all_episodes)
+
+
+def _record_shield(stats: list[dict[str, float]], agent: Any, _episode: Episode) -> None:
+    stats.append(
+        {"steps": agent.steps, "interventions": agent.interventions, "change_total": agent.change_total}
+    )
+
+
+def _shield_summary(stats: list[dict[str, float]]) -> dict[str, float]:
+    steps = sum(s["steps"] for s in stats)
+    hits = sum(s["interventions"] for s in stats)
+    return {
+        "shield_rate": hits / steps if steps else 0.0,
+        "shield_change": sum(s["change_total"] for s in stats) / hits if hits else 0.0,
+    }
 
 
 def log_policy_evaluation(

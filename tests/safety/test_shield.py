@@ -90,3 +90,27 @@ def test_full_speed_ahead_with_the_shield_hits_no_static_obstacle() -> None:
         unshielded.append(info["episode_record"].outcome)
     assert "collision" in unshielded
     assert math.isfinite(shielded.mean_change)
+
+
+def test_shield_on_the_command_line(tmp_path: object) -> None:
+    import json
+    from pathlib import Path
+
+    from tests.cli.conftest import invoke
+    from tests.deploy.test_onnx_policy import _policy_file
+
+    tmp = Path(str(tmp_path))
+    policy = _policy_file(tmp)
+    out = invoke("eval", "--model", str(policy), "--envs", "senv2", "--episodes", "3", "--shield", "on",
+                 "--out", str(tmp / "e"))  # fmt: skip
+    assert "shield on senv2: intervened on" in out
+    stats = json.loads((tmp / "e" / "shield" / "senv2.json").read_text())
+    assert len(stats) == 3 * 3 and all(s["steps"] > 0 for s in stats)  # table4 runs each task list 3 times
+    doc = json.loads(invoke("mission", "senv1", "--waypoints", "1,1;5,1", "--policy", "apf", "--shield", "on",
+                            "--out", str(tmp / "m.png"), "--json"))  # fmt: skip
+    assert "shield_interventions" in doc["totals"] and all(
+        "shield_interventions" in leg for leg in doc["legs"]
+    )
+    assert "say on or off" in invoke("mission", "senv1", "--waypoints", "1,1;5,1", "--policy", "apf",
+                                     "--shield", "maybe", code=2)  # fmt: skip
+    assert "go with --model" in invoke("eval", "--exp", "x", "--shield", "on", code=2)
