@@ -14,5 +14,5 @@ app = typer.Typer(
     help="Benchmarks of the hot paths (simulator, env, training, planners).", no_args_is_help=True
 )
 
-for _name in ("sim", "env", "train", "learn", "planners", "onnx"):
+for _name in ("sim", "env", "train", "learn", "planners", "onnx", "shield"):
     importlib.import_module(f"prsa_cli.cli.bench_{_name}").register(app)

@@ -77,6 +77,10 @@ class SafetyShield:
         ws = np.linspace(-self.w_max, self.w_max, self.config.w_samples)
         self.candidates = np.array([(v, w) for v in vs for w in ws], dtype=np.float64)
         self.reach = self.horizon(self.v_max) + self.clearance  # scan points farther away never matter
+        self._candidate_arcs = np.stack(
+            [self._arc(float(v), float(w)) if v > 0 else np.zeros((self.config.arc_samples, 2))
+             for v, w in self.candidates]
+        )  # fmt: skip
 
     def horizon(self, v: float) -> float:
         """[m] distance travelled along the arc: one step at ``v``, then braking to a stop."""
@@ -111,13 +115,26 @@ class SafetyShield:
         if self.admissible(v_cmd, w_cmd, points):
             return Decision(v_cmd, w_cmd, False, 0.0)
         scale = np.array([max(self.v_max, 1e-9), self.w_max])
-        order = np.argsort((((self.candidates - (v_cmd, w_cmd)) / scale) ** 2).sum(axis=1), kind="stable")
-        for i in order:
-            v, w = self.candidates[i]
-            if self.admissible(float(v), float(w), points):
-                return Decision(float(v), float(w), True, _metric(v, w, v_cmd, w_cmd, scale))
-        v, w = max(0.0, self.v_min), w_cmd  # unreachable while v_min <= 0: a standing rotation
+        cost = (((self.candidates - (v_cmd, w_cmd)) / scale) ** 2).sum(axis=1)
+        ok = self._admissible_all(points)
+        if ok.any():
+            i = int(np.flatnonzero(ok)[np.argmin(cost[ok])])  # the closest admissible candidate
+            v, w = float(self.candidates[i, 0]), float(self.candidates[i, 1])
+        else:  # unreachable while v_min <= 0 (a standing rotation is a candidate)
+            v, w = max(0.0, self.v_min), w_cmd
         return Decision(v, w, True, _metric(v, w, v_cmd, w_cmd, scale))
+
+    def _admissible_all(self, points: FloatArray) -> NDArray[np.bool_]:
+        """:meth:`admissible` of every candidate at once (the compiled kernel, or numpy without numba)."""
+        ok = np.empty(len(self.candidates), dtype=np.bool_)
+        moving = self.candidates[:, 0] > 0.0
+        try:
+            from prsa_cli.safety._kernels import admissible_kernel
+        except ImportError:  # numba missing: the same test, as one array expression
+            d2 = ((self._candidate_arcs[:, :, None, :] - points[None, None, :, :]) ** 2).sum(axis=3)
+            return np.asarray((d2.min(axis=(1, 2)) >= self.clearance**2) | ~moving)
+        admissible_kernel(self._candidate_arcs, moving, np.ascontiguousarray(points), self.clearance**2, ok)
+        return ok
 
 
 def _metric(v: float, w: float, v_cmd: float, w_cmd: float, scale: FloatArray) -> float:

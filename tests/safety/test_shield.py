@@ -114,3 +114,13 @@ def test_shield_on_the_command_line(tmp_path: object) -> None:
     assert "say on or off" in invoke("mission", "senv1", "--waypoints", "1,1;5,1", "--policy", "apf",
                                      "--shield", "maybe", code=2)  # fmt: skip
     assert "go with --model" in invoke("eval", "--exp", "x", "--shield", "on", code=2)
+
+
+@settings(max_examples=100, deadline=None)
+@given(ranges=st.lists(st.floats(0.15, 1.5), min_size=190, max_size=190))
+def test_the_compiled_search_agrees_with_the_reference(ranges: list[float]) -> None:
+    shield = _shield()
+    points = shield._points(np.asarray(ranges))
+    fast = shield._admissible_all(points)
+    slow = [shield.admissible(float(v), float(w), points) for v, w in shield.candidates]
+    assert fast.tolist() == slow
