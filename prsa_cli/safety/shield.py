@@ -32,6 +32,7 @@ from numpy.typing import NDArray
 from prsa_cli.simulator.simulator import D_COLL
 
 FloatArray = NDArray[np.float64]
+MIN_SPEED = 1e-6  # [m/s] below this a command moves the robot by less than a micrometre per step
 
 
 @dataclass(frozen=True)
@@ -78,7 +79,7 @@ class SafetyShield:
         self.candidates = np.array([(v, w) for v in vs for w in ws], dtype=np.float64)
         self.reach = self.horizon(self.v_max) + self.clearance  # scan points farther away never matter
         self._candidate_arcs = np.stack(
-            [self._arc(float(v), float(w)) if v > 0 else np.zeros((self.config.arc_samples, 2))
+            [self._arc(float(v), float(w)) if v > MIN_SPEED else np.zeros((self.config.arc_samples, 2))
              for v, w in self.candidates]
         )  # fmt: skip
 
@@ -94,8 +95,8 @@ class SafetyShield:
 
     def admissible(self, v: float, w: float, points: FloatArray) -> bool:
         """Whether (v, w) keeps the predicted centre ``clearance`` away from every point."""
-        if v <= 0.0 or points.size == 0:
-            return True  # a standing rotation, or nothing within reach
+        if v <= MIN_SPEED or points.size == 0:
+            return True  # a standing rotation (or a creep that moves nothing), or nothing within reach
         arc = self._arc(v, w)
         d2 = ((arc[:, None, :] - points[None, :, :]) ** 2).sum(axis=2)
         return bool(d2.min() >= self.clearance * self.clearance)
@@ -127,7 +128,7 @@ class SafetyShield:
     def _admissible_all(self, points: FloatArray) -> NDArray[np.bool_]:
         """:meth:`admissible` of every candidate at once (the compiled kernel, or numpy without numba)."""
         ok = np.empty(len(self.candidates), dtype=np.bool_)
-        moving = self.candidates[:, 0] > 0.0
+        moving = self.candidates[:, 0] > MIN_SPEED
         try:
             from prsa_cli.safety._kernels import admissible_kernel
         except ImportError:  # numba missing: the same test, as one array expression
