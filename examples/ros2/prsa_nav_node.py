@@ -60,8 +60,10 @@ def main() -> None:  # pragma: no cover - needs ROS 2
             super().__init__("prsa_nav")
             self.declare_parameter("policy_dir", "exported")
             self.declare_parameter("goal_radius", 0.3)
+            self.declare_parameter("shield", "off")  # on: every command passes the safety shield
             self.policy_dir = str(self.get_parameter("policy_dir").value)
             self.goal_radius = float(self.get_parameter("goal_radius").value)
+            self.shield = str(self.get_parameter("shield").value) == "on"
             self.runtime: PolicyRuntime | None = None
             self.odom: tuple[float, float, float, float, float] | None = None  # x, y, yaw, v, w
             self.goal: tuple[float, float] | None = None
@@ -84,7 +86,9 @@ def main() -> None:  # pragma: no cover - needs ROS 2
                 doc_fov = PolicyRuntime.load(self.policy_dir).doc["sensor"]["fov_deg"]
                 kept, _span = scan_ranges(msg.angle_min, msg.angle_max, msg.ranges, doc_fov)
                 self.runtime = PolicyRuntime.load(
-                    self.policy_dir, Sensor(kept.size, doc_fov, msg.range_min, msg.range_max)
+                    self.policy_dir,
+                    Sensor(kept.size, doc_fov, msg.range_min, msg.range_max),
+                    shield=self.shield,
                 )
             runtime = self.runtime
             kept, _ = scan_ranges(msg.angle_min, msg.angle_max, msg.ranges, runtime.doc["sensor"]["fov_deg"])

@@ -148,6 +148,7 @@ def describe(policy: PolicyFile) -> dict[str, Any]:
             "algorithm": config.algorithm.kind,
             "reward": config.reward.kind,
         },
+        "shield": _shield_doc(),
         "spec_hash": policy.spec_hash,
         "source_run": policy.source_run,
         "versions": package_versions(),
@@ -155,6 +156,15 @@ def describe(policy: PolicyFile) -> dict[str, Any]:
     }
     env.close()
     return doc
+
+
+def _shield_doc() -> dict[str, Any]:
+    """The safety shield's settings (docs/safety.md); the runtime applies it when asked to."""
+    from dataclasses import asdict
+
+    from prsa_cli.safety import ShieldConfig
+
+    return {"default": "off", **asdict(ShieldConfig())}
 
 
 def _windows(obs: Any) -> list[tuple[int, int]]:

@@ -74,11 +74,15 @@ def build_observation(doc: dict[str, Any], sensor: Sensor | None = None) -> Obse
 class PolicyRuntime:
     """ONNX Runtime session + observation builder: one call per control step."""
 
-    def __init__(self, doc: dict[str, Any], onnx_path: Path, sensor: Sensor | None = None) -> None:
+    def __init__(
+        self, doc: dict[str, Any], onnx_path: Path, sensor: Sensor | None = None, shield: bool = False
+    ) -> None:
         import onnxruntime as ort
 
         self.doc = doc
         self.observation = build_observation(doc, sensor)
+        self.shield = _shield(doc, self.observation.n_beams) if shield else None
+        self.shield_interventions = 0
         options = ort.SessionOptions()
         options.intra_op_num_threads = 1  # one control loop, one core: the lowest latency at batch 1
         self.session = ort.InferenceSession(str(onnx_path), options, providers=["CPUExecutionProvider"])
@@ -86,7 +90,7 @@ class PolicyRuntime:
         self.range_max = float(doc["sensor"]["range_max"])
 
     @classmethod
-    def load(cls, folder: str | Path, sensor: Sensor | None = None) -> PolicyRuntime:
+    def load(cls, folder: str | Path, sensor: Sensor | None = None, shield: bool = False) -> PolicyRuntime:
         folder = Path(folder)
         path = folder / "policy.json"
         try:
@@ -98,7 +102,7 @@ class PolicyRuntime:
         if doc.get("format") != POLICY_JSON_FORMAT or doc.get("version") != POLICY_JSON_VERSION:
             raise InputError(f"{path}: not a prsa policy.json of version {POLICY_JSON_VERSION}. "
                              "Fix: write it with prsa export-policy.")  # fmt: skip
-        return cls(doc, folder / str(doc.get("onnx", "policy.onnx")), sensor)
+        return cls(doc, folder / str(doc.get("onnx", "policy.onnx")), sensor, shield)
 
     def observe(
         self,
@@ -137,8 +141,28 @@ class PolicyRuntime:
         v: float,
         w: float,
     ) -> tuple[float, float]:
-        return self.act_on(self.observe(ranges, x, y, yaw, goal_x, goal_y, v, w))
+        """(v, w) for one control step; through the safety shield when the runtime has one."""
+        v_cmd, w_cmd = self.act_on(self.observe(ranges, x, y, yaw, goal_x, goal_y, v, w))
+        if self.shield is None:
+            return v_cmd, w_cmd
+        scan = np.asarray(ranges, dtype=np.float64)
+        scan = np.clip(np.where(np.isfinite(scan), scan, self.range_max), self.range_min, self.range_max)
+        decision = self.shield.filter(scan, v_cmd, w_cmd)
+        self.shield_interventions += int(decision.intervened)
+        return decision.v, decision.w
 
     def reached(self, x: float, y: float, goal_x: float, goal_y: float, radius: float = 0.3) -> bool:
         """Whether the goal is within ``radius`` [m] (the env's success distance by default)."""
         return math.hypot(goal_x - x, goal_y - y) <= radius
+
+
+def _shield(doc: dict[str, Any], n_beams: int) -> Any:
+    """The safety shield of ``policy.json``'s robot, for a scan of ``n_beams`` beams."""
+    from prsa_cli.safety import SafetyShield, ShieldConfig
+
+    settings = {k: v for k, v in doc.get("shield", {}).items() if k != "default"}
+    robot = doc["robot"]
+    return SafetyShield(
+        n_beams=n_beams, fov_deg=float(doc["sensor"]["fov_deg"]), v_min=robot["v_min"], v_max=robot["v_max"],
+        w_max=robot["w_max"], dt=float(doc.get("control_period_s") or 0.1), config=ShieldConfig(**settings),
+    )  # fmt: skip

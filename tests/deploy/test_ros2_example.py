@@ -57,3 +57,23 @@ def test_a_731_beam_scan_drives_the_exported_policy(tmp_path: Path) -> None:
     assert 0.0 <= v <= 0.5 and -0.8 <= w <= 0.8
     obs = runtime.observe(kept, 0.0, 0.0, 0.0, 2.0, 1.0, 0.1, 0.0)
     assert obs.shape == (44,) and np.all(np.isfinite(obs))
+
+
+def test_the_runtime_applies_the_shield_of_policy_json(tmp_path: Path) -> None:
+    import json
+
+    from prsa_cli.agents.policy_file import read_policy_file
+    from prsa_cli.deploy.onnx_policy import export_onnx
+    from prsa_cli.deploy.runtime import PolicyRuntime
+    from tests.deploy.test_onnx_policy import _policy_file
+
+    export_onnx(read_policy_file(_policy_file(tmp_path)), tmp_path / "exported")
+    doc = json.loads((tmp_path / "exported" / "policy.json").read_text())
+    assert doc["shield"]["default"] == "off" and doc["shield"]["collision_distance"] == 0.35
+    shielded = PolicyRuntime.load(tmp_path / "exported", shield=True)
+    plain = PolicyRuntime.load(tmp_path / "exported")
+    boxed_in = np.full(190, 0.42)  # walls 0.42 m away all around the front: 0.02 m of room at 0.40 clearance
+    v, _ = shielded.act(boxed_in, 0.0, 0.0, 0.0, 5.0, 0.0, 0.0, 0.0)
+    assert v * 0.1 <= 0.02 + 1e-9 and shielded.shield_interventions in (0, 1)
+    v_free, w_free = shielded.act(np.full(190, 8.0), 0.0, 0.0, 0.0, 5.0, 0.0, 0.0, 0.0)
+    assert (v_free, w_free) == plain.act(np.full(190, 8.0), 0.0, 0.0, 0.0, 5.0, 0.0, 0.0, 0.0)
