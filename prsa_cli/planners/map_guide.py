@@ -1,0 +1,100 @@
+"""Map guidance (paper section 6, future work): a global path on the map, and on it the
+sub-goal that a learned local planner drives to.
+
+With a map, the MoveBase stack's global planner (:mod:`.global_planner`) plans a path
+from the robot to the goal. The learned policy receives as its goal the point of that
+path ``LOOKAHEAD`` metres ahead of the robot's nearest path point (or the goal itself,
+once it is closer than that): its observation and network are unchanged, only the goal it
+sees moves. The path is planned again every ``REPLAN_PERIOD`` control steps, and at once
+when the robot is more than ``DEVIATION`` from it. When the planner finds no path the
+guide says so (:class:`NoPathError`), with the planner's reason: the caller decides (the
+evaluation ends the episode as "lost", since a mapless policy would be guessing).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from prsa_cli.planners.config import GlobalPlannerConfig
+from prsa_cli.planners.costmap import Costmap
+from prsa_cli.planners.global_planner import plan
+
+LOOKAHEAD = 1.5  # [m] along the path, from the robot's nearest path point
+REPLAN_PERIOD = 20  # [control steps] = 2 s at dt = 0.1 s
+DEVIATION = 0.5  # [m] from the path that triggers a replan
+
+
+class NoPathError(Exception):
+    """The global planner found no path to the goal."""
+
+    def __init__(self, reason: str) -> None:
+        super().__init__(reason)
+        self.reason = reason
+
+
+@dataclass(frozen=True)
+class Subgoal:
+    x: float  # [m]
+    y: float  # [m]
+    replanned: bool  # a new global path was planned at this step
+    is_goal: bool  # the sub-goal is the goal itself (the path ends within the look-ahead)
+
+
+class MapGuide:
+    """Sub-goals on a global plan; :meth:`subgoal` is called once per control step."""
+
+    def __init__(
+        self,
+        costmap: Costmap,
+        goal: tuple[float, float],
+        *,
+        lookahead: float = LOOKAHEAD,
+        replan_period: int = REPLAN_PERIOD,
+        deviation: float = DEVIATION,
+        planner: GlobalPlannerConfig | None = None,
+    ) -> None:
+        if lookahead <= 0 or replan_period < 1 or deviation <= 0:
+            raise ValueError("lookahead and deviation must be > 0 m, replan_period >= 1 step")
+        self.costmap, self.goal = costmap, (float(goal[0]), float(goal[1]))
+        self.lookahead, self.replan_period, self.deviation = lookahead, replan_period, deviation
+        self.planner = planner or GlobalPlannerConfig()
+        self.path: np.ndarray | None = None  # (n, 2) [m]
+        self._planned_at = -1
+        self.replans = 0
+
+    def subgoal(self, x: float, y: float, step: int) -> Subgoal:
+        """The sub-goal for the robot at (x, y) [m] at control step ``step``; raises :class:`NoPathError`."""
+        replanned = False
+        due = self.path is None or step - self._planned_at >= self.replan_period
+        if due or self._distance_to_path(x, y) > self.deviation:
+            result = plan(self.costmap, (x, y), self.goal, self.planner)
+            if not result.ok or result.path is None:
+                raise NoPathError(result.reason)
+            self.path, self._planned_at, replanned = result.path, step, True
+            self.replans += 1
+        assert self.path is not None
+        point, is_goal = self._ahead(x, y)
+        return Subgoal(point[0], point[1], replanned, is_goal)
+
+    def _distance_to_path(self, x: float, y: float) -> float:
+        if self.path is None:
+            return math.inf
+        return float(np.min(np.hypot(self.path[:, 0] - x, self.path[:, 1] - y)))
+
+    def _ahead(self, x: float, y: float) -> tuple[tuple[float, float], bool]:
+        """The path point ``lookahead`` along the path from the vertex nearest to (x, y)."""
+        path = self.path
+        assert path is not None
+        i = int(np.argmin(np.hypot(path[:, 0] - x, path[:, 1] - y)))
+        left = self.lookahead
+        for j in range(i, len(path) - 1):
+            a, b = path[j], path[j + 1]
+            seg = float(math.hypot(b[0] - a[0], b[1] - a[1]))
+            if seg >= left and seg > 0:
+                t = left / seg
+                return (float(a[0] + t * (b[0] - a[0])), float(a[1] + t * (b[1] - a[1]))), False
+            left -= seg
+        return self.goal, True

@@ -1,0 +1,68 @@
+"""Sub-goal selection of the map guide: the look-ahead along the path, the end of the path,
+re-planning on schedule and after a deviation, and no path (a clear outcome)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from prsa_cli.planners.costmap import GridGeometry, make_costmap
+from prsa_cli.planners.map_guide import MapGuide, NoPathError
+
+
+def _room(wall: bool = False, closed: bool = False):  # type: ignore[no-untyped-def]
+    """A 10 m × 10 m free grid at 0.05 m (origin at 0, 0); optionally a wall at x = 5 m with a
+    gap at the top (``wall``), or without one (``closed``)."""
+    occupied = np.zeros((200, 200), dtype=bool)
+    if wall or closed:
+        occupied[: (200 if closed else 160), 99:101] = True
+    geometry = GridGeometry(resolution=0.05, origin=(0.0, 0.0), shape=(200, 200))
+    return make_costmap(
+        occupied, geometry, inscribed_radius=0.3, inflation_radius=0.6, cost_scaling_factor=5.0
+    )
+
+
+def test_the_subgoal_is_the_lookahead_along_a_straight_path() -> None:
+    guide = MapGuide(_room(), goal=(9.0, 2.0), lookahead=1.5)
+    sub = guide.subgoal(1.0, 2.0, step=0)
+    assert sub.replanned and not sub.is_goal
+    assert sub.x == pytest.approx(2.5, abs=0.08) and sub.y == pytest.approx(2.0, abs=0.08)
+    assert not guide.subgoal(1.2, 2.0, step=1).replanned  # within the period and on the path
+
+
+def test_the_end_of_the_path_gives_the_goal() -> None:
+    guide = MapGuide(_room(), goal=(9.0, 2.0), lookahead=1.5)
+    sub = guide.subgoal(8.2, 2.0, step=0)
+    assert sub.is_goal and (sub.x, sub.y) == (9.0, 2.0)
+
+
+def test_the_path_goes_around_a_wall_and_the_subgoal_follows_it() -> None:
+    guide = MapGuide(_room(wall=True), goal=(8.0, 2.0), lookahead=1.5)
+    sub = guide.subgoal(2.0, 2.0, step=0)
+    assert guide.path is not None and guide.path[:, 1].max() > 8.0  # through the gap at the top
+    assert sub.y > 2.0 + 0.5  # heads up towards the gap, not straight at the goal behind the wall
+    length = float(np.sum(np.hypot(*np.diff(guide.path, axis=0).T)))
+    assert length > 2 * 6.0  # far longer than the 6 m straight line
+
+
+def test_replanning_on_schedule_and_after_a_deviation() -> None:
+    guide = MapGuide(_room(), goal=(9.0, 2.0), replan_period=20, deviation=0.5)
+    guide.subgoal(1.0, 2.0, step=0)
+    assert not guide.subgoal(1.1, 2.1, step=5).replanned
+    assert guide.subgoal(1.1, 3.0, step=6).replanned  # 1 m off the path
+    assert not guide.subgoal(1.2, 3.0, step=7).replanned  # the new path starts where the robot is
+    assert guide.subgoal(1.3, 3.0, step=26).replanned  # 20 steps after the last plan
+    assert guide.replans == 3
+
+
+def test_no_path_is_a_clear_outcome() -> None:
+    guide = MapGuide(_room(closed=True), goal=(8.0, 2.0))
+    with pytest.raises(NoPathError, match="unreachable"):
+        guide.subgoal(2.0, 2.0, step=0)
+    with pytest.raises(NoPathError, match="inside an obstacle"):
+        MapGuide(_room(closed=True), goal=(5.0, 2.0)).subgoal(2.0, 2.0, step=0)
+    with pytest.raises(ValueError):
+        MapGuide(_room(), goal=(1.0, 1.0), lookahead=0.0)
+    assert math.isfinite(MapGuide(_room(), goal=(9.0, 2.0)).lookahead)
