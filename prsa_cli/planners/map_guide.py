@@ -98,3 +98,57 @@ class MapGuide:
                 return (float(a[0] + t * (b[0] - a[0])), float(a[1] + t * (b[1] - a[1]))), False
             left -= seg
         return self.goal, True
+
+
+class GuidedPolicy:
+    """A learned policy as the local planner of a map guide: its observation's goal block is
+    replaced by the sub-goal (distance and bearing, normalised as the observation does);
+    everything else it sees, and its network, are unchanged.
+
+    With no path to the goal the robot stops (v = 0, ω = 0) and ``no_path`` holds the
+    planner's reason; the episode then runs out of time ("lost").
+    """
+
+    def __init__(self, policy: object, *, lookahead: float = LOOKAHEAD) -> None:
+        self.policy = policy
+        self.lookahead = lookahead
+        self.guide: MapGuide | None = None
+        self.no_path: str | None = None
+        self._costmaps: dict[int, Costmap] = {}
+        self._step = 0
+
+    def reset(self, env: object) -> None:
+        from prsa_cli.planners.config import MoveBaseConfig
+        from prsa_cli.planners.policies import build_movebase
+
+        base = env.unwrapped  # type: ignore[attr-defined]
+        key = id(base.world)
+        if key not in self._costmaps:  # the map's costmap, inflated as MoveBase inflates it
+            self._costmaps[key] = build_movebase(
+                MoveBaseConfig(), base.world, base.sim.robot, float(base.dt)
+            ).static_costmap
+        goal = base.task.goal
+        self.guide = MapGuide(self._costmaps[key], (float(goal[0]), float(goal[1])), lookahead=self.lookahead)
+        self.no_path, self._step = None, 0
+        self.policy.reset(env)  # type: ignore[attr-defined]
+
+    def act(self, obs: np.ndarray, env: object) -> np.ndarray:
+        from prsa_cli.env.kinematics import goal_state
+
+        assert self.guide is not None, "call reset(env) before act()"
+        base = env.unwrapped  # type: ignore[attr-defined]
+        x, y, theta = base.sim.pose
+        try:
+            sub = self.guide.subgoal(float(x), float(y), self._step)
+        except NoPathError as exc:
+            self.no_path = exc.reason
+            return np.array([-1.0, 0.0], dtype=np.float32)  # a_v = -1: v = v_min = 0; a_w = 0: no turn
+        finally:
+            self._step += 1
+        strategy = base.obs_strategy
+        g = strategy.layout["goal"].start
+        d, phi = goal_state(float(x), float(y), float(theta), sub.x, sub.y)
+        seen = np.array(obs, dtype=np.float32, copy=True)
+        seen[g] = min(d / strategy.config.goal_distance_max, 1.0)
+        seen[g + 1] = phi / math.pi
+        return np.asarray(self.policy.act(seen, env), dtype=np.float32)  # type: ignore[attr-defined]

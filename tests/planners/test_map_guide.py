@@ -66,3 +66,44 @@ def test_no_path_is_a_clear_outcome() -> None:
     with pytest.raises(ValueError):
         MapGuide(_room(), goal=(1.0, 1.0), lookahead=0.0)
     assert math.isfinite(MapGuide(_room(), goal=(9.0, 2.0)).lookahead)
+
+
+class _Recorder:
+    def __init__(self) -> None:
+        self.seen: list[np.ndarray] = []
+
+    def reset(self, env: object = None) -> None:
+        self.seen.clear()
+
+    def act(self, obs: np.ndarray, env: object = None) -> np.ndarray:
+        self.seen.append(obs.copy())
+        return np.array([0.0, 0.0], dtype=np.float32)
+
+
+def test_the_guided_policy_sees_the_subgoal_and_nothing_else_changes() -> None:
+    from prsa_cli.env.kinematics import goal_state
+    from prsa_cli.env.nav_env import MaplessNavEnv
+    from prsa_cli.planners.map_guide import GuidedPolicy
+    from prsa_cli.simulator.geometry import Pose, Task
+
+    env = MaplessNavEnv("senv1", seed=0)
+    task = Task(start=Pose(-5.0, 4.0, 0.0), goal=(-5.0, 0.0))  # straight down, through the partition wall
+    obs, _ = env.reset(seed=0, options={"task": task})
+    inner = _Recorder()
+    guided = GuidedPolicy(inner, lookahead=1.5)
+    guided.reset(env)
+    guided.act(obs, env)
+    seen = inner.seen[0]
+    g = env.obs_strategy.layout["goal"].start
+    assert guided.guide is not None and guided.guide.path is not None
+    sub = guided.guide._ahead(-5.0, 4.0)[0]
+    d, phi = goal_state(-5.0, 4.0, 0.0, *sub)
+    assert seen[g] == pytest.approx(min(d / 10.0, 1.0), abs=1e-6) and seen[g + 1] == pytest.approx(
+        phi / math.pi, abs=1e-6
+    )
+    assert seen[g] != pytest.approx(obs[g], abs=1e-3) or seen[g + 1] != pytest.approx(obs[g + 1], abs=1e-3)
+    keep = np.ones(len(obs), dtype=bool)
+    keep[g : g + 2] = False
+    np.testing.assert_array_equal(
+        seen[keep], obs[keep]
+    )  # the scan, obstacle and velocity blocks as they were
