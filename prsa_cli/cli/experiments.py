@@ -133,6 +133,12 @@ ShieldOption = Annotated[
         "--shield", help="on: pass every action of --model through the safety shield (docs/safety.md)."
     ),
 ]
+GuideOption = Annotated[
+    str,
+    typer.Option(
+        "--guide", help="map: --model drives to sub-goals on the map's global plan (docs/safety.md)."
+    ),
+]
 ModelLogOption = Annotated[
     bool,
     typer.Option("--log", help="With --model: also record the evaluation in MLflow (experiment 'policies')."),
@@ -174,6 +180,7 @@ def evaluate(
     out: ModelOutOption = None,
     log: ModelLogOption = False,
     shield: ShieldOption = "off",
+    guide: GuideOption = "none",
 ) -> None:
     """Evaluate runs on each env's fixed task list with the deterministic policy.
 
@@ -189,10 +196,13 @@ def evaluate(
             raise InputError(
                 "--model evaluates a policy file; it does not take --run or --exp. Fix: drop one."
             )
-        _evaluate_model(model, envs, map_, episodes, task_seed, out, log, on_off(shield, "--shield"))
+        guided = guide_mode(guide)
+        _evaluate_model(model, envs, map_, episodes, task_seed, out, log, on_off(shield, "--shield"), guided)
         return
-    if out is not None or log or shield != "off":
-        raise InputError("--out, --log and --shield go with --model. Fix: drop them, or give --model NAME.")
+    if out is not None or log or shield != "off" or guide != "none":
+        raise InputError(
+            "--out, --log, --shield and --guide go with --model. Fix: drop them, or give --model NAME."
+        )
     if not run and not exp:
         raise InputError(
             "give --run ID (repeatable), --exp NAME or --model NAME. Fix: see prsa runs for run ids."
@@ -221,6 +231,14 @@ def on_off(value: str, option: str) -> bool:
     return value == "on"
 
 
+def guide_mode(value: str) -> bool:
+    from prsa_cli.errors import InputError
+
+    if value not in ("map", "none"):
+        raise InputError(f"--guide {value}: say map (sub-goals on the map's global plan) or none.")
+    return value == "map"
+
+
 def _evaluate_model(
     model: str,
     envs: str,
@@ -230,6 +248,7 @@ def _evaluate_model(
     out: Path | None,
     log: bool,
     shield: bool,
+    guide: bool,
 ) -> None:
     from prsa_cli.experiments.model_eval import (
         POLICIES_EXPERIMENT,
@@ -240,10 +259,12 @@ def _evaluate_model(
 
     policy = resolve(model)
     console = _console()
-    if log and shield:
+    if log and (shield or guide):
         from prsa_cli.errors import InputError
 
-        raise InputError("--log records unshielded evaluations only, for now. Fix: drop --shield or --log.")
+        raise InputError(
+            "--log records plain evaluations only, for now. Fix: drop --shield/--guide or --log."
+        )
     if log:
         eval_run = log_policy_evaluation(
             policy, envs=envs, map_file=map_, episodes=episodes, task_seed=task_seed, console=console
@@ -255,7 +276,7 @@ def _evaluate_model(
         return
     result = evaluate_policy_file(
         policy, envs=envs, map_file=map_, episodes=episodes, task_seed=task_seed, out=out, console=console,
-        shield=shield,
+        shield=shield, guide=guide,
     )  # fmt: skip
     console.print(result.table)
     for label, values in result.per_env.items() if shield else ():

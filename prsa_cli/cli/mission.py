@@ -35,6 +35,10 @@ def mission(
     shield: Annotated[
         str, typer.Option("--shield", help="on: pass every action through the safety shield.")
     ] = "off",
+    guide: Annotated[
+        str,
+        typer.Option("--guide", help="map: a learned policy drives to sub-goals on the map's global plan."),
+    ] = "none",
     json_: Annotated[bool, typer.Option("--json", help="Print JSON instead of tables.")] = False,
 ) -> None:
     """Visit the waypoints in order (and return to the start). A failed leg is recorded and the
@@ -56,10 +60,12 @@ def mission(
     from prsa_cli.policies import resolve
 
     driver = policy if policy in PLANNERS else resolve(policy)
-    from prsa_cli.cli.experiments import on_off
+    from prsa_cli.cli.experiments import guide_mode, on_off
 
-    shielded = on_off(shield, "--shield")
-    result = run_mission(spec, world, driver, points, max_leg_steps=max_leg_steps, seed=seed, shield=shielded)
+    shielded, guided = on_off(shield, "--shield"), guide_mode(guide)
+    result = run_mission(
+        spec, world, driver, points, max_leg_steps=max_leg_steps, seed=seed, shield=shielded, guide=guided
+    )
     draw_mission(result, spec, out)
     if json_:
         print_json(

@@ -120,6 +120,7 @@ def run_mission(
     max_leg_steps: int | None = None,
     seed: int = 0,
     shield: bool = False,
+    guide: bool = False,
 ) -> MissionResult:
     """Drive ``policy`` (a policy file, or ``"apf"`` / ``"movebase"``) through the waypoints in
     order; see the module docstring for failures."""
@@ -149,6 +150,10 @@ def run_mission(
         driver: Any = load_policy_file(policy_file, env)
     else:
         driver = make_policy(config, None, env)
+    if guide and policy_file is not None:  # planners plan for themselves
+        from prsa_cli.planners.map_guide import GuidedPolicy
+
+        driver = GuidedPolicy(driver)
     if shield:
         from prsa_cli.safety import ShieldedPolicy, shield_for
 

@@ -59,9 +59,11 @@ def evaluate_policy_file(
     out: Path | None = None,
     console: Console | None = None,
     shield: bool = False,
+    guide: bool = False,
 ) -> ModelEvaluation:
     """Every scenario's fixed tasks with the deterministic policy; nothing is tracked.
 
+    ``guide``: the policy drives to sub-goals on the map's global plan (:mod:`prsa_cli.planners.map_guide`).
     ``shield``: every action passes the safety shield (:mod:`prsa_cli.safety`); ``per_env``
     then also holds ``shield_rate`` (interventions per step) and ``shield_change`` (the mean
     change of action when it intervened), and ``--out`` gets ``shield/<env>.json`` per episode.
@@ -81,6 +83,10 @@ def evaluate_policy_file(
         env = make_env(config, world, seed=seed, scenario=scenario)
         agent: Any = load_policy_file(policy, env)
         stats: list[dict[str, float]] = []
+        if guide:  # the map's global plan gives the sub-goals (docs/safety.md)
+            from prsa_cli.planners.map_guide import GuidedPolicy
+
+            agent = GuidedPolicy(agent)
         if shield:
             from prsa_cli.safety import ShieldedPolicy, shield_for
 

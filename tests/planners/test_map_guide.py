@@ -107,3 +107,30 @@ def test_the_guided_policy_sees_the_subgoal_and_nothing_else_changes() -> None:
     np.testing.assert_array_equal(
         seen[keep], obs[keep]
     )  # the scan, obstacle and velocity blocks as they were
+
+
+def test_guide_on_the_command_line(tmp_path: object) -> None:
+    import json
+    from pathlib import Path
+
+    from tests.cli.conftest import invoke
+    from tests.deploy.test_onnx_policy import _policy_file
+
+    tmp = Path(str(tmp_path))
+    policy = str(_policy_file(tmp))
+    args = [
+        "mission",
+        "senv1",
+        "--waypoints",
+        "-5,4;-5,0",
+        "--policy",
+        policy,
+        "--guide",
+        "map",
+        "--no-return",
+    ]
+    doc = json.loads(invoke(*args, "--max-leg-steps", "60", "--out", str(tmp / "m.png"), "--json"))
+    assert len(doc["legs"]) == 1
+    out = invoke("eval", "--model", policy, "--envs", "senv1", "--episodes", "2", "--guide", "map")
+    assert "senv1" in out
+    assert "say map" in invoke("eval", "--model", policy, "--guide", "roads", code=2)
