@@ -115,8 +115,9 @@ def add_policy(run_id: str, name: str, description: str, console: Console | None
         world=config.env.world.ref,
         total_steps=config.training.total_steps,
         measured_sr=measured,
-        measured_with=f"{config.evaluation.episodes} fixed tasks per env, task seed "
-        f"{config.evaluation.task_seed}, deterministic policy (prsa eval --model)",
+        measured_with=f"{config.evaluation.episodes} fixed tasks per env, each list run "
+        f"{config.evaluation.repeats}x, task seed {config.evaluation.task_seed}, deterministic policy "
+        "(prsa eval --model)",
     )
     entries = [e for e in catalog() if e.name != name] + [entry]
     doc = {"policies": [e.as_json() for e in sorted(entries, key=lambda e: e.name)]}

@@ -138,3 +138,16 @@ def _with_dims(source: Path, target: Path) -> Path:
     doc["dims"][0] = 99
     target.write_bytes(save(load(source.read_bytes()), metadata={"prsa_policy": json.dumps(doc)}))
     return target
+
+
+def test_the_shipped_policies_reload_with_their_measured_success_rate() -> None:
+    """Every policy of prsa_cli/policies/shipped scores on `train` what its catalog says."""
+    from prsa_cli.experiments.model_eval import evaluate_policy_file
+    from prsa_cli.policies import PACKAGE_DIR, catalog, resolve
+
+    entries = catalog(PACKAGE_DIR / "catalog.json")
+    assert entries, "no shipped policy"
+    for entry in entries:
+        assert (PACKAGE_DIR / entry.file).is_file()
+        result = evaluate_policy_file(resolve(str(PACKAGE_DIR / entry.file)), envs="train")
+        assert result.per_env["train"]["SR"] == pytest.approx(entry.measured_sr["train"], abs=1e-9)
