@@ -246,7 +246,8 @@ CLAIMS: tuple[Claim, ...] = (
         "environments.",
         "Conclusion; Table 4 and Fig. 9",
         "table4",
-        tuple(Comparison("SR", SENV_TEST, "prsa", other) for other in ("raw", "ln", "rec")),
+        # "traditional" are Raw and LN in the paper's own words (section 5.3); Rec is shown for context
+        tuple(Comparison("SR", SENV_TEST, "prsa", other) for other in ("raw", "ln")),
         _relative_gain("SR", "prsa", ("raw", "ln", "rec"), SENV_TEST, lower=False),
     ),
     Claim(
