@@ -20,30 +20,17 @@ SHARED = (
     TINY_SPEC
     + """
 [experiments.elsewhere]
+extends = "tiny"   # the same env, algorithm and budget; other evaluation worlds
 description = "the tiny IRSAC policy, evaluated on another world"
 seeds = [0, 1]
-env = { world = "train", max_episode_steps = 80 }
 evaluation = { envs = ["senv1"], episodes = 2 }
 
-[experiments.elsewhere.training]
-total_steps = 300
+[experiments.elsewhere.training]   # periodic evaluation differs: it does not change the policy
 eval_every = 300
 eval_envs = ["senv0"]
 eval_episodes = 1
 checkpoint_every = 300
 milestones = []
-
-[experiments.elsewhere.algorithm]
-kind = "irsac"
-actor_hidden = [32, 32]
-critic_hidden = [32, 32]
-batch_size = 32
-learning_starts = 100
-icm_feature_hidden = [32]
-icm_feature_dim = 16
-icm_inverse_hidden = 32
-icm_forward_hidden = 32
-log_every = 50
 
 [[experiments.elsewhere.configurations]]
 name = "irsac"
