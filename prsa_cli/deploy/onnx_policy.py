@@ -58,7 +58,9 @@ def robot_limits(policy: PolicyFile) -> tuple[list[float], list[float]]:
     return [float(robot.v_min), -float(robot.w_max)], [float(robot.v_max), float(robot.w_max)]
 
 
-def deterministic_module(policy: PolicyFile) -> nn.Module:
+def deterministic_module(
+    policy: PolicyFile, limits: tuple[list[float], list[float]] | None = None
+) -> nn.Module:
     """The actor of ``policy`` as a torch module: observation in, (v [m/s], w [rad/s]) out."""
     import torch
     from torch import nn
@@ -73,7 +75,7 @@ def deterministic_module(policy: PolicyFile) -> nn.Module:
         raise InputError(
             f"policy file {policy.path}: its env action space is not [-1, 1]²; eq. (13) needs it."
         )
-    robot_low, robot_high = robot_limits(policy)
+    robot_low, robot_high = limits if limits is not None else robot_limits(policy)
 
     class DeterministicPolicy(nn.Module):
         """low + (a + 1)/2 · (high − low), a = the actor's deterministic action in [-1, 1]² (eq. 13)."""
@@ -181,7 +183,8 @@ def export_onnx(policy: PolicyFile, out_dir: Path) -> tuple[Path, Path]:
 
     from prsa_cli.fileio import atomic_write
 
-    module = deterministic_module(policy)
+    doc = describe(policy)
+    module = deterministic_module(policy, (doc["action"]["low"], doc["action"]["high"]))
     example = torch.zeros(1, policy.dims[0])
     out_dir.mkdir(parents=True, exist_ok=True)
     tmp = out_dir / ".policy.onnx.tmp"
@@ -201,5 +204,5 @@ def export_onnx(policy: PolicyFile, out_dir: Path) -> tuple[Path, Path]:
     program.save(str(tmp))
     onnx_path = out_dir / "policy.onnx"
     tmp.replace(onnx_path)
-    json_path = atomic_write(out_dir / "policy.json", json.dumps(describe(policy), indent=1) + "\n")
+    json_path = atomic_write(out_dir / "policy.json", json.dumps(doc, indent=1) + "\n")
     return onnx_path, json_path

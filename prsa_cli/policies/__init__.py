@@ -145,26 +145,24 @@ def policy_file_of_run(run_id: str, path: Path) -> tuple[RunSpec, str]:
     if model is None or spec_path is None:
         raise NotFoundError(f"run {run_id} has no {MODEL_ARTIFACT} or spec.json artifact.")
     run_spec = load_run_spec(spec_path.read_text(encoding="utf-8"), f"run {run_id}: spec.json")
-    env = _env_of(run_spec.model_dump(mode="json"), run_spec.configuration.env.world.ref)
+    from gymnasium import spaces
+
+    from prsa_cli.experiments.evaluation import make_env
+
+    env = make_env(run_spec.configuration, run_spec.configuration.env.world.ref)
+    box = env.action_space
+    assert isinstance(box, spaces.Box)
     origin = run.data.tags.get(tags.BUNDLE_ORIGIN, run.info.run_id)
     write_policy_file(
         path,
         ckpt.policy_only(ckpt.load_checkpoint(model)),
         run_spec=run_spec.model_dump(mode="json"),
-        action_low=env.action_space.low.tolist(),
-        action_high=env.action_space.high.tolist(),
+        action_low=box.low.tolist(),
+        action_high=box.high.tolist(),
         source_run=origin,
     )
     env.close()
     return run_spec, origin
-
-
-def _env_of(run_spec: dict[str, Any], world: str) -> Any:
-    from prsa_cli.experiments.evaluation import make_env
-    from prsa_cli.experiments.spec import RunSpec
-
-    spec = RunSpec.model_validate(run_spec)
-    return make_env(spec.configuration, world)
 
 
 def evaluate_sr(policy: PolicyFile, label: str, console: Console | None = None) -> float:

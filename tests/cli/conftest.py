@@ -6,6 +6,7 @@ unsets ``MLFLOW_TRACKING_URI``, so the project's own ``runs/`` is never written.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import shutil
 import signal
@@ -244,3 +245,19 @@ def invoke(*args: str, code: int = 0) -> str:
     assert result.exit_code == code, result.output
     assert "Traceback" not in result.output
     return result.output
+
+
+@contextlib.contextmanager
+def tiny_project(folder: Path) -> Iterator[Path]:
+    """``folder`` as the working directory and runs folder of a test module, with the tiny
+    spec written there (its path is yielded); the environment is restored afterwards."""
+    spec = folder / "tiny.toml"
+    spec.write_text(TINY_SPEC)
+    mp = pytest.MonkeyPatch()
+    mp.setenv("PRSA_RUNS_DIR", str(folder / "runs"))
+    mp.delenv("MLFLOW_TRACKING_URI", raising=False)
+    mp.chdir(folder)
+    try:
+        yield spec
+    finally:
+        mp.undo()

@@ -26,8 +26,8 @@ from typer.testing import CliRunner
 from prsa_cli.cli.app import app
 from prsa_cli.env import metrics as m
 from prsa_cli.tracking import bundle_format as bf
-from tests.cli.conftest import TINY_SPEC
 from tests.cli.conftest import invoke as _invoke
+from tests.cli.conftest import tiny_project
 
 pytestmark = pytest.mark.timeout(600)
 
@@ -43,20 +43,12 @@ class Source:
 @pytest.fixture(scope="module")
 def source(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Source]:
     folder = tmp_path_factory.mktemp("source")
-    spec = folder / "tiny.toml"
-    spec.write_text(TINY_SPEC)
-    mp = pytest.MonkeyPatch()
-    mp.setenv("PRSA_RUNS_DIR", str(folder / "runs"))
-    mp.delenv("MLFLOW_TRACKING_URI", raising=False)
-    mp.chdir(folder)
-    try:
+    with tiny_project(folder) as spec:
         _invoke("train", str(spec), "--exp", "tiny")
         _invoke("eval", "--exp", "tiny")
         _invoke("table", "tiny", "--spec", str(spec), "--out", str(folder / "tables"))
         _invoke("export", "--exp", "tiny", str(folder / "tiny.zip"))
         yield Source(folder / "runs", spec, folder / "tiny.zip", folder / "tables")
-    finally:
-        mp.undo()
 
 
 def _store_files(runs: Path) -> dict[str, str]:

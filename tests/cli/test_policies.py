@@ -11,8 +11,8 @@ from pathlib import Path
 import pytest
 
 from prsa_cli.env import metrics as m
-from tests.cli.conftest import TINY_SPEC
 from tests.cli.conftest import invoke as _invoke
+from tests.cli.conftest import tiny_project
 
 pytestmark = pytest.mark.timeout(600)
 
@@ -21,19 +21,11 @@ pytestmark = pytest.mark.timeout(600)
 def trained(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[Path, str]]:
     """A store with the tiny experiment trained and evaluated; the seed-0 IRSAC run id."""
     folder = tmp_path_factory.mktemp("policies")
-    spec = folder / "tiny.toml"
-    spec.write_text(TINY_SPEC)
-    mp = pytest.MonkeyPatch()
-    mp.setenv("PRSA_RUNS_DIR", str(folder / "runs"))
-    mp.delenv("MLFLOW_TRACKING_URI", raising=False)
-    mp.chdir(folder)
-    try:
+    with tiny_project(folder) as spec:
         _invoke("train", str(spec), "--exp", "tiny", "--config", "irsac", "--seed", "0")
         _invoke("eval", "--exp", "tiny", "--envs", "train,senv0")
         rows = json.loads(_invoke("runs", "--json"))
         yield folder / "runs", next(r["run_id"] for r in rows if r["configuration"] == "irsac")
-    finally:
-        mp.undo()
 
 
 @pytest.fixture
