@@ -24,12 +24,13 @@ FIGURES: dict[int, tuple[str, str]] = {
     9: ("prsa_cli.experiments.figures", "draw_figure9"),
     10: ("prsa_cli.experiments.figures", "draw_figure10"),
     11: ("prsa_cli.experiments.figures", "draw_figure11"),
+    12: ("prsa_cli.experiments.figures", "draw_figure12"),
 }
 
 
 @friendly_errors
 def figure(
-    number: Annotated[int, typer.Argument(help="Paper figure number: 2, 7, 8, 9, 10 or 11.")],
+    number: Annotated[int, typer.Argument(help="Paper figure number: 2, 7, 8, 9, 10, 11 or 12.")],
     out: Annotated[Path, typer.Option("--out", "-o", help="Output PNG file.")] = Path("figure.png"),
     exp: Annotated[
         str | None,

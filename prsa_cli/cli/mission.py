@@ -55,7 +55,7 @@ def mission(
 
     points = parse_waypoints(waypoints, close_loop=not no_return)
     spec = load_world(world)
-    check_waypoints(spec, points, world)
+    check_waypoints(spec, points, f"--waypoints on {world}")
     from prsa_cli.experiments.mission import PLANNERS
     from prsa_cli.policies import resolve
 

@@ -9,9 +9,11 @@
   (``eval/<env>/SR``), one panel per env, mean ± std over seeds.
 * Figs. 10 and 11: bars of SR and CR (10) and MNR and MNS (11) per scenario and
   method, mean ± std over seeds, recomputed from the per-episode records.
+* Fig. 12: the Table 5 missions, one panel per (map, method): the legs of the lowest
+  seed coloured by outcome, each manual intervention as a dashed black line.
 
 Which MLflow experiment holds the runs comes from ``./experiments.toml`` (fig7 →
-table3, fig8/fig9 → table4, fig11 → fig10), as for ``prsa table``.
+table3, fig8/fig9 → table4, fig11 → fig10, fig12 → table5), as for ``prsa table``.
 """
 
 from __future__ import annotations
@@ -486,3 +488,119 @@ def draw_eval_trajectories(
     draw_trajectories(ax, world, episodes, max_episodes=len(episodes))
     ax.set_title(title, fontsize=8)
     return _save(fig, out)
+
+
+# =========================================================================== Fig. 12
+MISSION_MARGIN = 1.5  # [m] shown around a mission's waypoints (a real map is far larger than the route)
+
+
+def draw_figure12(out: Path, which: str = "12") -> Path:
+    """The missions of Table 5, one panel per (map, method): the legs of the lowest seed
+    (blue: reached, red: collided, purple: out of time), the manual intervention after each
+    failed leg as a dashed black line to the waypoint, the waypoints numbered in order.
+
+    Writes ``<out>.csv``: every leg of every seed (outcome, path length, time).
+    """
+    store, layout = _open(which)
+    sets, _ = collect_eval_sets(store, layout.tracking)
+    if not sets:
+        raise NotFoundError(
+            f"no evaluated runs in MLflow experiment '{layout.tracking}'. Fix: prsa eval --exp "
+            f"{layout.tracking}"
+        )
+    envs = list(dict.fromkeys(s.env for s in sets))
+    configs = list(dict.fromkeys(s.label for s in sets))
+    plt = _plt()
+    fig, axes = plt.subplots(
+        len(envs), len(configs), figsize=(3.0 * len(configs), 3.0 * len(envs)), squeeze=False
+    )
+    rows: list[dict[str, Any]] = []
+    for i, env in enumerate(envs):
+        for j, label in enumerate(configs):
+            mine = sorted((s for s in sets if s.env == env and s.label == label), key=lambda s: s.seed)
+            _mission_panel(axes[i][j], store, layout, mine, rows)
+    fig.suptitle(
+        f"{layout.title}\nlegs of the lowest seed: blue reached, red collision, purple out of time; "
+        "dashed black: manual intervention",
+        fontsize=8,
+    )
+    return _save(fig, out, rows)
+
+
+def _mission_panel(
+    ax: Axes, store: Store, layout: Layout, mine: Sequence[EvalSet], rows: list[dict[str, Any]]
+) -> None:
+    logged = [(s, data) for s in mine if (data := _trajectories(store, s.eval_run, s.env))]
+    if not logged:
+        ax.axis("off")
+        return
+    first, data = logged[0]
+    legs = [e for e in data["episodes"] if e.get("repeat", 0) == 0]
+    draw_world(ax, scenario_world(layout.name, first.env, data["world"]))
+    colors = {"success": "tab:blue", "collision": "tab:red", "lost": "tab:purple"}
+    for leg in legs:
+        xy = np.asarray(leg["xy"], dtype=np.float64)
+        if xy.size == 0:
+            continue
+        ax.plot(xy[:, 0], xy[:, 1], color=colors.get(leg["outcome"], "k"), lw=1.0)
+        if leg["outcome"] != "success":
+            ax.plot([xy[-1, 0], leg["goal"][0]], [xy[-1, 1], leg["goal"][1]], "k--", lw=0.9)
+    points = [legs[0]["start"][:2]] + [leg["goal"] for leg in legs] if legs else []
+    seen: list[tuple[float, float]] = []
+    for k, (x, y) in enumerate(points):
+        if any(math.dist((x, y), p) < 1e-6 for p in seen):
+            continue  # a waypoint visited again (the way back) keeps its first number
+        seen.append((x, y))
+        ax.plot([x], [y], marker="o", color="tab:green", ms=4)
+        ax.annotate(str(k), (x, y), textcoords="offset points", xytext=(3, 3), fontsize=6)
+    if seen:
+        xs, ys = [p[0] for p in seen], [p[1] for p in seen]
+        ax.set_xlim(min(xs) - MISSION_MARGIN, max(xs) + MISSION_MARGIN)
+        ax.set_ylim(min(ys) - MISSION_MARGIN, max(ys) + MISSION_MARGIN)
+    reached = sum(leg["outcome"] == "success" for leg in legs)
+    ax.set_title(f"{first.label} — {first.env}, seed {first.seed}: {reached}/{len(legs)} legs", fontsize=7)
+    ax.tick_params(labelsize=6)
+    for chosen, seed_data in logged:
+        # records and trajectories are written from the same episode list, in the same order
+        for leg, record in zip(seed_data["episodes"], chosen.records, strict=False):
+            rows.append(
+                {
+                    "env": chosen.env,
+                    "configuration": chosen.label,
+                    "seed": chosen.seed,
+                    "repeat": leg.get("repeat", 0),
+                    "leg": leg["task_id"],
+                    "goal_x": leg["goal"][0],
+                    "goal_y": leg["goal"][1],
+                    "outcome": leg["outcome"],
+                    "path_m": record.path_length,
+                    "time_s": record.time,
+                    "intervention": leg["outcome"] != "success",
+                }
+            )
+
+
+def scenario_world(experiment: str, label: str, logged_ref: str) -> WorldSpec:
+    """The world of scenario ``label``: from ./experiments.toml when it declares the experiment
+    (its paths are relative to the file, so this works from any clone), else the logged path."""
+    from prsa_cli.errors import InputError
+    from prsa_cli.experiments.evaluation import load_scenario_world
+    from prsa_cli.experiments.spec import experiment_names, load_experiment
+    from prsa_cli.simulator.catalog import load_world
+
+    spec_file = Path("experiments.toml")
+    if spec_file.is_file() and experiment in experiment_names(spec_file):
+        spec = load_experiment(spec_file, experiment, check_files=False)
+        for scenario in spec.configurations[0].evaluation.envs:
+            if scenario.label == label:
+                try:
+                    return load_scenario_world(scenario)
+                except InputError:
+                    break
+    try:
+        return load_world(logged_ref)
+    except InputError:
+        raise NotFoundError(
+            f"the world of scenario '{label}' ({logged_ref}) is not on this machine. Fix: run from the "
+            "repository root, whose experiments.toml declares the experiment, so that its map paths resolve."
+        ) from None

@@ -75,7 +75,8 @@ def parse_waypoints(text: str, *, close_loop: bool = True) -> list[tuple[float, 
 
 
 def check_waypoints(world: WorldSpec, points: Sequence[tuple[float, float]], source: str) -> None:
-    """Every waypoint inside the map and at least WAYPOINT_CLEARANCE from every obstacle."""
+    """Every waypoint inside the map and at least WAYPOINT_CLEARANCE from every obstacle;
+    ``source`` (e.g. ``"--waypoints on senv1"``) leads the error."""
     from prsa_cli.simulator.tasks import static_distance
 
     x0, y0, x1, y1 = world.bounds
@@ -92,8 +93,9 @@ def check_waypoints(world: WorldSpec, points: Sequence[tuple[float, float]], sou
             )
     if problems:
         raise InputError(
-            f"--waypoints on {source}: " + "; ".join(problems) + ". Fix: move them into free space "
-            "(prsa worlds show WORLD_OR_MAP --out map.png draws the map with its axes)."
+            f"{source}: " + "; ".join(problems) + ". Fix: move them into free space; the map spans "
+            f"x in [{x0:g}, {x1:g}] m and y in [{y0:g}, {y1:g}] m, and prsa worlds show WORLD_OR_MAP "
+            "--out map.png draws it."
         )
 
 

@@ -64,11 +64,13 @@ METRICS: dict[str, MetricDef] = {
 TABLE_EXPERIMENTS = {
     "3": "table3",
     "4": "table4",
+    "5": "table5",
     "7": "fig7",
     "8": "fig8",
     "9": "fig9",
     "10": "fig10",
     "11": "fig11",
+    "12": "fig12",
 }
 
 

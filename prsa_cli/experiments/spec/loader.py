@@ -357,11 +357,38 @@ def _check_worlds(spec: ExperimentSpec, file: str, origin_of: OriginOf) -> Itera
         ]
         for path, ref in refs:
             seen.setdefault(ref, path)
+    broken: set[str] = set()
     for ref, path in seen.items():
         try:
             check_world(ref)
         except InputError as exc:
+            broken.add(ref)
             yield SpecProblem(file, origin_of(path), exc.message, ref, True)
+    yield from _check_missions(spec, file, origin_of, broken)
+
+
+def _check_missions(
+    spec: ExperimentSpec, file: str, origin_of: OriginOf, broken: set[str]
+) -> Iterable[SpecProblem]:
+    """Every mission waypoint inside its map and clear of obstacles (checked once per route)."""
+    from prsa_cli.experiments.mission import check_waypoints
+    from prsa_cli.simulator.catalog import load_world
+
+    checked: set[tuple[str, tuple[tuple[float, float], ...]]] = set()
+    for i, config in enumerate(spec.configurations):
+        for j, scenario in enumerate(config.evaluation.envs):
+            if scenario.waypoints is None or scenario.world.ref in broken:
+                continue
+            key = (scenario.world.ref, tuple(scenario.waypoints))
+            if key in checked:
+                continue
+            checked.add(key)
+            try:
+                where = f"the waypoints of scenario '{scenario.label}' on {scenario.world.ref}"
+                check_waypoints(load_world(scenario.world.ref), scenario.waypoints, where)
+            except InputError as exc:
+                path = ("configurations", i, "evaluation", "envs", j, "waypoints")
+                yield SpecProblem(file, origin_of(path), exc.message, str(scenario.waypoints), True)
 
 
 def load_run_spec(text: str, source: str = "spec.json") -> RunSpec:

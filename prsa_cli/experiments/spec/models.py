@@ -185,6 +185,23 @@ class Scenario(_Strict):
     def _world(cls, value: Any) -> Any:
         return world_ref(value)
 
+    @field_validator("waypoints", mode="before")
+    @classmethod
+    def _points(cls, value: Any) -> Any:
+        # TOML has arrays, not tuples: [[x, y], ...] is the spelling in a spec file
+        if isinstance(value, list):
+            out: list[Any] = []
+            for i, point in enumerate(value):
+                if isinstance(point, list | tuple):
+                    if len(point) != 2:
+                        n = len(point)
+                        raise ValueError(f"waypoint {i + 1} has {n} value(s); write it as [x, y] in metres")
+                    out.append(tuple(point))
+                else:
+                    out.append(point)
+            return out
+        return value
+
 
 def _unique_labels(scenarios: list[Scenario]) -> list[Scenario]:
     labels = [s.label for s in scenarios]
