@@ -211,6 +211,7 @@ DENV = ("S", "D1", "D2")
 DRL = ("ours", "ipaprec-sac", "sac-sp", "itd3-cln")
 PLANNERS = ("apf", "movebase")
 END_TO_END = ("ipaprec-sac", "sac-sp", "itd3-cln")
+REAL = ("RE1", "RE2")  # Table 5's two scenes (RE2-long goes beyond the paper)
 Better = Literal["higher", "lower"]
 SR_UP_LR_DOWN: tuple[tuple[str, Better], ...] = (("SR", "higher"), ("LR", "lower"))
 SR_UP_CR_DOWN: tuple[tuple[str, Better], ...] = (("SR", "higher"), ("CR", "lower"))
@@ -311,6 +312,28 @@ CLAIMS: tuple[Claim, ...] = (
             for env in DENV
             for metric, better in SR_UP_CR_DOWN
             for other in (*PLANNERS, *END_TO_END)
+        ),
+    ),
+    Claim(
+        "real-world-beats-movebase",
+        "In real-world tasks, our method significantly outperformed the classical navigation baseline "
+        "MoveBase, increasing the success rate by approximately 33%.",
+        "Conclusion; Table 5 (here: the missions on two real maps, experiments.toml table5)",
+        "table5",
+        tuple(Comparison("SR", (env,), "prsa", "movebase") for env in REAL),
+        _relative_gain("SR", "prsa", ("movebase",), REAL, lower=False),
+    ),
+    Claim(
+        "real-world-best",
+        "Our proposed method achieves superior performance, showcasing the highest success rates and "
+        "navigation scores in both environments.",
+        "Section 5.5; Table 5",
+        "table5",
+        tuple(
+            Comparison(metric, (env,), "prsa", other)
+            for env in REAL
+            for metric in ("SR", "MNS")
+            for other in ("rec", "ln", "raw", "movebase")
         ),
     ),
 )

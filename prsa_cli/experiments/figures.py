@@ -553,8 +553,9 @@ def _mission_panel(
         seen.append((x, y))
         ax.plot([x], [y], marker="o", color="tab:green", ms=4)
         ax.annotate(str(k), (x, y), textcoords="offset points", xytext=(3, 3), fontsize=6)
-    if seen:
-        xs, ys = [p[0] for p in seen], [p[1] for p in seen]
+    shown = [*seen, *(tuple(p) for leg in legs for p in leg["xy"])]
+    if shown:  # the route and where the robot went, not the whole map
+        xs, ys = [p[0] for p in shown], [p[1] for p in shown]
         ax.set_xlim(min(xs) - MISSION_MARGIN, max(xs) + MISSION_MARGIN)
         ax.set_ylim(min(ys) - MISSION_MARGIN, max(ys) + MISSION_MARGIN)
     reached = sum(leg["outcome"] == "success" for leg in legs)

@@ -114,12 +114,15 @@ def export_runs(
         )
     writer = BundleWriter()
     counts: dict[str, int] = {}
+    # an imported run travels under its original id, so that exporting an imported bundle again
+    # gives the same bytes (a fresh clone that re-exports changes nothing)
+    origins = {rid: run.data.tags.get(tags.BUNDLE_ORIGIN, rid) for rid, run in chosen.items()}
     with tempfile.TemporaryDirectory(prefix="prsa-export-") as tmp:
         for run in chosen.values():
-            _add_run(store, writer, run, full, Path(tmp) / run.info.run_id)
+            _add_run(store, writer, run, full, Path(tmp) / run.info.run_id, origins)
             kind = run.data.tags.get(tags.RUN_TYPE, "other")
             counts[kind] = counts.get(kind, 0) + 1
-    size = writer.write(out, experiments=[experiment], runs=list(chosen), full=full)
+    size = writer.write(out, experiments=[experiment], runs=[origins[rid] for rid in chosen], full=full)
     return ExportReport(out, experiment, counts, [r.info.run_id for r in unfinished], size)
 
 
@@ -188,10 +191,13 @@ def _ancestors_present(run: Run, chosen: dict[str, Run]) -> bool:
     return True
 
 
-def _add_run(store: Store, writer: BundleWriter, run: Run, full: bool, scratch: Path) -> None:
+def _add_run(
+    store: Store, writer: BundleWriter, run: Run, full: bool, scratch: Path, origins: dict[str, str]
+) -> None:
     from prsa_cli.agents import checkpoint as ckpt
 
-    run_id = run.info.run_id
+    native = run.info.run_id
+    run_id = origins[native]  # the id inside the bundle
     files: list[str] = []
     tensors: list[str] = []
     packed_files: list[str] = []
@@ -217,7 +223,7 @@ def _add_run(store: Store, writer: BundleWriter, run: Run, full: bool, scratch: 
             files.append(rel)
     local = []
     if full and run.data.tags.get(tags.RUN_TYPE) == "train":
-        newest = ckpt.latest_checkpoint(local_dir(run_id) / "checkpoints")
+        newest = ckpt.latest_checkpoint(local_dir(native) / "checkpoints")
         if newest is not None:
             writer.add(
                 run_member(run_id, "local", newest.name + TENSOR_SUFFIX),
@@ -225,7 +231,7 @@ def _add_run(store: Store, writer: BundleWriter, run: Run, full: bool, scratch: 
             )
             local.append(newest.name)
     history = {
-        key: [(m.step, m.timestamp, m.value) for m in store.client.get_metric_history(run_id, key)]
+        key: [(m.step, m.timestamp, m.value) for m in store.client.get_metric_history(native, key)]
         for key in run.data.metrics
     }
     writer.add_json(run_member(run_id, "metrics.json"), metrics_doc(history))
@@ -236,7 +242,7 @@ def _add_run(store: Store, writer: BundleWriter, run: Run, full: bool, scratch: 
         status=run.info.status,
         start_time=run.info.start_time,
         end_time=run.info.end_time,
-        tags={k: v for k, v in run.data.tags.items() if not k.startswith("mlflow.log-model")},
+        tags=_exported_tags(run, origins),
         params=dict(run.data.params),
         artifacts=files,
         tensor_artifacts=tensors,
@@ -244,6 +250,20 @@ def _add_run(store: Store, writer: BundleWriter, run: Run, full: bool, scratch: 
         packed_artifacts=packed_files,
     )
     writer.add_json(run_member(run_id, "run.json"), doc.model_dump(mode="json"))
+
+
+def _exported_tags(run: Run, origins: dict[str, str]) -> dict[str, str]:
+    """The run's tags as they travel: links to other runs by their original ids, and without the
+    provenance tags an import adds (the bundle id says where the run came from)."""
+    out = {
+        k: v
+        for k, v in run.data.tags.items()
+        if not k.startswith("mlflow.log-model") and k not in (tags.BUNDLE_ORIGIN, tags.BUNDLE_SOURCE)
+    }
+    for key in (tags.PARENT, tags.SOURCE_RUN):
+        if key in out:
+            out[key] = origins.get(out[key], out[key])
+    return out
 
 
 def _artifact_root(store: Store, run: Run, scratch: Path) -> Path | None:

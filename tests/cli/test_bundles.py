@@ -159,6 +159,15 @@ def test_exporting_the_same_runs_twice_gives_the_same_bytes(
     assert len(manifest["runs"]) == 1 + 2 + 2  # the parent, two seeds, their evaluations
 
 
+def test_exporting_an_imported_bundle_gives_the_same_bytes(
+    source: Source, store_dir: Path, tmp_path: Path
+) -> None:
+    # a fresh clone imports the committed bundles; exporting them again must change nothing
+    _invoke("import", str(source.bundle))
+    _invoke("export", "--exp", "tiny", str(tmp_path / "re-exported.zip"))
+    assert (tmp_path / "re-exported.zip").read_bytes() == source.bundle.read_bytes()
+
+
 def test_a_full_bundle_keeps_the_whole_agent_and_the_resumable_checkpoint(
     source: Source, store_dir: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
