@@ -32,8 +32,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[2]
 HERE = ROOT / "docs" / "reproduction"
 BUNDLES = HERE / "bundles"
-EXPERIMENTS = ("table4", "table3", "fig10")
-TABLES = {"3": "table3", "4": "table4", "10": "fig10", "11": "fig10"}  # table -> experiment of its runs
+EXPERIMENTS = ("table4", "table3", "fig10", "table5")
+# table -> experiment of its runs
+TABLES = {"3": "table3", "4": "table4", "5": "table5", "10": "fig10", "11": "fig10"}
 FIGURES = {  # output name -> (figure number, --exp or None, experiment of its runs)
     "fig7": (7, None, "table3"),
     "fig8": (8, None, "table4"),
@@ -41,6 +42,7 @@ FIGURES = {  # output name -> (figure number, --exp or None, experiment of its r
     "fig10": (10, None, "fig10"),
     "fig11": (11, None, "fig10"),
     "fig10-trajectories": (8, "fig10", "fig10"),
+    "fig12": (12, None, "table5"),
 }
 GENERATED = ("tables", "figures", "cost.md", "claims.md")
 
