@@ -38,6 +38,7 @@ class ShieldedPolicy:
     def reset(self, env: Any = None) -> None:
         self.steps = self.interventions = 0
         self.change_total = 0.0
+        self.shield.reset()
         self.policy.reset(env)
 
     def act(self, obs: Any, env: Any) -> np.ndarray[Any, Any]:
@@ -45,7 +46,8 @@ class ShieldedPolicy:
         robot = env.robot
         v, w = action_to_velocity(float(np.clip(a[0], -1, 1)), float(np.clip(a[1], -1, 1)),
                                   robot.v_min, robot.v_max, robot.w_max)  # fmt: skip
-        decision = self.shield.filter(env.sim.ranges, v, w)
+        sim = env.sim
+        decision = self.shield.filter(sim.ranges, v, w, pose=tuple(sim.pose), time=sim.time)
         self.steps += 1
         if not decision.intervened:
             return a.astype(np.float32)

@@ -37,3 +37,34 @@ def admissible_kernel(
                 if not ok:
                     break
         out[c] = ok
+
+
+@_jit
+def conflict_kernel(
+    paths: NDArray[np.float64],  # (C, K, 2) the centre at each instant when the candidate is kept [m]
+    times: NDArray[np.float64],  # (K,) the instants [s]
+    ok: NDArray[np.bool_],  # (C,) candidates to check (the statically admissible ones)
+    points: NDArray[np.float64],  # (P, 2) moving points at time 0 [m]
+    velocities: NDArray[np.float64],  # (P, 2) their velocities [m/s]
+    clearance2: float,  # [m^2]
+    out: NDArray[np.float64],  # (C,) first conflict time [s]; inf: none; -inf: not checked
+) -> None:
+    n_c, n_k, _ = paths.shape
+    n_p = points.shape[0]
+    for c in range(n_c):
+        if not ok[c]:
+            out[c] = -np.inf
+            continue
+        first = np.inf
+        for k in range(n_k):
+            t = times[k]
+            x, y = paths[c, k, 0], paths[c, k, 1]
+            for p in range(n_p):
+                dx = x - (points[p, 0] + velocities[p, 0] * t)
+                dy = y - (points[p, 1] + velocities[p, 1] * t)
+                if dx * dx + dy * dy < clearance2:
+                    first = t
+                    break
+            if first < np.inf:
+                break
+        out[c] = first

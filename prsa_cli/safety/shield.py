@@ -13,10 +13,20 @@ searched over a grid of (v, ω) within the robot's limits. A standing rotation (
 always admissible for the round robot: turning in place moves no part of it closer to
 anything, so the shield never leaves the robot without an action.
 
+**Moving obstacles.** Given the robot's pose each step, the shield tracks clusters of scan
+points from scan to scan (:mod:`.tracking`). The points of a cluster closing in are
+extrapolated at its observed velocity over ``moving_horizon`` seconds, and each candidate
+is followed at constant (v, ω) over the same time: a candidate **conflicts** when the robot
+would come within the clearance of an extrapolated point at the same instant, and its
+time to conflict is when. A command that conflicts is replaced too: by the nearest
+statically admissible candidate without conflict, or, when every one conflicts, by the
+one whose conflict comes latest (nearest to the command among equals). Static safety
+is never traded: every candidate considered is admissible as above.
+
 Assumptions (documented, not hidden): the scan is the robot's only knowledge, static
-points stay where they are during the horizon, and the braking deceleration is the
-robot's ``accel_lin`` (with unlimited acceleration the robot stops within the step).
-Moving obstacles are not yet extrapolated here.
+points stay where they are during the horizon, moving ones keep their velocity, and the
+braking deceleration is the robot's ``accel_lin`` (with unlimited acceleration the robot
+stops within the step). Nothing behind the robot (outside the LiDAR's field) is known.
 
 Units: metres, seconds, radians; scan index 0 = rightmost beam (prsa's convention).
 """
@@ -29,6 +39,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from prsa_cli.safety.tracking import MovingObstacleTracker, MovingPoints
 from prsa_cli.simulator.simulator import D_COLL
 
 FloatArray = NDArray[np.float64]
@@ -42,6 +53,10 @@ class ShieldConfig:
     v_samples: int = 6  # candidate linear speeds, v_min..v_max
     w_samples: int = 17  # candidate angular speeds, -w_max..w_max
     arc_samples: int = 12  # predicted positions along the horizon
+    moving_horizon: float = 2.5  # [s] moving points are extrapolated this far; 0 = static points only
+    moving_samples: int = 25  # instants checked over it
+    escape_tolerance: float = 0.3  # [s] when every candidate conflicts, last step's choice is kept while
+    # its conflict comes at most this much earlier than the latest one
 
 
 @dataclass(frozen=True)
@@ -50,6 +65,7 @@ class Decision:
     w: float  # [rad/s]
     intervened: bool
     change: float  # the metric distance between the command and the decision
+    moving_points: int = 0  # scan points tracked as closing in this step
 
 
 class SafetyShield:
@@ -69,7 +85,8 @@ class SafetyShield:
     ) -> None:
         self.config = config or ShieldConfig()
         fov = math.radians(fov_deg)
-        self.angles = np.linspace(-fov / 2.0, fov / 2.0, n_beams) if n_beams > 1 else np.zeros(1)
+        # beam i at the centre of its share of the field, as prsa's LiDAR (simulator/lidar.py) has it
+        self.angles = -fov / 2.0 + (np.arange(n_beams) + 0.5) * (fov / n_beams)
         self.cos, self.sin = np.cos(self.angles), np.sin(self.angles)
         self.v_min, self.v_max, self.w_max, self.dt = float(v_min), float(v_max), float(w_max), float(dt)
         self.decel = None if decel is None else float(decel)
@@ -82,6 +99,37 @@ class SafetyShield:
             [self._arc(float(v), float(w)) if v > MIN_SPEED else np.zeros((self.config.arc_samples, 2))
              for v, w in self.candidates]
         )  # fmt: skip
+        cfg = self.config
+        self.times = np.linspace(0.0, cfg.moving_horizon, cfg.moving_samples + 1)[1:]
+        self._candidate_paths = np.stack([self.path(float(v), float(w)) for v, w in self.candidates])
+        self.tracker = MovingObstacleTracker(self.cos, self.sin) if cfg.moving_horizon > 0 else None
+        self._steps = 0
+        self._evading: int | None = None  # the candidate chosen last step to get out of a conflict
+
+    def reset(self) -> None:
+        """Forget the tracked obstacles (a new episode, or the robot was moved)."""
+        if self.tracker is not None:
+            self.tracker.reset()
+        self._steps = 0
+        self._evading = None
+
+    def path(self, v: float, w: float) -> FloatArray:
+        """(moving_samples, 2) [m] the centre at each instant of ``times`` when (v, w) is kept."""
+        t = self.times
+        if abs(w) < 1e-9:
+            return np.stack([v * t, np.zeros_like(t)], axis=1)
+        return np.stack([v * np.sin(w * t) / w, v * (1.0 - np.cos(w * t)) / w], axis=1)
+
+    def time_to_conflict(self, v: float, w: float, moving: MovingPoints) -> float:
+        """[s] first instant at which (v, w), kept, meets an extrapolated moving point; inf if none."""
+        if moving.points.size == 0:
+            return math.inf
+        path = self.path(v, w)
+        for k, t in enumerate(self.times):
+            where = moving.points + moving.velocities * t
+            if float(((where - path[k]) ** 2).sum(axis=1).min()) < self.clearance**2:
+                return float(t)
+        return math.inf
 
     def horizon(self, v: float) -> float:
         """[m] distance travelled along the arc: one step at ``v``, then braking to a stop."""
@@ -108,22 +156,64 @@ class SafetyShield:
             return np.stack([s, np.zeros_like(s)], axis=1)
         return np.stack([np.sin(kappa * s) / kappa, (1.0 - np.cos(kappa * s)) / kappa], axis=1)
 
-    def filter(self, ranges: FloatArray, v_cmd: float, w_cmd: float) -> Decision:
-        """The command if admissible, else the closest admissible candidate (see the module docstring)."""
+    def filter(
+        self,
+        ranges: FloatArray,
+        v_cmd: float,
+        w_cmd: float,
+        pose: tuple[float, float, float] | None = None,
+        time: float | None = None,
+    ) -> Decision:
+        """The command if admissible (and without conflict), else the closest admissible candidate
+        (see the module docstring). ``pose`` (x, y, yaw) [m, rad] in the odometry frame, given every
+        step, turns on the tracking of moving obstacles; ``time`` [s] defaults to steps × dt."""
         v_cmd = min(max(float(v_cmd), self.v_min), self.v_max)
         w_cmd = min(max(float(w_cmd), -self.w_max), self.w_max)
-        points = self._points(np.asarray(ranges, dtype=np.float64))
-        if self.admissible(v_cmd, w_cmd, points):
-            return Decision(v_cmd, w_cmd, False, 0.0)
+        scan = np.asarray(ranges, dtype=np.float64)
+        points = self._points(scan)
+        moving = MovingPoints.none()
+        if pose is not None and self.tracker is not None:
+            now = self._steps * self.dt if time is None else float(time)
+            moving = self.tracker.update(scan, pose, now)
+        self._steps += 1
+        n_moving = len(moving.points)
+        if self.admissible(v_cmd, w_cmd, points) and self.time_to_conflict(v_cmd, w_cmd, moving) == math.inf:
+            self._evading = None
+            return Decision(v_cmd, w_cmd, False, 0.0, n_moving)
         scale = np.array([max(self.v_max, 1e-9), self.w_max])
         cost = (((self.candidates - (v_cmd, w_cmd)) / scale) ** 2).sum(axis=1)
         ok = self._admissible_all(points)
         if ok.any():
-            i = int(np.flatnonzero(ok)[np.argmin(cost[ok])])  # the closest admissible candidate
+            ttc = self._conflict_times(ok, moving)
+            latest = ttc[ok].max()  # inf: some candidate has no conflict
+            best = ok & (ttc >= latest - (0.0 if latest == math.inf else self.config.escape_tolerance))
+            last = self._evading
+            if latest < math.inf and last is not None and best[last]:
+                i = last  # keep evading the same way: switching every step is what gets a robot hit
+            else:
+                i = int(np.flatnonzero(best)[np.argmin(cost[best])])  # the closest of those
+            self._evading = i if latest < math.inf or n_moving else None
             v, w = float(self.candidates[i, 0]), float(self.candidates[i, 1])
         else:  # unreachable while v_min <= 0 (a standing rotation is a candidate)
             v, w = max(0.0, self.v_min), w_cmd
-        return Decision(v, w, True, _metric(v, w, v_cmd, w_cmd, scale))
+        return Decision(v, w, True, _metric(v, w, v_cmd, w_cmd, scale), n_moving)
+
+    def _conflict_times(self, ok: NDArray[np.bool_], moving: MovingPoints) -> FloatArray:
+        """:meth:`time_to_conflict` of every candidate marked ``ok`` (others: -inf)."""
+        ttc = np.full(len(self.candidates), -math.inf)
+        if moving.points.size == 0:
+            ttc[ok] = math.inf
+            return ttc
+        try:
+            from prsa_cli.safety._kernels import conflict_kernel
+        except ImportError:  # numba missing: the reference, candidate by candidate
+            for i in np.flatnonzero(ok):
+                ttc[i] = self.time_to_conflict(float(self.candidates[i, 0]), float(self.candidates[i, 1]), moving)
+            return ttc
+        conflict_kernel(
+            self._candidate_paths, self.times, ok, moving.points, moving.velocities, self.clearance**2, ttc
+        )
+        return ttc
 
     def _admissible_all(self, points: FloatArray) -> NDArray[np.bool_]:
         """:meth:`admissible` of every candidate at once (the compiled kernel, or numpy without numba)."""

@@ -1,0 +1,205 @@
+"""Moving obstacles from the scan alone: clusters of scan points tracked from one scan to the next.
+
+The shield (:mod:`.shield`) needs to know which scan points are about to move, and how
+fast. Each scan is cut into clusters: runs of neighbouring beams whose ranges differ by
+less than ``cluster_gap``. A cluster wider than ``max_extent`` is structure (a wall) and is
+never tracked. Every other cluster's centroid is put into the odometry frame with the
+robot's pose, and matched to the nearest centroid of the previous scan if it moved no faster than ``max_speed``;
+its velocity is the centroid's displacement over the time between the scans, smoothed
+with the previous estimate. A cluster seen only in part (cut by the edge of the field of
+view, or by something nearer beside it) gives no velocity: its centroid moves with the cut. A cluster whose velocity has a component towards the robot of
+at least ``min_closing_speed`` is **closing in**; its points are handed to the shield with
+that velocity, to be extrapolated at it.
+
+Assumptions (docs/safety.md): obstacles keep their velocity over the shield's horizon;
+the pose comes from odometry and is exact between two scans (a drift of d metres per
+step reads as a speed of d / dt); only what the LiDAR sees is tracked, so an obstacle
+behind the robot (outside the 190° field) is unknown. A centroid of the visible part of
+an object moves as the robot passes it, but sideways, so it is not read as closing in.
+
+Units: metres, seconds, radians; scan index 0 = rightmost beam.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class TrackerConfig:
+    reach: float = 4.0  # [m] farther points are not tracked (they cannot matter within the horizon)
+    cluster_gap: float = 0.2  # [m] a range jump between neighbouring beams larger than this splits clusters
+    max_extent: float = 1.2  # [m] wider clusters are walls: never extrapolated
+    max_speed: float = 1.0  # [m/s] a centroid that seems faster jumped (the cluster split or merged): a new track
+    min_closing_speed: float = 0.1  # [m/s] slower approach is read as static
+    smoothing: float = 0.5  # weight of the newest velocity measurement (exponential average)
+    memory: float = 2.0  # [s] a moving object that left the field of view is extrapolated this long
+
+
+@dataclass(frozen=True)
+class MovingPoints:
+    """Scan points closing in, in the robot frame at the time of the scan."""
+
+    points: FloatArray  # (P, 2) [m]
+    velocities: FloatArray  # (P, 2) [m/s], each point's cluster velocity, in the robot frame
+
+    @staticmethod
+    def none() -> MovingPoints:
+        return MovingPoints(np.zeros((0, 2)), np.zeros((0, 2)))
+
+
+class MovingObstacleTracker:
+    """Per-episode state: the previous scan's clusters. :meth:`update` once per control step."""
+
+    def __init__(self, cos: FloatArray, sin: FloatArray, config: TrackerConfig | None = None) -> None:
+        self.cos, self.sin = cos, sin
+        self.config = config or TrackerConfig()
+        self.reset()
+
+    def reset(self) -> None:
+        self._centroids = np.zeros((0, 2))  # odometry frame [m]
+        self._velocities = np.zeros((0, 2))  # [m/s]
+        self._measured = np.zeros(0, dtype=np.bool_)  # whether each velocity was measured yet
+        self._points: list[FloatArray] = []  # each cluster's points, odometry frame [m]
+        self._time: float | None = None
+        self._ghosts: list[_Ghost] = []  # moving objects last seen before they left the field of view
+
+    def update(self, ranges: FloatArray, pose: tuple[float, float, float], time: float) -> MovingPoints:
+        """Track the clusters of ``ranges`` seen from ``pose`` (x, y, yaw in the odometry frame) at
+        ``time`` [s]; the points of the clusters closing in, with their velocities."""
+        cfg = self.config
+        x, y, yaw = pose
+        c, s = math.cos(yaw), math.sin(yaw)
+        local = np.stack([ranges * self.cos, ranges * self.sin], axis=1)
+        world = local @ np.array([[c, s], [-s, c]]) + (x, y)
+        clusters = _clusters(ranges, local, cfg)
+        centroids = np.array([world[a:b].mean(axis=0) for a, b in clusters]).reshape(-1, 2)
+        velocities = np.zeros_like(centroids)
+        measured_now = np.zeros(len(centroids), dtype=np.bool_)
+        dt = None if self._time is None else time - self._time
+        seen_again = np.zeros(len(self._centroids), dtype=np.bool_)
+        if dt is not None and dt > 0 and len(self._centroids) and len(centroids):
+            d = np.linalg.norm(centroids[:, None, :] - self._centroids[None, :, :], axis=2)
+            nearest = d.argmin(axis=1)
+            matched = d[np.arange(len(centroids)), nearest] <= cfg.max_speed * dt
+            measured = (centroids - self._centroids[nearest]) / dt
+            previous = self._velocities[nearest]
+            measured_before = self._measured[nearest]
+            smoothed = np.where(
+                measured_before[:, None], cfg.smoothing * measured + (1.0 - cfg.smoothing) * previous, measured
+            )  # a track's first measurement is taken as it is, not averaged with "no velocity yet"
+            whole = ~_partial(ranges, clusters)  # a cut-off view's centroid moves as the cut moves
+            velocities[matched & whole] = smoothed[matched & whole]
+            measured_now[matched & whole] = True
+            seen_again[nearest[matched]] = True
+        self._remember_the_unseen(seen_again, time, (x, y, yaw))
+        self._centroids, self._velocities, self._time = centroids, velocities, time
+        self._measured = measured_now
+        self._points = [world[a:b] for a, b in clusters]
+        closing = self._closing(clusters, local, centroids, velocities, (x, y), (c, s))
+        return _join(closing, self._ghost_points(time, (x, y), (c, s)))
+
+    def _remember_the_unseen(self, seen_again: NDArray[np.bool_], time: float, pose: tuple[float, float, float]) -> None:
+        """Moving clusters of the last scan not seen in this one, now outside the field of view,
+        become ghosts: extrapolated for ``memory`` seconds (the robot turned away from them)."""
+        cfg = self.config
+        x, y, yaw = pose
+        half_fov = math.atan2(float(self.sin[-1]), float(self.cos[-1]))
+        self._ghosts = [g for g in self._ghosts if time - g.seen <= cfg.memory]
+        for i in np.flatnonzero(~seen_again):
+            vel = self._velocities[i]
+            if float(np.hypot(*vel)) < cfg.min_closing_speed or self._time is None:
+                continue
+            centre = self._centroids[i] + vel * (time - self._time)
+            bearing = math.atan2(centre[1] - y, centre[0] - x) - yaw
+            bearing = (bearing + math.pi) % (2.0 * math.pi) - math.pi
+            if abs(bearing) > half_fov:  # out of sight, not gone: a scan would have shown it
+                self._ghosts.append(_Ghost(self._points[i], vel.copy(), self._time))
+
+    def _ghost_points(
+        self, time: float, robot: tuple[float, float], rotation: tuple[float, float]
+    ) -> MovingPoints:
+        if not self._ghosts:
+            return MovingPoints.none()
+        c, s = rotation
+        to_robot = np.array([[c, -s], [s, c]])  # world -> robot frame (applied on the right)
+        points, vels = [], []
+        for g in self._ghosts:
+            where = g.points + g.velocity * (time - g.seen) - robot
+            points.append(where @ to_robot)
+            v_robot = g.velocity @ to_robot
+            vels.append(np.broadcast_to(v_robot, where.shape))
+        return MovingPoints(np.concatenate(points), np.ascontiguousarray(np.concatenate(vels)))
+
+    def _closing(
+        self,
+        clusters: list[tuple[int, int]],
+        local: FloatArray,
+        centroids: FloatArray,
+        velocities: FloatArray,
+        robot: tuple[float, float],
+        rotation: tuple[float, float],
+    ) -> MovingPoints:
+        c, s = rotation
+        points, vels = [], []
+        for (a, b), centre, vel in zip(clusters, centroids, velocities, strict=True):
+            towards = np.asarray(robot) - centre
+            distance = float(np.hypot(*towards))
+            if distance < 1e-9 or float(vel @ towards) / distance < self.config.min_closing_speed:
+                continue
+            v_robot = np.array([c * vel[0] + s * vel[1], -s * vel[0] + c * vel[1]])  # into the robot frame
+            points.append(local[a:b])
+            vels.append(np.broadcast_to(v_robot, (b - a, 2)))
+        if not points:
+            return MovingPoints.none()
+        return MovingPoints(np.concatenate(points), np.ascontiguousarray(np.concatenate(vels)))
+
+
+@dataclass(frozen=True)
+class _Ghost:
+    points: FloatArray  # (n, 2) odometry frame when last seen [m]
+    velocity: FloatArray  # (2,) [m/s]
+    seen: float  # [s]
+
+
+def _join(a: MovingPoints, b: MovingPoints) -> MovingPoints:
+    if not b.points.size:
+        return a
+    if not a.points.size:
+        return b
+    return MovingPoints(np.concatenate([a.points, b.points]), np.concatenate([a.velocities, b.velocities]))
+
+
+def _partial(ranges: FloatArray, clusters: list[tuple[int, int]]) -> NDArray[np.bool_]:
+    """Clusters seen only in part: cut by the edge of the field of view, or by something nearer
+    beside them (an occluder)."""
+    n = len(ranges)
+    out = np.zeros(len(clusters), dtype=np.bool_)
+    for k, (a, b) in enumerate(clusters):
+        out[k] = a == 0 or b == n or ranges[a - 1] < ranges[a] or ranges[b] < ranges[b - 1]
+    return out
+
+
+def _clusters(ranges: FloatArray, local: FloatArray, cfg: TrackerConfig) -> list[tuple[int, int]]:
+    """[start, end) beam index ranges of the trackable clusters (within reach, not walls)."""
+    near = ranges < cfg.reach
+    out: list[tuple[int, int]] = []
+    start = None
+    n = len(ranges)
+    for i in range(n + 1):
+        inside = i < n and bool(near[i])
+        if inside and start is not None and abs(ranges[i] - ranges[i - 1]) > cfg.cluster_gap:
+            out.append((start, i))
+            start = i
+        elif inside and start is None:
+            start = i
+        elif not inside and start is not None:
+            out.append((start, i))
+            start = None
+    return [(a, b) for a, b in out if float(np.hypot(*(local[b - 1] - local[a]))) <= cfg.max_extent]

@@ -1,0 +1,145 @@
+"""Moving obstacles from the scan alone: the tracker against hand-made scans and against the
+simulator's own obstacle velocities, and the shield's conflict test against its reference."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from prsa_cli.env.nav_env import MaplessNavEnv
+from prsa_cli.safety import SafetyShield, shield_for
+from prsa_cli.safety.tracking import MovingObstacleTracker, MovingPoints
+
+FOV = math.radians(190.0)
+ANGLES = np.linspace(-FOV / 2, FOV / 2, 190)
+
+
+def _disc_scan(centre: tuple[float, float], radius: float, far: float = 8.0) -> np.ndarray:
+    """Ranges of a disc (robot frame) seen from the origin, worked out per beam."""
+    cx, cy = centre
+    ranges = np.full(len(ANGLES), far)
+    for i, a in enumerate(ANGLES):
+        ux, uy = math.cos(a), math.sin(a)
+        b = ux * cx + uy * cy
+        disc = b * b - (cx * cx + cy * cy - radius * radius)
+        if disc >= 0 and b - math.sqrt(disc) > 0:
+            ranges[i] = b - math.sqrt(disc)
+    return ranges
+
+
+def _tracker() -> MovingObstacleTracker:
+    return MovingObstacleTracker(np.cos(ANGLES), np.sin(ANGLES))
+
+
+def test_an_object_coming_at_the_robot_is_tracked_at_its_speed() -> None:
+    tracker = _tracker()
+    seen = MovingPoints.none()
+    for k in range(8):  # 0.4 m/s straight at the standing robot, scans every 0.1 s
+        seen = tracker.update(_disc_scan((3.0 - 0.04 * k, 0.5), 0.3), (0.0, 0.0, 0.0), 0.1 * k)
+    assert len(seen.points) > 0
+    # the centroid of the visible arc shifts a little as the disc comes closer: within 0.1 m/s
+    assert math.dist(seen.velocities.mean(axis=0), (-0.4, 0.0)) < 0.1
+
+
+def test_the_robots_own_motion_is_not_read_as_an_obstacles() -> None:
+    tracker = _tracker()
+    for k in range(8):  # the robot drives at 0.5 m/s towards a standing pillar at x = 3 m
+        x = 0.05 * k
+        seen = tracker.update(_disc_scan((3.0 - x, 0.2), 0.3), (x, 0.0, 0.0), 0.1 * k)
+        assert len(seen.points) == 0
+
+
+def test_an_object_moving_away_or_a_wall_is_not_closing_in() -> None:
+    tracker = _tracker()
+    for k in range(6):
+        seen = tracker.update(_disc_scan((2.0 + 0.04 * k, 0.0), 0.3), (0.0, 0.0, 0.0), 0.1 * k)
+    assert len(seen.points) == 0
+    wall = _tracker()
+    for k in range(6):  # a wall 2 m ahead "moving" closer: wider than 1.2 m, so never tracked
+        d = 2.0 - 0.04 * k
+        ranges = np.clip(d / np.maximum(np.cos(ANGLES), 1e-6), 0.0, 8.0)
+        seen = wall.update(ranges, (0.0, 0.0, 0.0), 0.1 * k)
+    assert len(seen.points) == 0
+
+
+def test_an_object_that_leaves_the_field_of_view_is_remembered() -> None:
+    tracker = _tracker()
+    for k in range(6):  # closing in from the front left
+        tracker.update(_disc_scan((1.5 - 0.04 * k, 1.5), 0.2), (0.0, 0.0, 0.0), 0.1 * k)
+    # the robot turns 150 degrees to the right: the object is now behind it, out of sight
+    seen = tracker.update(np.full(len(ANGLES), 8.0), (0.0, 0.0, -math.radians(150.0)), 0.6)
+    assert len(seen.points) > 0
+    later = tracker.update(np.full(len(ANGLES), 8.0), (0.0, 0.0, -math.radians(150.0)), 3.0)
+    assert len(later.points) == 0  # forgotten after the memory (2 s)
+
+
+def test_tracked_velocities_match_the_simulators() -> None:
+    env = MaplessNavEnv("denv0", dynamic_speed=0.4, seed=0)
+    env.reset(seed=3)
+    shield = shield_for(env)
+    assert shield.tracker is not None
+    errors: list[float] = []
+    history: list[np.ndarray] = []  # the obstacles' true velocities, step by step
+    for _ in range(400):
+        sim = env.sim
+        history.append(sim.dynamic_velocities.copy())
+        seen = shield.tracker.update(sim.ranges, tuple(sim.pose), sim.time)
+        x, y, yaw = sim.pose
+        c, s = math.cos(yaw), math.sin(yaw)
+        for p, v in zip(seen.points, seen.velocities, strict=True):
+            world = (x + c * p[0] - s * p[1], y + s * p[0] + c * p[1])
+            j = int(np.argmin(np.hypot(*(sim.dynamic_positions - world).T)))
+            truth = sim.dynamic_velocities[j]
+            if len(history) < 6 or any(not np.allclose(h[j], truth) for h in history[-6:]):
+                continue  # it turned within the last 0.5 s: the smoothed estimate lags, as designed
+            truth_robot = (c * truth[0] + s * truth[1], -s * truth[0] + c * truth[1])
+            errors.append(math.dist(v, truth_robot))
+        _, _, terminated, truncated, _ = env.step(np.array([-1.0, 0.0], dtype=np.float32))  # it stands still
+        if terminated or truncated:  # hit by an obstacle (it does not dodge), or out of time: again
+            env.reset(seed=len(history))
+            shield.reset()
+            history.clear()
+    # a cluster that splits or merges with the background misleads the centroid for a few steps
+    assert len(errors) > 30
+    # measured: median 0.10, 90th percentile 0.13 m/s per point, for obstacles moving at 0.4 m/s (the
+    # centroid of a visible arc turns with the bearing); bounds a little above that
+    assert float(np.median(errors)) < 0.12 and float(np.quantile(errors, 0.9)) < 0.2
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    seed=st.integers(0, 10_000),
+    v=st.floats(0.0, 0.5),
+    w=st.floats(-0.8, 0.8),
+)
+def test_the_compiled_conflict_search_agrees_with_the_reference(seed: int, v: float, w: float) -> None:
+    rng = np.random.default_rng(seed)
+    shield = SafetyShield(n_beams=190, fov_deg=190.0, v_min=0.0, v_max=0.5, w_max=0.8, dt=0.1)
+    points = rng.uniform(-2.0, 3.0, size=(20, 2))
+    moving = MovingPoints(points, rng.uniform(-0.6, 0.6, size=(20, 2)))
+    ok = np.ones(len(shield.candidates), dtype=np.bool_)
+    ok[::3] = False
+    fast = shield._conflict_times(ok, moving)
+    for i in range(len(shield.candidates)):
+        expected = (
+            shield.time_to_conflict(float(shield.candidates[i, 0]), float(shield.candidates[i, 1]), moving)
+            if ok[i]
+            else -math.inf
+        )
+        assert fast[i] == pytest.approx(expected)
+
+
+def test_a_command_into_an_oncoming_object_is_replaced() -> None:
+    shield = SafetyShield(n_beams=190, fov_deg=190.0, v_min=0.0, v_max=0.5, w_max=0.8, dt=0.1)
+    out = None
+    for k in range(6):  # an object 2.5 m ahead coming at 0.4 m/s: full speed ahead meets it in ~2 s
+        out = shield.filter(_disc_scan((2.5 - 0.04 * k, 0.0), 0.3), 0.5, 0.0, pose=(0.0, 0.0, 0.0))
+    assert out is not None and out.intervened and out.moving_points > 0
+    assert (out.v, out.w) != (0.5, 0.0)
+    static = SafetyShield(n_beams=190, fov_deg=190.0, v_min=0.0, v_max=0.5, w_max=0.8, dt=0.1)
+    plain = static.filter(_disc_scan((2.3, 0.0), 0.3), 0.5, 0.0)  # no pose: static points only
+    assert not plain.intervened
