@@ -128,15 +128,19 @@ ModelOutOption = Annotated[
     typer.Option("--out", "-o", help="With --model: write records, trajectories and figures here."),
 ]
 ShieldOption = Annotated[
-    str,
+    str | None,
     typer.Option(
-        "--shield", help="on: pass every action of --model through the safety shield (docs/safety.md)."
+        "--shield",
+        help="on: pass every action through the safety shield (docs/safety.md); off: without it "
+        "(default: off for --model, the spec's evaluation.shield for runs).",
     ),
 ]
 GuideOption = Annotated[
-    str,
+    str | None,
     typer.Option(
-        "--guide", help="map: --model drives to sub-goals on the map's global plan (docs/safety.md)."
+        "--guide",
+        help="map: a learned policy drives to sub-goals on the map's global plan (docs/safety.md); none: "
+        "it does not (default: none for --model, the spec's evaluation.guide for runs).",
     ),
 ]
 ModelLogOption = Annotated[
@@ -179,8 +183,8 @@ def evaluate(
     model: ModelOption = None,
     out: ModelOutOption = None,
     log: ModelLogOption = False,
-    shield: ShieldOption = "off",
-    guide: GuideOption = "none",
+    shield: ShieldOption = None,
+    guide: GuideOption = None,
 ) -> None:
     """Evaluate runs on each env's fixed task list with the deterministic policy.
 
@@ -196,13 +200,12 @@ def evaluate(
             raise InputError(
                 "--model evaluates a policy file; it does not take --run or --exp. Fix: drop one."
             )
-        guided = guide_mode(guide)
-        _evaluate_model(model, envs, map_, episodes, task_seed, out, log, on_off(shield, "--shield"), guided)
+        guided = guide_mode(guide or "none")
+        shielded = on_off(shield or "off", "--shield")
+        _evaluate_model(model, envs, map_, episodes, task_seed, out, log, shielded, guided)
         return
-    if out is not None or log or shield != "off" or guide != "none":
-        raise InputError(
-            "--out, --log, --shield and --guide go with --model. Fix: drop them, or give --model NAME."
-        )
+    if out is not None or log:
+        raise InputError("--out and --log go with --model. Fix: drop them, or give --model NAME.")
     if not run and not exp:
         raise InputError(
             "give --run ID (repeatable), --exp NAME or --model NAME. Fix: see prsa runs for run ids."
@@ -216,6 +219,8 @@ def evaluate(
         episodes=episodes,
         task_seed=task_seed,
         console=console,
+        shield=None if shield is None else on_off(shield, "--shield"),
+        guide=None if guide is None else guide_mode(guide),
     )
     for result in results:
         console.print(result.table)

@@ -15,6 +15,7 @@ the robot and the episode runs on to T_max, ending "lost" as in the paper.
 
 from __future__ import annotations
 
+import functools
 import json
 import tempfile
 import time
@@ -236,6 +237,12 @@ class Target:
     task_seed: int
     repeats: int
     model: Path | None  # None for planners
+    shield: bool = False
+    guide: bool = False
+
+    @property
+    def variant(self) -> str:
+        return "+".join(part for part, on in (("guide", self.guide), ("shield", self.shield)) if on)
 
 
 @dataclass
@@ -320,7 +327,14 @@ def _train_runs_of(store: Store, run_ids: Sequence[str], experiment: str | None)
 
 
 def _target(
-    store: Store, run: Run, envs: str, map_file: Path | None, episodes: int | None, task_seed: int | None
+    store: Store,
+    run: Run,
+    envs: str,
+    map_file: Path | None,
+    episodes: int | None,
+    task_seed: int | None,
+    shield: bool | None = None,
+    guide: bool | None = None,
 ) -> Target:
     rid = run.info.run_id
     status = tags.display_status(run)
@@ -357,6 +371,8 @@ def _target(
         task_seed=config.evaluation.task_seed if task_seed is None else task_seed,
         repeats=config.evaluation.repeats,
         model=model,
+        shield=config.evaluation.shield if shield is None else shield,
+        guide=(config.evaluation.guide == "map" if guide is None else guide) and not config.evaluation_only,
     )
 
 
@@ -384,13 +400,19 @@ def evaluate_runs(
     episodes: int | None = None,
     task_seed: int | None = None,
     console: Console | None = None,
+    shield: bool | None = None,
+    guide: bool | None = None,
 ) -> list[EvalOutcome]:
-    """``prsa eval``: evaluate training runs; one MLflow evaluation run per training run."""
+    """``prsa eval``: evaluate training runs; one MLflow evaluation run per training run.
+
+    ``shield`` / ``guide`` (None: as the run's spec says) deploy the policy through the safety
+    shield and/or on the map's global plan; such an evaluation is tagged with its variant, and
+    tables use only the evaluations of the variant their configuration declares."""
     from prsa_cli.tracking.store import Store
 
     store = Store.open(create=False)
     targets = [
-        _target(store, run, envs, map_file, episodes, task_seed)
+        _target(store, run, envs, map_file, episodes, task_seed, shield, guide)
         for run in _train_runs_of(store, run_ids, experiment)
     ]
     return [_evaluate(store, target, console) for target in targets]
@@ -419,21 +441,32 @@ def _evaluate(store: Store, target: Target, console: Console | None) -> EvalOutc
                     env = make_env(config, world, seed=target.task_seed, scenario=scenario)
                     if policy is None:  # one policy for every scenario (a model is loaded once)
                         policy = make_policy(config, target.model, env)
+                    driver, shield_stats = deployed(policy, env, target.shield, target.guide)
                     episodes = run_scenario(
                         env,
-                        policy,
+                        driver,
                         scenario,
                         world,
                         episodes=target.episodes,
                         task_seed=target.task_seed,
                         repeats=target.repeats,
-                        on_episode=lambda _e: advance(1),
+                        on_episode=functools.partial(
+                            _after_episode, driver=driver, stats=shield_stats, advance=advance
+                        ),
                     )
                     env.close()
                     write_scenario(out, config.display, spec.seed, scenario, world, episodes)
                     records = [e.record for e in episodes]
                     pooled_records += records
                     per_env[scenario.label] = summary_metrics(records)
+                    if shield_stats is not None:
+                        from prsa_cli.experiments.model_eval import shield_summary
+
+                        per_env[scenario.label].update(shield_summary(shield_stats))
+                        (out / "shield").mkdir(exist_ok=True)
+                        (out / "shield" / f"{_safe(scenario.label)}.json").write_text(
+                            json.dumps(shield_stats)
+                        )
                     logger.log_metrics(
                         {f"{scenario.label}/{k}": v for k, v in per_env[scenario.label].items()}, 0
                     )
@@ -454,6 +487,33 @@ def _evaluate(store: Store, target: Target, console: Console | None) -> EvalOutc
     table = rich_summary(config.display, spec.seed, eval_id, per_env, pooled)
     experiment = target.run.data.tags.get(tags.EXPERIMENT, "")
     return EvalOutcome(target.run.info.run_id, eval_id, config.display, spec.seed, per_env, table, experiment)
+
+
+def deployed(
+    policy: Any, env: MaplessNavEnv, shield: bool, guide: bool
+) -> tuple[Any, list[dict[str, float]] | None]:
+    """``policy`` as deployed: driving to sub-goals on the map's plan (``guide``), and/or through
+    the safety shield (``shield``; then also the list its per-episode statistics go into)."""
+    driver = policy
+    if guide:
+        from prsa_cli.planners.map_guide import GuidedPolicy
+
+        driver = GuidedPolicy(driver)
+    if not shield:
+        return driver, None
+    from prsa_cli.safety import ShieldedPolicy, shield_for
+
+    return ShieldedPolicy(driver, shield_for(env)), []
+
+
+def _after_episode(
+    episode: Episode, *, driver: Any, stats: list[dict[str, float]] | None, advance: Callable[[int], None]
+) -> None:
+    if stats is not None:
+        from prsa_cli.experiments.model_eval import record_shield
+
+        record_shield(stats, driver, episode)
+    advance(1)
 
 
 def _create_eval_run(store: Store, target: Target) -> str:
@@ -478,6 +538,9 @@ def _create_eval_run(store: Store, target: Target) -> str:
         tags.CONFIG_INDEX: run.data.tags.get(tags.CONFIG_INDEX, "0"),
         tags.RUN_NAME: f"eval-{config.name}-s{spec.seed}",
     }
+    if target.variant:
+        eval_tags[tags.EVAL_VARIANT] = target.variant
+        eval_tags[tags.RUN_NAME] += f"-{target.variant}"
     eval_id = str(store.client.create_run(run.info.experiment_id, tags=eval_tags).info.run_id)
     params = {"episodes": target.episodes, "task_seed": target.task_seed, "repeats": target.repeats}
     store.client.log_batch(

@@ -93,13 +93,13 @@ def evaluate_policy_file(
             agent = ShieldedPolicy(agent, shield_for(env))
         done = run_scenario(
             env, agent, scenario, world, episodes=n, task_seed=seed, repeats=config.evaluation.repeats,
-            on_episode=functools.partial(_record_shield, stats, agent) if shield else None,
+            on_episode=functools.partial(record_shield, stats, agent) if shield else None,
         )  # fmt: skip
         env.close()
         all_episodes[scenario.label] = done
         per_env[scenario.label] = summary_metrics([e.record for e in done])
         if shield:
-            per_env[scenario.label].update(_shield_summary(stats))
+            per_env[scenario.label].update(shield_summary(stats))
         if out is not None:
             for folder in ("records", "trajectories", "figures"):
                 (out / folder).mkdir(parents=True, exist_ok=True)
@@ -113,13 +113,13 @@ def evaluate_policy_file(
     return ModelEvaluation(policy, per_env, pooled, table, all_episodes)
 
 
-def _record_shield(stats: list[dict[str, float]], agent: Any, _episode: Episode) -> None:
+def record_shield(stats: list[dict[str, float]], agent: Any, _episode: Episode) -> None:
     stats.append(
         {"steps": agent.steps, "interventions": agent.interventions, "change_total": agent.change_total}
     )
 
 
-def _shield_summary(stats: list[dict[str, float]]) -> dict[str, float]:
+def shield_summary(stats: list[dict[str, float]]) -> dict[str, float]:
     steps = sum(s["steps"] for s in stats)
     hits = sum(s["interventions"] for s in stats)
     return {

@@ -211,6 +211,8 @@ def create_train_run(
         tags.STEP: "0",
         "mlflow.source.git.commit": commit,
     }
+    if config.evaluation.variant:  # tables use only the evaluations deployed this way
+        run_tags[tags.EVAL_VARIANT] = config.evaluation.variant
     run_tags.update(_process_tags())
     run = store.client.create_run(experiment, tags=run_tags)
     run_id = str(run.info.run_id)

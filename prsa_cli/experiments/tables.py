@@ -335,7 +335,9 @@ def latest_train_runs(store: Store, experiment: str) -> list[Run]:
 def collect_eval_sets(store: Store, experiment: str) -> tuple[list[EvalSet], list[Run]]:
     """Every (configuration, seed, env) record set of the latest evaluations in ``experiment``.
 
-    For each training run the newest FINISHED evaluation run that covers an env wins.
+    For each training run the newest FINISHED evaluation run that covers an env wins; only
+    evaluations of the deployment its configuration declares count (an evaluation with
+    ``prsa eval --shield on`` of a plain configuration stays out of its table).
     Returns the sets and the training runs that had no evaluation at all.
     """
     trains = latest_train_runs(store, experiment)
@@ -344,7 +346,14 @@ def collect_eval_sets(store: Store, experiment: str) -> tuple[list[EvalSet], lis
     missing: list[Run] = []
     for run in trains:
         rid = run.info.run_id
-        mine = [e for e in evals if e.data.tags.get(tags.SOURCE_RUN) == rid and e.info.status == "FINISHED"]
+        variant = run.data.tags.get(tags.EVAL_VARIANT, "")  # shield / guidance, as the spec deploys it
+        mine = [
+            e
+            for e in evals
+            if e.data.tags.get(tags.SOURCE_RUN) == rid
+            and e.info.status == "FINISHED"
+            and e.data.tags.get(tags.EVAL_VARIANT, "") == variant
+        ]
         covered: set[str] = set()
         for ev in mine:  # newest first
             for env in json.loads(ev.data.tags.get(tags.ENVS, "[]")):

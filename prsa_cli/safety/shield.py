@@ -208,7 +208,9 @@ class SafetyShield:
             from prsa_cli.safety._kernels import conflict_kernel
         except ImportError:  # numba missing: the reference, candidate by candidate
             for i in np.flatnonzero(ok):
-                ttc[i] = self.time_to_conflict(float(self.candidates[i, 0]), float(self.candidates[i, 1]), moving)
+                ttc[i] = self.time_to_conflict(
+                    float(self.candidates[i, 0]), float(self.candidates[i, 1]), moving
+                )
             return ttc
         conflict_kernel(
             self._candidate_paths, self.times, ok, moving.points, moving.velocities, self.clearance**2, ttc

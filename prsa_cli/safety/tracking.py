@@ -4,18 +4,21 @@ The shield (:mod:`.shield`) needs to know which scan points are about to move, a
 fast. Each scan is cut into clusters: runs of neighbouring beams whose ranges differ by
 less than ``cluster_gap``. A cluster wider than ``max_extent`` is structure (a wall) and is
 never tracked. Every other cluster's centroid is put into the odometry frame with the
-robot's pose, and matched to the nearest centroid of the previous scan if it moved no faster than ``max_speed``;
-its velocity is the centroid's displacement over the time between the scans, smoothed
-with the previous estimate. A cluster seen only in part (cut by the edge of the field of
-view, or by something nearer beside it) gives no velocity: its centroid moves with the cut. A cluster whose velocity has a component towards the robot of
-at least ``min_closing_speed`` is **closing in**; its points are handed to the shield with
-that velocity, to be extrapolated at it.
+robot's pose, and matched to the nearest centroid of the previous scan if that means a
+speed of at most ``max_speed``. Its velocity is the centroid's displacement over the time
+between the scans, smoothed with the previous estimate. A cluster seen only in part (cut
+by the edge of the field of view, or by something nearer beside it) gives no velocity:
+its centroid moves with the cut. A cluster whose velocity has a component towards the
+robot of at least ``min_closing_speed`` is **closing in**; its points are handed to the
+shield with that velocity, to be extrapolated at it. A moving cluster that leaves the
+field of view is remembered, and extrapolated, for ``memory`` seconds.
 
 Assumptions (docs/safety.md): obstacles keep their velocity over the shield's horizon;
 the pose comes from odometry and is exact between two scans (a drift of d metres per
-step reads as a speed of d / dt); only what the LiDAR sees is tracked, so an obstacle
-behind the robot (outside the 190° field) is unknown. A centroid of the visible part of
-an object moves as the robot passes it, but sideways, so it is not read as closing in.
+step reads as a speed of d / dt); only what the LiDAR has seen is tracked, so an
+obstacle that came from behind the robot (outside the 190° field) is unknown. The
+centroid of the visible part of an object moves as the robot passes it, but sideways,
+so it is not read as closing in.
 
 Units: metres, seconds, radians; scan index 0 = rightmost beam.
 """
@@ -36,7 +39,9 @@ class TrackerConfig:
     reach: float = 4.0  # [m] farther points are not tracked (they cannot matter within the horizon)
     cluster_gap: float = 0.2  # [m] a range jump between neighbouring beams larger than this splits clusters
     max_extent: float = 1.2  # [m] wider clusters are walls: never extrapolated
-    max_speed: float = 1.0  # [m/s] a centroid that seems faster jumped (the cluster split or merged): a new track
+    max_speed: float = (
+        1.0  # [m/s] a centroid that seems faster jumped (the cluster split or merged): a new track
+    )
     min_closing_speed: float = 0.1  # [m/s] slower approach is read as static
     smoothing: float = 0.5  # weight of the newest velocity measurement (exponential average)
     memory: float = 2.0  # [s] a moving object that left the field of view is extrapolated this long
@@ -92,7 +97,9 @@ class MovingObstacleTracker:
             previous = self._velocities[nearest]
             measured_before = self._measured[nearest]
             smoothed = np.where(
-                measured_before[:, None], cfg.smoothing * measured + (1.0 - cfg.smoothing) * previous, measured
+                measured_before[:, None],
+                cfg.smoothing * measured + (1.0 - cfg.smoothing) * previous,
+                measured,
             )  # a track's first measurement is taken as it is, not averaged with "no velocity yet"
             whole = ~_partial(ranges, clusters)  # a cut-off view's centroid moves as the cut moves
             velocities[matched & whole] = smoothed[matched & whole]
@@ -105,7 +112,9 @@ class MovingObstacleTracker:
         closing = self._closing(clusters, local, centroids, velocities, (x, y), (c, s))
         return _join(closing, self._ghost_points(time, (x, y), (c, s)))
 
-    def _remember_the_unseen(self, seen_again: NDArray[np.bool_], time: float, pose: tuple[float, float, float]) -> None:
+    def _remember_the_unseen(
+        self, seen_again: NDArray[np.bool_], time: float, pose: tuple[float, float, float]
+    ) -> None:
         """Moving clusters of the last scan not seen in this one, now outside the field of view,
         become ghosts: extrapolated for ``memory`` seconds (the robot turned away from them)."""
         cfg = self.config

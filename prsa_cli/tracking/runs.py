@@ -36,6 +36,9 @@ SPEC_HASH = "prsa.spec_hash"
 CONFIG_HASH = "prsa.config_hash"
 ALGORITHM = "prsa.algorithm"
 MODE = "prsa.mode"  # trained | evaluation-only | reused
+EVAL_VARIANT = (
+    "prsa.eval_variant"  # an evaluation with the shield and/or map guidance: 'shield', 'guide', ...
+)
 POLICY_FROM = "prsa.policy_from"  # a reused run: the training run whose policy and curves it took
 POLICY_SHA = "prsa.policy_sha256"  # a shipped-policy run (prsa eval --model --log): its policy file
 SOURCE_RUN = "prsa.source_run"  # eval run -> the train run it evaluated

@@ -113,7 +113,7 @@ def test_shield_on_the_command_line(tmp_path: object) -> None:
     )
     assert "say on or off" in invoke("mission", "senv1", "--waypoints", "1,1;5,1", "--policy", "apf",
                                      "--shield", "maybe", code=2)  # fmt: skip
-    assert "go with --model" in invoke("eval", "--exp", "x", "--shield", "on", code=2)
+    assert "go with --model" in invoke("eval", "--exp", "x", "--log", code=2)
 
 
 @settings(max_examples=100, deadline=None)

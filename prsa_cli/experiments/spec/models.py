@@ -264,11 +264,31 @@ class EvaluationSpec(_Strict):
     episodes: int = Field(100, ge=1, le=100_000, description="tasks per scenario")
     task_seed: int = Field(0, ge=0, le=MAX_SEED, description="seed of the fixed task lists")
     repeats: int = Field(1, ge=1, le=100, description="times each task list is run (the paper's Table 4: 3)")
+    shield: bool = Field(False, description="pass every action through the safety shield (docs/safety.md)")
+    guide: Literal["none", "map"] = Field(
+        "none",
+        description="map: a learned policy drives to sub-goals on the map's global plan (docs/safety.md)",
+    )
 
     @field_validator("envs")
     @classmethod
     def _unique(cls, envs: list[Scenario]) -> list[Scenario]:
         return _unique_labels(envs)
+
+    @model_serializer(mode="wrap")
+    def _omit_defaults(self, handler: SerializerFunctionWrapHandler) -> dict[str, Any]:
+        # added after the first runs: left out when off, so that older spec hashes stay valid
+        data: dict[str, Any] = handler(self)
+        if not data.get("shield"):
+            data.pop("shield", None)
+        if data.get("guide") == "none":
+            data.pop("guide", None)
+        return data
+
+    @property
+    def variant(self) -> str:
+        """'' (as trained), 'shield', 'guide' or 'guide+shield': how the policy is deployed."""
+        return "+".join(part for part, on in (("guide", self.guide == "map"), ("shield", self.shield)) if on)
 
 
 class ReportSpec(_Strict):
