@@ -1,7 +1,10 @@
-"""Cost of the safety shield per control step: ``SafetyShield.filter`` on scans recorded in a
-world while a policy drives full speed ahead (so the shield has to intervene often).
-Reports the median and 99th percentile in microseconds, apart for the steps where the
-command passed and where it was replaced."""
+"""Cost of the safety shield per control step: ``SafetyShield.filter`` on scans (and odometry
+poses) recorded in a world while a policy drives full speed ahead, so the shield has to
+intervene often. The default world, denv0, has moving obstacles, so the tracking of
+moving points (:mod:`prsa_cli.safety.tracking`) is part of the cost. Reports the median
+and 99th percentile in microseconds, apart for the steps where the command passed and
+where it was replaced; the replay runs the recorded steps in order, each episode from a
+reset shield, as in closed loop."""
 
 from __future__ import annotations
 
@@ -20,34 +23,43 @@ class ShieldBench(BaseModel):
     replace_median_us: float
     replace_p99_us: float
     all_median_us: float
+    moving_share: float  # steps on which some scan points were tracked as closing in
 
 
-def bench_shield(world: str = "senv2", steps: int = 2000, seed: int = 0) -> ShieldBench:
+def bench_shield(world: str = "denv0", steps: int = 2000, seed: int = 0) -> ShieldBench:
     from prsa_cli.env.nav_env import MaplessNavEnv
     from prsa_cli.safety import shield_for
 
     env = MaplessNavEnv(world, max_episode_steps=300, seed=seed)
     shield = shield_for(env)
     rng = np.random.default_rng(seed)
-    scans: list[np.ndarray] = []
-    commands: list[tuple[float, float]] = []
+    recorded: list[tuple[np.ndarray, tuple[float, float, float], float, float, float, bool]] = []
     env.reset(seed=seed)
-    while len(scans) < steps:
+    first = True
+    while len(recorded) < steps:
         v, w = 0.5, float(rng.uniform(-0.3, 0.3))  # near full speed ahead
-        scans.append(env.sim.ranges.copy())
-        commands.append((v, w))
-        decision = shield.filter(scans[-1], v, w)
+        sim = env.sim
+        pose = (float(sim.pose[0]), float(sim.pose[1]), float(sim.pose[2]))
+        recorded.append((sim.ranges.copy(), pose, sim.time, v, w, first))
+        if first:
+            shield.reset()
+        decision = shield.filter(recorded[-1][0], v, w, pose=pose, time=sim.time)
         a_v = 2.0 * decision.v / 0.5 - 1.0
         _, _, terminated, truncated, _ = env.step(np.array([a_v, decision.w / 0.8], dtype=np.float32))
-        if terminated or truncated:
+        first = terminated or truncated
+        if first:
             env.reset()
     passed: list[float] = []
     replaced: list[float] = []
-    for scan, (v, w) in zip(scans, commands, strict=True):
+    moving = 0
+    for scan, pose, t, v, w, new_episode in recorded:
+        if new_episode:
+            shield.reset()
         t0 = time.perf_counter_ns()
-        decision = shield.filter(scan, v, w)
+        decision = shield.filter(scan, v, w, pose=pose, time=t)
         elapsed = (time.perf_counter_ns() - t0) / 1e3
         (replaced if decision.intervened else passed).append(elapsed)
+        moving += decision.moving_points > 0
     every = np.asarray(passed + replaced)
 
     def stat(xs: list[float], q: float) -> float:
@@ -57,5 +69,5 @@ def bench_shield(world: str = "senv2", steps: int = 2000, seed: int = 0) -> Shie
         world=world, steps=steps, intervened_share=len(replaced) / steps,
         pass_median_us=stat(passed, 50), pass_p99_us=stat(passed, 99),
         replace_median_us=stat(replaced, 50), replace_p99_us=stat(replaced, 99),
-        all_median_us=float(np.median(every)),
+        all_median_us=float(np.median(every)), moving_share=moving / steps,
     )  # fmt: skip

@@ -18,7 +18,9 @@ def register(bench_app: typer.Typer) -> None:
 
 @friendly_errors
 def bench_shield_command(
-    world: Annotated[str, typer.Option("--world", help="World the scans are recorded in.")] = "senv2",
+    world: Annotated[
+        str, typer.Option("--world", help="World the scans are recorded in (denv0: moving obstacles).")
+    ] = "denv0",
     steps: Annotated[int, typer.Option("--steps", "-n", min=10, help="Recorded control steps.")] = 2000,
     as_json: Annotated[
         bool, typer.Option("--json", help="Print one JSON object instead of a table.")
@@ -35,5 +37,6 @@ def bench_shield_command(
         f"shield on {result.world}, {result.steps} steps, {100 * result.intervened_share:.1f} % replaced: "
         f"pass median {result.pass_median_us:.0f} µs (p99 {result.pass_p99_us:.0f}), replace median "
         f"{result.replace_median_us:.0f} µs (p99 {result.replace_p99_us:.0f}); all steps median "
-        f"{result.all_median_us:.0f} µs (target {TARGET_MS * 1000:.0f} µs)"
+        f"{result.all_median_us:.0f} µs (target {TARGET_MS * 1000:.0f} µs); moving points tracked on "
+        f"{100 * result.moving_share:.1f} % of the steps"
     )

@@ -147,7 +147,9 @@ class PolicyRuntime:
             return v_cmd, w_cmd
         scan = np.asarray(ranges, dtype=np.float64)
         scan = np.clip(np.where(np.isfinite(scan), scan, self.range_max), self.range_min, self.range_max)
-        decision = self.shield.filter(scan, v_cmd, w_cmd)
+        decision = self.shield.filter(
+            scan, v_cmd, w_cmd, pose=(x, y, yaw)
+        )  # the pose: moving-obstacle tracking
         self.shield_interventions += int(decision.intervened)
         return decision.v, decision.w
 

@@ -124,12 +124,10 @@ class SafetyShield:
         """[s] first instant at which (v, w), kept, meets an extrapolated moving point; inf if none."""
         if moving.points.size == 0:
             return math.inf
-        path = self.path(v, w)
-        for k, t in enumerate(self.times):
-            where = moving.points + moving.velocities * t
-            if float(((where - path[k]) ** 2).sum(axis=1).min()) < self.clearance**2:
-                return float(t)
-        return math.inf
+        path = self.path(v, w)  # (K, 2)
+        where = moving.points[None, :, :] + moving.velocities[None, :, :] * self.times[:, None, None]
+        hit = (((where - path[:, None, :]) ** 2).sum(axis=2) < self.clearance**2).any(axis=1)  # (K,)
+        return float(self.times[int(np.argmax(hit))]) if hit.any() else math.inf
 
     def horizon(self, v: float) -> float:
         """[m] distance travelled along the arc: one step at ``v``, then braking to a stop."""

@@ -71,7 +71,8 @@ class MovingObstacleTracker:
         self._centroids = np.zeros((0, 2))  # odometry frame [m]
         self._velocities = np.zeros((0, 2))  # [m/s]
         self._measured = np.zeros(0, dtype=np.bool_)  # whether each velocity was measured yet
-        self._points: list[FloatArray] = []  # each cluster's points, odometry frame [m]
+        self._world = np.zeros((0, 2))  # the last scan's points, odometry frame [m]
+        self._clusters: list[tuple[int, int]] = []  # its clusters' [start, end) beam indices
         self._time: float | None = None
         self._ghosts: list[_Ghost] = []  # moving objects last seen before they left the field of view
 
@@ -84,7 +85,10 @@ class MovingObstacleTracker:
         local = np.stack([ranges * self.cos, ranges * self.sin], axis=1)
         world = local @ np.array([[c, s], [-s, c]]) + (x, y)
         clusters = _clusters(ranges, local, cfg)
-        centroids = np.array([world[a:b].mean(axis=0) for a, b in clusters]).reshape(-1, 2)
+        starts = np.array([a for a, _ in clusters], dtype=np.int64)
+        ends = np.array([b for _, b in clusters], dtype=np.int64)
+        summed = np.concatenate([np.zeros((1, 2)), np.cumsum(world, axis=0)])
+        centroids = (summed[ends] - summed[starts]) / np.maximum(ends - starts, 1)[:, None]
         velocities = np.zeros_like(centroids)
         measured_now = np.zeros(len(centroids), dtype=np.bool_)
         dt = None if self._time is None else time - self._time
@@ -108,7 +112,7 @@ class MovingObstacleTracker:
         self._remember_the_unseen(seen_again, time, (x, y, yaw))
         self._centroids, self._velocities, self._time = centroids, velocities, time
         self._measured = measured_now
-        self._points = [world[a:b] for a, b in clusters]
+        self._world, self._clusters = world, clusters
         closing = self._closing(clusters, local, centroids, velocities, (x, y), (c, s))
         return _join(closing, self._ghost_points(time, (x, y), (c, s)))
 
@@ -129,7 +133,8 @@ class MovingObstacleTracker:
             bearing = math.atan2(centre[1] - y, centre[0] - x) - yaw
             bearing = (bearing + math.pi) % (2.0 * math.pi) - math.pi
             if abs(bearing) > half_fov:  # out of sight, not gone: a scan would have shown it
-                self._ghosts.append(_Ghost(self._points[i], vel.copy(), self._time))
+                a, b = self._clusters[i]
+                self._ghosts.append(_Ghost(self._world[a:b].copy(), vel.copy(), self._time))
 
     def _ghost_points(
         self, time: float, robot: tuple[float, float], rotation: tuple[float, float]
@@ -156,12 +161,12 @@ class MovingObstacleTracker:
         rotation: tuple[float, float],
     ) -> MovingPoints:
         c, s = rotation
+        towards = np.asarray(robot) - centroids
+        distance = np.maximum(np.hypot(towards[:, 0], towards[:, 1]), 1e-9)
+        closing = (velocities * towards).sum(axis=1) / distance >= self.config.min_closing_speed
         points, vels = [], []
-        for (a, b), centre, vel in zip(clusters, centroids, velocities, strict=True):
-            towards = np.asarray(robot) - centre
-            distance = float(np.hypot(*towards))
-            if distance < 1e-9 or float(vel @ towards) / distance < self.config.min_closing_speed:
-                continue
+        for k in np.flatnonzero(closing):
+            (a, b), vel = clusters[k], velocities[k]
             v_robot = np.array([c * vel[0] + s * vel[1], -s * vel[0] + c * vel[1]])  # into the robot frame
             points.append(local[a:b])
             vels.append(np.broadcast_to(v_robot, (b - a, 2)))
@@ -189,26 +194,24 @@ def _partial(ranges: FloatArray, clusters: list[tuple[int, int]]) -> NDArray[np.
     """Clusters seen only in part: cut by the edge of the field of view, or by something nearer
     beside them (an occluder)."""
     n = len(ranges)
-    out = np.zeros(len(clusters), dtype=np.bool_)
-    for k, (a, b) in enumerate(clusters):
-        out[k] = a == 0 or b == n or ranges[a - 1] < ranges[a] or ranges[b] < ranges[b - 1]
-    return out
+    if not clusters:
+        return np.zeros(0, dtype=np.bool_)
+    a = np.array([c[0] for c in clusters])
+    b = np.array([c[1] for c in clusters])
+    cut_left = (a == 0) | (ranges[np.maximum(a - 1, 0)] < ranges[a])
+    cut_right = (b == n) | (ranges[np.minimum(b, n - 1)] < ranges[b - 1])
+    return np.asarray(cut_left | cut_right)
 
 
 def _clusters(ranges: FloatArray, local: FloatArray, cfg: TrackerConfig) -> list[tuple[int, int]]:
     """[start, end) beam index ranges of the trackable clusters (within reach, not walls)."""
     near = ranges < cfg.reach
-    out: list[tuple[int, int]] = []
-    start = None
     n = len(ranges)
-    for i in range(n + 1):
-        inside = i < n and bool(near[i])
-        if inside and start is not None and abs(ranges[i] - ranges[i - 1]) > cfg.cluster_gap:
-            out.append((start, i))
-            start = i
-        elif inside and start is None:
-            start = i
-        elif not inside and start is not None:
-            out.append((start, i))
-            start = None
-    return [(a, b) for a, b in out if float(np.hypot(*(local[b - 1] - local[a]))) <= cfg.max_extent]
+    # a cluster starts where a beam within reach follows one out of reach, or a range jump
+    jump = np.abs(np.diff(ranges)) > cfg.cluster_gap
+    starts = np.flatnonzero(near & np.concatenate([[True], jump | ~near[:-1]]))
+    ends = np.flatnonzero(near & np.concatenate([jump | ~near[1:], [True]])) + 1
+    width = np.hypot(*(local[ends - 1] - local[starts]).T) if len(starts) else np.zeros(0)
+    keep = width <= cfg.max_extent
+    assert len(starts) == len(ends) <= n
+    return [(int(a), int(b)) for a, b in zip(starts[keep], ends[keep], strict=True)]

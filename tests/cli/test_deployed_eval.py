@@ -93,10 +93,15 @@ def test_the_safety_experiment_deploys_one_policy_four_ways() -> None:
         "prsa-shield": "shield",
         "prsa-guided": "guide",
         "prsa-guided-shield": "guide+shield",
+    }
+    assert {c.policy_from for c in spec.configurations} == {"table4/prsa"}
+    planners = load_experiment(REPO / "experiments.toml", "safety-movebase")
+    assert planners.tracking_name == "safety" and planners.seeds == [0]  # deterministic: one seed
+    assert {c.name: c.evaluation.variant for c in planners.configurations} == {
         "movebase": "",
         "movebase-shield": "shield",
     }
-    assert {c.policy_from for c in spec.configurations[:4]} == {"table4/prsa"}
+    assert planners.configurations[0].evaluation.envs == spec.configurations[0].evaluation.envs
     labels = [s.label for s in spec.configurations[0].evaluation.envs]
     assert labels[:7] == ["senv0", "senv1", "senv2", "senv3", "S", "D1", "D2"] and len(labels) == 12
     # the deployment is not part of a plain configuration's spec: older spec hashes stay valid
