@@ -68,3 +68,52 @@ def conflict_kernel(
             if first < np.inf:
                 break
         out[c] = first
+
+
+@_jit
+def cluster_kernel(
+    ranges: NDArray[np.float64],  # (N,) [m]
+    cos: NDArray[np.float64],  # (N,) beam directions in the robot frame
+    sin: NDArray[np.float64],
+    pose: NDArray[np.float64],  # (3,) x [m], y [m], yaw [rad]
+    reach: float,  # [m]
+    gap: float,  # [m]
+    max_extent: float,  # [m]
+    starts: NDArray[np.int64],  # (N,) out: [start, end) of each trackable cluster
+    ends: NDArray[np.int64],
+    centroids: NDArray[np.float64],  # (N, 2) out: odometry frame [m]
+    partial: NDArray[np.bool_],  # (N,) out: cut by the field's edge or by a nearer neighbour
+) -> int:
+    """The trackable clusters of one scan (:func:`prsa_cli.safety.tracking._clusters` and what
+    :meth:`~prsa_cli.safety.tracking.MovingObstacleTracker.update` derives from them, in one pass)."""
+    n = ranges.shape[0]
+    c, s = np.cos(pose[2]), np.sin(pose[2])
+    count = 0
+    i = 0
+    while i < n:
+        if ranges[i] >= reach:
+            i += 1
+            continue
+        a = i
+        sx = 0.0
+        sy = 0.0
+        while True:
+            lx, ly = ranges[i] * cos[i], ranges[i] * sin[i]
+            sx += pose[0] + c * lx - s * ly
+            sy += pose[1] + s * lx + c * ly
+            i += 1
+            if i >= n or ranges[i] >= reach or abs(ranges[i] - ranges[i - 1]) > gap:
+                break
+        b = i
+        dx = ranges[b - 1] * cos[b - 1] - ranges[a] * cos[a]
+        dy = ranges[b - 1] * sin[b - 1] - ranges[a] * sin[a]
+        if dx * dx + dy * dy <= max_extent * max_extent:
+            starts[count] = a
+            ends[count] = b
+            centroids[count, 0] = sx / (b - a)
+            centroids[count, 1] = sy / (b - a)
+            left = a == 0 or ranges[a - 1] < ranges[a]
+            right = b == n or ranges[b] < ranges[b - 1]
+            partial[count] = left or right
+            count += 1
+    return count

@@ -71,7 +71,8 @@ class MovingObstacleTracker:
         self._centroids = np.zeros((0, 2))  # odometry frame [m]
         self._velocities = np.zeros((0, 2))  # [m/s]
         self._measured = np.zeros(0, dtype=np.bool_)  # whether each velocity was measured yet
-        self._world = np.zeros((0, 2))  # the last scan's points, odometry frame [m]
+        self._ranges = np.zeros(0)  # the last scan [m] and the pose it was taken from
+        self._pose = (0.0, 0.0, 0.0)
         self._clusters: list[tuple[int, int]] = []  # its clusters' [start, end) beam indices
         self._time: float | None = None
         self._ghosts: list[_Ghost] = []  # moving objects last seen before they left the field of view
@@ -82,19 +83,14 @@ class MovingObstacleTracker:
         cfg = self.config
         x, y, yaw = pose
         c, s = math.cos(yaw), math.sin(yaw)
-        local = np.stack([ranges * self.cos, ranges * self.sin], axis=1)
-        world = local @ np.array([[c, s], [-s, c]]) + (x, y)
-        clusters = _clusters(ranges, local, cfg)
-        starts = np.array([a for a, _ in clusters], dtype=np.int64)
-        ends = np.array([b for _, b in clusters], dtype=np.int64)
-        summed = np.concatenate([np.zeros((1, 2)), np.cumsum(world, axis=0)])
-        centroids = (summed[ends] - summed[starts]) / np.maximum(ends - starts, 1)[:, None]
+        clusters, centroids, partial = _scan_clusters(ranges, pose, cfg, self.cos, self.sin)
         velocities = np.zeros_like(centroids)
         measured_now = np.zeros(len(centroids), dtype=np.bool_)
         dt = None if self._time is None else time - self._time
         seen_again = np.zeros(len(self._centroids), dtype=np.bool_)
         if dt is not None and dt > 0 and len(self._centroids) and len(centroids):
-            d = np.linalg.norm(centroids[:, None, :] - self._centroids[None, :, :], axis=2)
+            diff = centroids[:, None, :] - self._centroids[None, :, :]
+            d = np.sqrt((diff * diff).sum(axis=2))
             nearest = d.argmin(axis=1)
             matched = d[np.arange(len(centroids)), nearest] <= cfg.max_speed * dt
             measured = (centroids - self._centroids[nearest]) / dt
@@ -105,15 +101,15 @@ class MovingObstacleTracker:
                 cfg.smoothing * measured + (1.0 - cfg.smoothing) * previous,
                 measured,
             )  # a track's first measurement is taken as it is, not averaged with "no velocity yet"
-            whole = ~_partial(ranges, clusters)  # a cut-off view's centroid moves as the cut moves
+            whole = ~partial  # a cut-off view's centroid moves as the cut moves
             velocities[matched & whole] = smoothed[matched & whole]
             measured_now[matched & whole] = True
             seen_again[nearest[matched]] = True
         self._remember_the_unseen(seen_again, time, (x, y, yaw))
         self._centroids, self._velocities, self._time = centroids, velocities, time
         self._measured = measured_now
-        self._world, self._clusters = world, clusters
-        closing = self._closing(clusters, local, centroids, velocities, (x, y), (c, s))
+        self._ranges, self._pose, self._clusters = ranges, (x, y, yaw), clusters
+        closing = self._closing(clusters, ranges, centroids, velocities, (x, y), (c, s))
         return _join(closing, self._ghost_points(time, (x, y), (c, s)))
 
     def _remember_the_unseen(
@@ -133,8 +129,16 @@ class MovingObstacleTracker:
             bearing = math.atan2(centre[1] - y, centre[0] - x) - yaw
             bearing = (bearing + math.pi) % (2.0 * math.pi) - math.pi
             if abs(bearing) > half_fov:  # out of sight, not gone: a scan would have shown it
-                a, b = self._clusters[i]
-                self._ghosts.append(_Ghost(self._world[a:b].copy(), vel.copy(), self._time))
+                self._ghosts.append(_Ghost(self._cluster_points(int(i)), vel.copy(), self._time))
+
+    def _cluster_points(self, i: int) -> FloatArray:
+        """The points of the last scan's cluster ``i`` in the odometry frame [m]."""
+        a, b = self._clusters[i]
+        x, y, yaw = self._pose
+        c, s = math.cos(yaw), math.sin(yaw)
+        r = self._ranges[a:b]
+        lx, ly = r * self.cos[a:b], r * self.sin[a:b]
+        return np.stack([x + c * lx - s * ly, y + s * lx + c * ly], axis=1)
 
     def _ghost_points(
         self, time: float, robot: tuple[float, float], rotation: tuple[float, float]
@@ -154,13 +158,15 @@ class MovingObstacleTracker:
     def _closing(
         self,
         clusters: list[tuple[int, int]],
-        local: FloatArray,
+        ranges: FloatArray,
         centroids: FloatArray,
         velocities: FloatArray,
         robot: tuple[float, float],
         rotation: tuple[float, float],
     ) -> MovingPoints:
         c, s = rotation
+        if not velocities.any():
+            return MovingPoints.none()
         towards = np.asarray(robot) - centroids
         distance = np.maximum(np.hypot(towards[:, 0], towards[:, 1]), 1e-9)
         closing = (velocities * towards).sum(axis=1) / distance >= self.config.min_closing_speed
@@ -168,7 +174,7 @@ class MovingObstacleTracker:
         for k in np.flatnonzero(closing):
             (a, b), vel = clusters[k], velocities[k]
             v_robot = np.array([c * vel[0] + s * vel[1], -s * vel[0] + c * vel[1]])  # into the robot frame
-            points.append(local[a:b])
+            points.append(np.stack([ranges[a:b] * self.cos[a:b], ranges[a:b] * self.sin[a:b]], axis=1))
             vels.append(np.broadcast_to(v_robot, (b - a, 2)))
         if not points:
             return MovingPoints.none()
@@ -188,6 +194,35 @@ def _join(a: MovingPoints, b: MovingPoints) -> MovingPoints:
     if not a.points.size:
         return b
     return MovingPoints(np.concatenate([a.points, b.points]), np.concatenate([a.velocities, b.velocities]))
+
+
+def _scan_clusters(
+    ranges: FloatArray, pose: tuple[float, float, float], cfg: TrackerConfig, cos: FloatArray, sin: FloatArray
+) -> tuple[list[tuple[int, int]], FloatArray, NDArray[np.bool_]]:
+    """The trackable clusters, their centroids (odometry frame) and which are seen only in part:
+    the compiled kernel, or the same in numpy without numba."""
+    try:
+        from prsa_cli.safety._kernels import cluster_kernel
+    except ImportError:
+        x, y, yaw = pose
+        c, s = math.cos(yaw), math.sin(yaw)
+        local = np.stack([ranges * cos, ranges * sin], axis=1)
+        world = local @ np.array([[c, s], [-s, c]]) + (x, y)
+        clusters = _clusters(ranges, local, cfg)
+        starts = np.array([a for a, _ in clusters], dtype=np.int64)
+        ends = np.array([b for _, b in clusters], dtype=np.int64)
+        summed = np.concatenate([np.zeros((1, 2)), np.cumsum(world, axis=0)])
+        centroids = (summed[ends] - summed[starts]) / np.maximum(ends - starts, 1)[:, None]
+        return clusters, centroids, _partial(ranges, clusters)
+    n = len(ranges)
+    starts_out, ends_out = np.empty(n, dtype=np.int64), np.empty(n, dtype=np.int64)
+    centroids_out, partial_out = np.empty((n, 2)), np.empty(n, dtype=np.bool_)
+    count = cluster_kernel(
+        np.ascontiguousarray(ranges, dtype=np.float64), cos, sin, np.asarray(pose, dtype=np.float64),
+        cfg.reach, cfg.cluster_gap, cfg.max_extent, starts_out, ends_out, centroids_out, partial_out,
+    )  # fmt: skip
+    clusters = list(zip(starts_out[:count].tolist(), ends_out[:count].tolist(), strict=True))
+    return clusters, centroids_out[:count].copy(), partial_out[:count].copy()
 
 
 def _partial(ranges: FloatArray, clusters: list[tuple[int, int]]) -> NDArray[np.bool_]:

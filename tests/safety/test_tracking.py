@@ -143,3 +143,24 @@ def test_a_command_into_an_oncoming_object_is_replaced() -> None:
     static = SafetyShield(n_beams=190, fov_deg=190.0, v_min=0.0, v_max=0.5, w_max=0.8, dt=0.1)
     plain = static.filter(_disc_scan((2.3, 0.0), 0.3), 0.5, 0.0)  # no pose: static points only
     assert not plain.intervened
+
+
+@settings(max_examples=100, deadline=None)
+@given(seed=st.integers(0, 10_000), x=st.floats(-5, 5), y=st.floats(-5, 5), yaw=st.floats(-3.2, 3.2))
+def test_the_compiled_clustering_agrees_with_numpy(seed: int, x: float, y: float, yaw: float) -> None:
+    from prsa_cli.safety.tracking import TrackerConfig, _clusters, _partial, _scan_clusters
+
+    rng = np.random.default_rng(seed)
+    ranges = np.repeat(rng.uniform(0.2, 6.0, size=19), 10) + rng.normal(0, 0.03, size=190)  # steps: clusters
+    cos, sin = np.cos(ANGLES), np.sin(ANGLES)
+    local = np.stack([ranges * cos, ranges * sin], axis=1)
+    c, s = math.cos(yaw), math.sin(yaw)
+    world = local @ np.array([[c, s], [-s, c]]) + (x, y)
+    cfg = TrackerConfig()
+    clusters, centroids, partial = _scan_clusters(ranges, (x, y, yaw), cfg, cos, sin)
+    expected = _clusters(ranges, local, cfg)
+    assert clusters == expected
+    np.testing.assert_allclose(
+        centroids, np.array([world[a:b].mean(axis=0) for a, b in expected]).reshape(-1, 2)
+    )
+    np.testing.assert_array_equal(partial, _partial(ranges, expected))
