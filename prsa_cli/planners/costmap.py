@@ -332,9 +332,12 @@ def local_costmap(
     return Costmap(geometry=window, cost=cost, distance=distance)
 
 
-def pad_grid(occupied: np.ndarray, geometry: GridGeometry, padding: float) -> tuple[np.ndarray, GridGeometry]:
-    """Grow a grid by ``padding`` [m] of free cells on every side."""
+def pad_grid(
+    occupied: np.ndarray, geometry: GridGeometry, padding: float, *, fill: bool = False
+) -> tuple[np.ndarray, GridGeometry]:
+    """Grow a grid by ``padding`` [m] on every side: free cells, or occupied ones with ``fill``
+    (a world enclosed by walls: beyond its edge is wall, not open floor)."""
     n = math.ceil(padding / geometry.resolution)
     origin = (geometry.origin[0] - n * geometry.resolution, geometry.origin[1] - n * geometry.resolution)
-    grown = np.pad(occupied, n, constant_values=False)
+    grown = np.pad(occupied, n, constant_values=fill)
     return grown, GridGeometry(resolution=geometry.resolution, origin=origin, shape=grown.shape)

@@ -6,7 +6,9 @@ from the robot to the goal. The learned policy receives as its goal the point of
 path ``LOOKAHEAD`` metres ahead of the robot's nearest path point (or the goal itself,
 once it is closer than that): its observation and network are unchanged, only the goal it
 sees moves. The path is planned again every ``REPLAN_PERIOD`` control steps, and at once
-when the robot is more than ``DEVIATION`` from it. When the planner finds no path the
+when the robot is more than ``DEVIATION`` from it; each plan uses the map plus the
+obstacles the LiDAR has marked (MoveBase's obstacle layer), so that a path through an
+obstacle the map does not show is planned around. When the planner finds no path the
 guide says so (:class:`NoPathError`), with the planner's reason: the caller decides (the
 evaluation ends the episode as "lost", since a mapless policy would be guessing).
 """
@@ -14,7 +16,9 @@ evaluation ends the episode as "lost", since a mapless policy would be guessing)
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -55,12 +59,14 @@ class MapGuide:
         replan_period: int = REPLAN_PERIOD,
         deviation: float = DEVIATION,
         planner: GlobalPlannerConfig | None = None,
+        costmap_now: Callable[[], Costmap] | None = None,
     ) -> None:
         if lookahead <= 0 or replan_period < 1 or deviation <= 0:
             raise ValueError("lookahead and deviation must be > 0 m, replan_period >= 1 step")
         self.costmap, self.goal = costmap, (float(goal[0]), float(goal[1]))
         self.lookahead, self.replan_period, self.deviation = lookahead, replan_period, deviation
         self.planner = planner or GlobalPlannerConfig()
+        self.costmap_now = costmap_now  # the map plus what the robot sees now, when given: plans use it
         self.path: np.ndarray | None = None  # (n, 2) [m]
         self._planned_at = -1
         self.replans = 0
@@ -70,6 +76,8 @@ class MapGuide:
         replanned = False
         due = self.path is None or step - self._planned_at >= self.replan_period
         if due or self._distance_to_path(x, y) > self.deviation:
+            if self.costmap_now is not None:
+                self.costmap = self.costmap_now()
             result = plan(self.costmap, (x, y), self.goal, self.planner)
             if not result.ok or result.path is None:
                 raise NoPathError(result.reason)
@@ -114,7 +122,7 @@ class GuidedPolicy:
         self.lookahead = lookahead
         self.guide: MapGuide | None = None
         self.no_path: str | None = None
-        self._costmaps: dict[int, Costmap] = {}
+        self._movebases: dict[int, Any] = {}  # per world: its costmaps (static, and the scans' marks)
         self._step = 0
 
     def reset(self, env: object) -> None:
@@ -123,12 +131,18 @@ class GuidedPolicy:
 
         base = env.unwrapped  # type: ignore[attr-defined]
         key = id(base.world)
-        if key not in self._costmaps:  # the map's costmap, inflated as MoveBase inflates it
-            self._costmaps[key] = build_movebase(
-                MoveBaseConfig(), base.world, base.sim.robot, float(base.dt)
-            ).static_costmap
+        if key not in self._movebases:  # the map's costmap, inflated as MoveBase inflates it
+            robot, dt = base.sim.robot, float(base.dt)
+            self._movebases[key] = build_movebase(MoveBaseConfig(), base.world, robot, dt)
+        self.movebase = self._movebases[key]
+        self.movebase.layer.reset()  # a new episode: nothing seen yet
         goal = base.task.goal
-        self.guide = MapGuide(self._costmaps[key], (float(goal[0]), float(goal[1])), lookahead=self.lookahead)
+        self.guide = MapGuide(
+            self.movebase.static_costmap,
+            (float(goal[0]), float(goal[1])),
+            lookahead=self.lookahead,
+            costmap_now=self.movebase.global_costmap,  # obstacles the LiDAR sees are planned around
+        )
         self.no_path, self._step = None, 0
         self.policy.reset(env)  # type: ignore[attr-defined]
 
@@ -138,6 +152,9 @@ class GuidedPolicy:
         assert self.guide is not None, "call reset(env) before act()"
         base = env.unwrapped  # type: ignore[attr-defined]
         x, y, theta = base.sim.pose
+        sim = base.sim
+        self.movebase.layer.update((float(x), float(y), float(theta)), sim.ranges, sim.beam_angles,
+                                   float(base.lidar.range_max))  # fmt: skip
         try:
             sub = self.guide.subgoal(float(x), float(y), self._step)
         except NoPathError as exc:

@@ -127,7 +127,9 @@ def build_movebase(cfg: MoveBaseConfig, world: Any, robot: Any, dt: float) -> Mo
     geometry = GridGeometry(
         float(grid.resolution), (float(grid.origin[0]), float(grid.origin[1])), data.shape
     )
-    occupied, geometry = pad_grid(data, geometry, cfg.costmap.map_padding)
+    # rasterize leaves out boundary walls on the grid's edge; the padding must not open them up
+    enclosed = bool(getattr(world, "walls", False))
+    occupied, geometry = pad_grid(data, geometry, cfg.costmap.map_padding, fill=enclosed)
     model = RobotModel(
         radius=float(robot.radius),
         v_max=float(robot.v_max),

@@ -134,3 +134,19 @@ def test_guide_on_the_command_line(tmp_path: object) -> None:
     out = invoke("eval", "--model", policy, "--envs", "senv1", "--episodes", "2", "--guide", "map")
     assert "senv1" in out
     assert "say map" in invoke("eval", "--model", policy, "--guide", "roads", code=2)
+
+
+def test_a_walled_world_is_planned_inside_its_walls() -> None:
+    # denv0 is enclosed by walls: a path round the end of a partition must not leave the world
+    from prsa_cli.planners.config import MoveBaseConfig
+    from prsa_cli.planners.global_planner import plan
+    from prsa_cli.planners.policies import build_movebase
+    from prsa_cli.simulator.catalog import load_world
+    from prsa_cli.simulator.robot import RobotConfig
+
+    world = load_world("denv0")
+    cfg = MoveBaseConfig()
+    result = plan(build_movebase(cfg, world, RobotConfig(), 0.1).static_costmap, (5.2, 0.07), (5.4, -3.21),
+                  cfg.global_planner)  # fmt: skip
+    assert result.ok and result.path is not None
+    assert result.path[:, 0].max() <= 6.0 - RobotConfig().radius  # inside the east wall, clear of it
