@@ -2,7 +2,10 @@
 
     prsa sweep experiments.toml --exp safety --eval -j 2
     prsa sweep experiments.toml --exp safety-movebase --eval -j 1
-    python docs/safety/make_table.py            # writes docs/safety/results.md and results.csv
+    python docs/safety/make_table.py [--after 2026-12-17T09:22]   # writes docs/safety/results.md, .csv
+
+``--after`` (UTC) keeps only the evaluations started after that time: the ones made with
+the code the table is meant to show; the others count as not evaluated yet.
 
 Per world and deployment: SR, CR, LR, MNR and MNT as the mean over seeds with a 95 %
 t-interval (MoveBase: one seed, deterministic), the share of steps on which the shield
@@ -32,6 +35,16 @@ WORLDS = ("senv0", "senv1", "senv2", "senv3", "S", "D1", "D2")
 
 
 def main() -> None:
+    import argparse
+    from datetime import UTC, datetime
+
+    parser = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
+    parser.add_argument("--after", help="UTC time, e.g. 2026-12-17T09:22: older evaluations are left out")
+    parser.add_argument("--for", dest="only", default="", help="configurations --after applies to (a,b,...)")
+    args = parser.parse_args()
+    after_ms = 0
+    if args.after:
+        after_ms = int(datetime.fromisoformat(args.after).replace(tzinfo=UTC).timestamp() * 1000)
     sys.path.insert(0, str(ROOT))
     from prsa_cli.env import metrics as m
     from prsa_cli.experiments.claims import mean_ci
@@ -42,6 +55,14 @@ def main() -> None:
 
     store = Store.open(create=False)
     sets, _ = collect_eval_sets(store, EXPERIMENT)
+    starts = {s.eval_run: store.client.get_run(s.eval_run).info.start_time for s in sets}
+    scope = {c for c in args.only.split(",") if c}
+
+    def stale(s: Any) -> bool:
+        return starts[s.eval_run] < after_ms and (not scope or s.configuration in scope)
+
+    left_out = sorted({(s.label, s.seed) for s in sets if stale(s)})
+    sets = [s for s in sets if not stale(s)]
     if not sets:
         raise SystemExit(f"no evaluated runs in MLflow experiment '{EXPERIMENT}': run the sweeps first")
     worlds: dict[str, Any] = {}
@@ -84,6 +105,12 @@ def main() -> None:
         "Mean over seeds [95 % t-interval]; MoveBase: one seed (deterministic). shield: share of steps",
         "on which the shield replaced the action. static: collision episodes that ended on static",
         "geometry (summed over seeds).",
+        f"Evaluations of {args.only or 'every configuration'} started after {args.after} UTC only."
+        if args.after
+        else "All evaluations.",
+        ("Not evaluated since: " + ", ".join(f"{lab} s{seed}" for lab, seed in left_out) + ".")
+        if left_out
+        else "",
         "",
         "| world | deployment | SR % | CR % | LR % | MNR | MNT s | shield % | static |",
         "|---|---|---|---|---|---|---|---|---|",
@@ -117,6 +144,9 @@ def targets(per: dict[tuple[str, str], dict[str, list[float]]], envs: list[str])
         values = per.get((env, label), {}).get(key, [])
         return float(np.mean(values)) if values else math.nan
 
+    def verdict(ok: bool, *values: float) -> str:
+        return "pending" if any(not math.isfinite(v) for v in values) else "yes" if ok else "no"
+
     shielded = [lab for (_, lab) in per if "shield" in lab]
     real = [e for e in envs if e not in WORLDS]
     out = ["## Targets", "", "| target | measured | met |", "|---|---|---|"]
@@ -127,28 +157,26 @@ def targets(per: dict[tuple[str, str], dict[str, list[float]]], envs: list[str])
         f"{worst} | {'yes' if worst == 0 else 'no'} |"
     )
     cr = mean("D2", "PRSA + shield", "CR")
-    out.append(
-        f"| shield: CR ≤ 10 % in denv0 D2 | PRSA + shield: {cr:.1f} % | {'yes' if cr <= 10 else 'no'} |"
-    )
+    out.append(f"| shield: CR ≤ 10 % in denv0 D2 | PRSA + shield: {cr:.1f} % | {verdict(cr <= 10, cr)} |")
     drops = {e: mean(e, "PRSA", "SR") - mean(e, "PRSA + shield", "SR") for e in WORLDS[:4]}
     worst_drop = max(drops.values()) if drops else math.nan
     text = ", ".join(f"{e} {d:+.1f}" for e, d in drops.items())
     out.append(
         f"| shield: SR at most 2 points below unshielded in senv0–senv3 | drop {text} | "
-        f"{'yes' if worst_drop <= 2 else 'no'} |"
+        f"{verdict(worst_drop <= 2, *drops.values())} |"
     )
     guided = {e: mean(e, "PRSA, map-guided", "SR") for e in ("S", "D1")}
     out.append(
         "| guidance: SR ≥ 90 % in denv0 S and D1 | "
         + ", ".join(f"{e} {v:.1f} %" for e, v in guided.items())
         + " | "
-        f"{'yes' if all(v >= 90 for v in guided.values()) else 'no'} |"
+        f"{verdict(all(v >= 90 for v in guided.values()), *guided.values())} |"
     )
     versus = {e: (mean(e, "PRSA, map-guided", "SR"), mean(e, "MoveBase", "SR")) for e in real}
     out.append(
         "| guidance: SR ≥ MoveBase's on every real map | "
         + ", ".join(f"{e} {a:.1f} vs {b:.1f}" for e, (a, b) in versus.items())
-        + f" | {'yes' if versus and all(a >= b for a, b in versus.values()) else 'no'} |"
+        + f" | {verdict(all(a >= b for a, b in versus.values()), *(v for p in versus.values() for v in p))} |"
     )
     return out
 
