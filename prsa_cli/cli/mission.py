@@ -44,13 +44,8 @@ def mission(
     """Visit the waypoints in order (and return to the start). A failed leg is recorded and the
     robot is placed at that waypoint to go on (a manual intervention, counted as a failure).
     Prints per-leg and total SR, CR, MND, MNT and MNS and writes a trajectory figure."""
-    from prsa_cli.experiments.mission import (
-        check_waypoints,
-        draw_mission,
-        leg_row,
-        parse_waypoints,
-        run_mission,
-    )
+    from prsa_cli.experiments.legs import check_waypoints
+    from prsa_cli.experiments.mission import draw_mission, leg_row, parse_waypoints, run_mission
     from prsa_cli.simulator.catalog import load_world
 
     points = parse_waypoints(waypoints, close_loop=not no_return)

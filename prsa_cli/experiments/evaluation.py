@@ -460,9 +460,9 @@ def _evaluate(store: Store, target: Target, console: Console | None) -> EvalOutc
                     pooled_records += records
                     per_env[scenario.label] = summary_metrics(records)
                     if shield_stats is not None:
-                        from prsa_cli.experiments.model_eval import shield_summary
+                        from prsa_cli.safety import summarize_shield_stats
 
-                        per_env[scenario.label].update(shield_summary(shield_stats))
+                        per_env[scenario.label].update(summarize_shield_stats(shield_stats))
                         (out / "shield").mkdir(exist_ok=True)
                         (out / "shield" / f"{_safe(scenario.label)}.json").write_text(
                             json.dumps(shield_stats)
@@ -510,9 +510,9 @@ def _after_episode(
     episode: Episode, *, driver: Any, stats: list[dict[str, float]] | None, advance: Callable[[int], None]
 ) -> None:
     if stats is not None:
-        from prsa_cli.experiments.model_eval import record_shield
+        from prsa_cli.safety import shield_episode_stats
 
-        record_shield(stats, driver, episode)
+        shield_episode_stats(stats, driver, episode)
     advance(1)
 
 

@@ -585,7 +585,6 @@ def scenario_world(experiment: str, label: str, logged_ref: str) -> WorldSpec:
     """The world of scenario ``label``: from ./experiments.toml when it declares the experiment
     (its paths are relative to the file, so this works from any clone), else the logged path."""
     from prsa_cli.errors import InputError
-    from prsa_cli.experiments.evaluation import load_scenario_world
     from prsa_cli.experiments.spec import experiment_names, load_experiment
     from prsa_cli.simulator.catalog import load_world
 
@@ -595,7 +594,7 @@ def scenario_world(experiment: str, label: str, logged_ref: str) -> WorldSpec:
         for scenario in spec.configurations[0].evaluation.envs:
             if scenario.label == label:
                 try:
-                    return load_scenario_world(scenario)
+                    return load_world(scenario.world.ref)
                 except InputError:
                     break
     try:

@@ -13,9 +13,16 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
+import numpy as np
+
+from prsa_cli.errors import InputError
+
 if TYPE_CHECKING:
     from prsa_cli.env.metrics import EpisodeRecord
     from prsa_cli.env.nav_env import MaplessNavEnv
+    from prsa_cli.simulator.geometry import WorldSpec
+
+WAYPOINT_CLEARANCE = 0.4  # [m] free space a waypoint needs around it: > D_COLL (0.35 m)
 
 
 @dataclass(frozen=True)
@@ -61,3 +68,28 @@ def drive_legs(
 
 def heading(a: tuple[float, float], b: tuple[float, float]) -> float:
     return math.atan2(b[1] - a[1], b[0] - a[0])
+
+
+def check_waypoints(world: WorldSpec, points: Sequence[tuple[float, float]], source: str) -> None:
+    """Every waypoint inside the map and at least WAYPOINT_CLEARANCE from every obstacle;
+    ``source`` (e.g. ``"--waypoints on senv1"``) leads the error."""
+    from prsa_cli.simulator.tasks import static_distance
+
+    x0, y0, x1, y1 = world.bounds
+    problems = []
+    clearance = static_distance(world, np.asarray(points, dtype=np.float64))
+    for i, ((x, y), free) in enumerate(zip(points, clearance.tolist(), strict=True)):
+        if not (x0 <= x <= x1 and y0 <= y <= y1):
+            limits = f"x in [{x0:g}, {x1:g}], y in [{y0:g}, {y1:g}]"
+            problems.append(f"waypoint {i + 1} ({x:g}, {y:g}) is off the map ({limits})")
+        elif free < WAYPOINT_CLEARANCE:
+            where = "inside an obstacle" if free < 0 else f"{free:.2f} m from an obstacle"
+            problems.append(
+                f"waypoint {i + 1} ({x:g}, {y:g}) is {where}; it needs {WAYPOINT_CLEARANCE} m of free space"
+            )
+    if problems:
+        raise InputError(
+            f"{source}: " + "; ".join(problems) + ". Fix: move them into free space; the map spans "
+            f"x in [{x0:g}, {x1:g}] m and y in [{y0:g}, {y1:g}] m, and prsa worlds show WORLD_OR_MAP "
+            "--out map.png draws it."
+        )

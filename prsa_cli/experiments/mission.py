@@ -31,7 +31,6 @@ if TYPE_CHECKING:
 
 from prsa_cli.experiments.legs import Leg, drive_legs
 
-WAYPOINT_CLEARANCE = 0.4  # [m] free space a waypoint needs around it: > D_COLL (0.35 m)
 PLANNERS = ("apf", "movebase")
 
 
@@ -72,31 +71,6 @@ def parse_waypoints(text: str, *, close_loop: bool = True) -> list[tuple[float, 
     if close_loop and math.dist(points[0], points[-1]) > 1e-9:
         points.append(points[0])
     return points
-
-
-def check_waypoints(world: WorldSpec, points: Sequence[tuple[float, float]], source: str) -> None:
-    """Every waypoint inside the map and at least WAYPOINT_CLEARANCE from every obstacle;
-    ``source`` (e.g. ``"--waypoints on senv1"``) leads the error."""
-    from prsa_cli.simulator.tasks import static_distance
-
-    x0, y0, x1, y1 = world.bounds
-    problems = []
-    clearance = static_distance(world, np.asarray(points, dtype=np.float64))
-    for i, ((x, y), free) in enumerate(zip(points, clearance.tolist(), strict=True)):
-        if not (x0 <= x <= x1 and y0 <= y <= y1):
-            limits = f"x in [{x0:g}, {x1:g}], y in [{y0:g}, {y1:g}]"
-            problems.append(f"waypoint {i + 1} ({x:g}, {y:g}) is off the map ({limits})")
-        elif free < WAYPOINT_CLEARANCE:
-            where = "inside an obstacle" if free < 0 else f"{free:.2f} m from an obstacle"
-            problems.append(
-                f"waypoint {i + 1} ({x:g}, {y:g}) is {where}; it needs {WAYPOINT_CLEARANCE} m of free space"
-            )
-    if problems:
-        raise InputError(
-            f"{source}: " + "; ".join(problems) + ". Fix: move them into free space; the map spans "
-            f"x in [{x0:g}, {x1:g}] m and y in [{y0:g}, {y1:g}] m, and prsa worlds show WORLD_OR_MAP "
-            "--out map.png draws it."
-        )
 
 
 def planner_configuration(kind: str) -> ConfigurationSpec:

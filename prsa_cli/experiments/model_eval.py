@@ -83,6 +83,8 @@ def evaluate_policy_file(
         env = make_env(config, world, seed=seed, scenario=scenario)
         agent: Any = load_policy_file(policy, env)
         stats: list[dict[str, float]] = []
+        from prsa_cli.safety import shield_episode_stats, summarize_shield_stats
+
         if guide:  # the map's global plan gives the sub-goals (docs/safety.md)
             from prsa_cli.planners.map_guide import GuidedPolicy
 
@@ -93,13 +95,13 @@ def evaluate_policy_file(
             agent = ShieldedPolicy(agent, shield_for(env))
         done = run_scenario(
             env, agent, scenario, world, episodes=n, task_seed=seed, repeats=config.evaluation.repeats,
-            on_episode=functools.partial(record_shield, stats, agent) if shield else None,
+            on_episode=functools.partial(shield_episode_stats, stats, agent) if shield else None,
         )  # fmt: skip
         env.close()
         all_episodes[scenario.label] = done
         per_env[scenario.label] = summary_metrics([e.record for e in done])
         if shield:
-            per_env[scenario.label].update(shield_summary(stats))
+            per_env[scenario.label].update(summarize_shield_stats(stats))
         if out is not None:
             for folder in ("records", "trajectories", "figures"):
                 (out / folder).mkdir(parents=True, exist_ok=True)
@@ -111,21 +113,6 @@ def evaluate_policy_file(
     pooled = summary_metrics([e.record for eps in all_episodes.values() for e in eps])
     table = rich_summary(policy.path.stem, spec.seed, f"none: {policy.path.name}", per_env, pooled)
     return ModelEvaluation(policy, per_env, pooled, table, all_episodes)
-
-
-def record_shield(stats: list[dict[str, float]], agent: Any, _episode: Episode) -> None:
-    stats.append(
-        {"steps": agent.steps, "interventions": agent.interventions, "change_total": agent.change_total}
-    )
-
-
-def shield_summary(stats: list[dict[str, float]]) -> dict[str, float]:
-    steps = sum(s["steps"] for s in stats)
-    hits = sum(s["interventions"] for s in stats)
-    return {
-        "shield_rate": hits / steps if steps else 0.0,
-        "shield_change": sum(s["change_total"] for s in stats) / hits if hits else 0.0,
-    }
 
 
 def log_policy_evaluation(

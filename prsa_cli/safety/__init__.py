@@ -10,7 +10,15 @@ import numpy as np
 from prsa_cli.env.kinematics import action_to_velocity, velocity_to_action
 from prsa_cli.safety.shield import Decision, SafetyShield, ShieldConfig
 
-__all__ = ["Decision", "SafetyShield", "ShieldConfig", "ShieldedPolicy", "shield_for"]
+__all__ = [
+    "Decision",
+    "SafetyShield",
+    "ShieldConfig",
+    "ShieldedPolicy",
+    "shield_episode_stats",
+    "shield_for",
+    "summarize_shield_stats",
+]
 
 
 def shield_for(env: Any, config: ShieldConfig | None = None) -> SafetyShield:
@@ -65,3 +73,23 @@ class ShieldedPolicy:
     @property
     def mean_change(self) -> float:
         return self.change_total / self.interventions if self.interventions else 0.0
+
+
+def shield_episode_stats(
+    stats: list[dict[str, float]], agent: ShieldedPolicy, _episode: object = None
+) -> None:
+    """Append one finished episode's shield statistics (``agent`` is reset per episode)."""
+    stats.append(
+        {"steps": agent.steps, "interventions": agent.interventions, "change_total": agent.change_total}
+    )
+
+
+def summarize_shield_stats(stats: list[dict[str, float]]) -> dict[str, float]:
+    """``shield_rate``: interventions per step; ``shield_change``: the mean change of action when
+    the shield intervened."""
+    steps = sum(s["steps"] for s in stats)
+    hits = sum(s["interventions"] for s in stats)
+    return {
+        "shield_rate": hits / steps if steps else 0.0,
+        "shield_change": sum(s["change_total"] for s in stats) / hits if hits else 0.0,
+    }
