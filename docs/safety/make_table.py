@@ -108,7 +108,11 @@ def main() -> None:
         f"Evaluations of {args.only or 'every configuration'} started after {args.after} UTC only."
         if args.after
         else "All evaluations.",
-        ("Not evaluated since: " + ", ".join(f"{lab} s{seed}" for lab, seed in left_out) + ".")
+        (
+            "Left out, evaluated before that (so those worlds are missing): "
+            + ", ".join(f"{lab} s{seed}" for lab, seed in left_out)
+            + "."
+        )
         if left_out
         else "",
         "",
