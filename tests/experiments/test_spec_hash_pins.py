@@ -21,3 +21,20 @@ def test_every_spec_hash_of_experiments_toml_is_unchanged() -> None:
         "spec hashes changed (pinned, now); if a new default is meant, regenerate with "
         "`python -m tests.experiments.spec_hash_pins > tests/experiments/spec_hashes.json`"
     )
+
+
+def test_a_world_file_counts_by_its_content_not_its_path(tmp_path: Path) -> None:
+    import shutil
+
+    from prsa_cli.tracking.params import location_free
+
+    maps = Path(__file__).resolve().parents[1] / "data" / "maps" / "mrpb_room02"
+    copy = tmp_path / "elsewhere"
+    shutil.copytree(maps, copy)
+    here = location_free({"world": {"kind": "file", "path": str(maps / "map.yaml")}})
+    there = location_free({"world": {"kind": "file", "path": str(copy / "map.yaml")}})
+    assert here == there and here["world"]["path"].startswith("sha256:")
+    image = bytearray((copy / "map.pgm").read_bytes())
+    image[len(image) // 2] ^= 0xFF  # one pixel changed
+    (copy / "map.pgm").write_bytes(bytes(image))
+    assert location_free({"world": {"kind": "file", "path": str(copy / "map.yaml")}}) != here

@@ -28,7 +28,7 @@ from prsa_cli.experiments.components import (
     builtin_worlds,
     is_planner,
 )
-from prsa_cli.tracking.params import sha256_json, spec_hash
+from prsa_cli.tracking.params import location_free, sha256_json, spec_hash
 
 SPEC_VERSION = 1
 CONFIG_KEYS = ("env", "observation", "reward", "algorithm", "training", "evaluation")
@@ -405,5 +405,7 @@ class RunSpec(_Strict):
     def config_hash(self) -> str:
         """Identifies the configuration independent of the seed (the MLflow parent run)."""
         return sha256_json(
-            {"experiment": self.experiment, "configuration": self.configuration.model_dump(mode="json")}
+            location_free(
+                {"experiment": self.experiment, "configuration": self.configuration.model_dump(mode="json")}
+            )
         )
