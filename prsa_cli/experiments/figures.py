@@ -225,14 +225,11 @@ def draw_trajectories(
             ax.plot([xy[-1, 0]], [xy[-1, 1]], marker="^", color="tab:purple", ms=6)
 
 
-def draw_figure8(out: Path, which: str = "8", max_episodes: int = 10) -> Path:
-    """Trajectories per (env, configuration): the first ``max_episodes`` tasks of the lowest
-    seed as paths, and where every episode of every seed ended in failure (small markers),
-    so that the places where a policy collides or stalls stand out.
-
-    Writes ``<out>.csv`` (outcomes per panel and seed) and ``<out>-failures.csv`` (the end
-    point of each failed episode).
-    """
+def _panel_grid(
+    which: str, size: float
+) -> tuple[Store, Layout, list[EvalSet], list[str], list[str], Any, Any]:
+    """The evaluated record sets of figure ``which`` and a grid of ``size``-inch panels, one per
+    (env, configuration), rows in the spec's env order."""
     store, layout = _open(which)
     sets, _ = collect_eval_sets(store, layout.tracking)
     if not sets:
@@ -242,10 +239,21 @@ def draw_figure8(out: Path, which: str = "8", max_episodes: int = 10) -> Path:
         )
     envs = list(dict.fromkeys(s.env for s in sets))
     configs = list(dict.fromkeys(s.label for s in sets))
-    plt = _plt()
-    fig, axes = plt.subplots(
-        len(envs), len(configs), figsize=(3.2 * len(configs), 3.2 * len(envs)), squeeze=False
+    fig, axes = _plt().subplots(
+        len(envs), len(configs), figsize=(size * len(configs), size * len(envs)), squeeze=False
     )
+    return store, layout, sets, envs, configs, fig, axes
+
+
+def draw_figure8(out: Path, which: str = "8", max_episodes: int = 10) -> Path:
+    """Trajectories per (env, configuration): the first ``max_episodes`` tasks of the lowest
+    seed as paths, and where every episode of every seed ended in failure (small markers),
+    so that the places where a policy collides or stalls stand out.
+
+    Writes ``<out>.csv`` (outcomes per panel and seed) and ``<out>-failures.csv`` (the end
+    point of each failed episode).
+    """
+    store, layout, sets, envs, configs, fig, axes = _panel_grid(which, 3.2)
     summary: list[dict[str, Any]] = []
     failures: list[dict[str, Any]] = []
     for i, env in enumerate(envs):
@@ -501,19 +509,7 @@ def draw_figure12(out: Path, which: str = "12") -> Path:
 
     Writes ``<out>.csv``: every leg of every seed (outcome, path length, time).
     """
-    store, layout = _open(which)
-    sets, _ = collect_eval_sets(store, layout.tracking)
-    if not sets:
-        raise NotFoundError(
-            f"no evaluated runs in MLflow experiment '{layout.tracking}'. Fix: prsa eval --exp "
-            f"{layout.tracking}"
-        )
-    envs = list(dict.fromkeys(s.env for s in sets))
-    configs = list(dict.fromkeys(s.label for s in sets))
-    plt = _plt()
-    fig, axes = plt.subplots(
-        len(envs), len(configs), figsize=(3.0 * len(configs), 3.0 * len(envs)), squeeze=False
-    )
+    store, layout, sets, envs, configs, fig, axes = _panel_grid(which, 3.0)
     rows: list[dict[str, Any]] = []
     for i, env in enumerate(envs):
         for j, label in enumerate(configs):
