@@ -4,7 +4,9 @@ intervene often. The default world, denv0, has moving obstacles, so the tracking
 moving points (:mod:`prsa_cli.safety.tracking`) is part of the cost. Reports the median
 and 99th percentile in microseconds, apart for the steps where the command passed and
 where it was replaced; the replay runs the recorded steps in order, each episode from a
-reset shield, as in closed loop."""
+reset shield, as in closed loop. The same steps are then replayed through the numpy
+reference (``compiled=False``, the same decisions), so that the speed-up is a ratio
+measured in one run."""
 
 from __future__ import annotations
 
@@ -24,6 +26,8 @@ class ShieldBench(BaseModel):
     replace_p99_us: float
     all_median_us: float
     moving_share: float  # steps on which some scan points were tracked as closing in
+    reference_median_us: float  # all steps, the numpy reference
+    speedup: float  # reference median / compiled median, same steps, same run
 
 
 def bench_shield(world: str = "denv0", steps: int = 2000, seed: int = 0) -> ShieldBench:
@@ -61,6 +65,17 @@ def bench_shield(world: str = "denv0", steps: int = 2000, seed: int = 0) -> Shie
         (replaced if decision.intervened else passed).append(elapsed)
         moving += decision.moving_points > 0
     every = np.asarray(passed + replaced)
+    reference = shield_for(env)
+    reference.compiled = False
+    if reference.tracker is not None:
+        reference.tracker.compiled = False
+    slow: list[float] = []
+    for scan, pose, t, v, w, new_episode in recorded:
+        if new_episode:
+            reference.reset()
+        t0 = time.perf_counter_ns()
+        reference.filter(scan, v, w, pose=pose, time=t)
+        slow.append((time.perf_counter_ns() - t0) / 1e3)
 
     def stat(xs: list[float], q: float) -> float:
         return float(np.percentile(xs, q)) if xs else float("nan")
@@ -70,4 +85,5 @@ def bench_shield(world: str = "denv0", steps: int = 2000, seed: int = 0) -> Shie
         pass_median_us=stat(passed, 50), pass_p99_us=stat(passed, 99),
         replace_median_us=stat(replaced, 50), replace_p99_us=stat(replaced, 99),
         all_median_us=float(np.median(every)), moving_share=moving / steps,
+        reference_median_us=float(np.median(slow)), speedup=float(np.median(slow) / np.median(every)),
     )  # fmt: skip

@@ -38,5 +38,6 @@ def bench_shield_command(
         f"pass median {result.pass_median_us:.0f} µs (p99 {result.pass_p99_us:.0f}), replace median "
         f"{result.replace_median_us:.0f} µs (p99 {result.replace_p99_us:.0f}); all steps median "
         f"{result.all_median_us:.0f} µs (target {TARGET_MS * 1000:.0f} µs); moving points tracked on "
-        f"{100 * result.moving_share:.1f} % of the steps"
+        f"{100 * result.moving_share:.1f} % of the steps; the numpy reference on the same steps: median "
+        f"{result.reference_median_us:.0f} µs ({result.speedup:.1f}x slower)"
     )

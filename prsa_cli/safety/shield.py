@@ -82,13 +82,17 @@ class SafetyShield:
         dt: float,
         decel: float | None = None,
         config: ShieldConfig | None = None,
+        compiled: bool = True,
     ) -> None:
         self.config = config or ShieldConfig()
+        self.compiled = compiled  # False: the numpy reference throughout (tests check both agree)
         fov = math.radians(fov_deg)
         # beam i at the centre of its share of the field, as prsa's LiDAR (simulator/lidar.py) has it
         self.angles = -fov / 2.0 + (np.arange(n_beams) + 0.5) * (fov / n_beams)
         self.cos, self.sin = np.cos(self.angles), np.sin(self.angles)
+        self._points_out = np.empty((n_beams, 2))
         self.v_min, self.v_max, self.w_max, self.dt = float(v_min), float(v_max), float(w_max), float(dt)
+        self._scale = np.array([max(self.v_max, 1e-9), self.w_max])  # of the metric over (v, ω)
         self.decel = None if decel is None else float(decel)
         self.clearance = self.config.collision_distance + self.config.margin
         vs = np.linspace(self.v_min, self.v_max, self.config.v_samples)
@@ -102,7 +106,9 @@ class SafetyShield:
         cfg = self.config
         self.times = np.linspace(0.0, cfg.moving_horizon, cfg.moving_samples + 1)[1:]
         self._candidate_paths = np.stack([self.path(float(v), float(w)) for v, w in self.candidates])
-        self.tracker = MovingObstacleTracker(self.cos, self.sin) if cfg.moving_horizon > 0 else None
+        self.tracker = (
+            MovingObstacleTracker(self.cos, self.sin, compiled=compiled) if cfg.moving_horizon > 0 else None
+        )
         self._steps = 0
         self._evading: int | None = None  # the candidate chosen last step to get out of a conflict
 
@@ -136,8 +142,27 @@ class SafetyShield:
         return v * self.dt + braking
 
     def _points(self, ranges: FloatArray) -> FloatArray:
+        """(P, 2) [m] the scan's points within reach, robot frame, in beam order."""
+        if self.compiled:
+            from prsa_cli.safety._kernels import scan_points_kernel
+
+            count = scan_points_kernel(ranges, self.cos, self.sin, self.reach, self._points_out)
+            return self._points_out[:count]  # a view: valid until the next call
         near = ranges < self.reach
         return np.stack([ranges[near] * self.cos[near], ranges[near] * self.sin[near]], axis=1)
+
+    def _command_admissible(self, v: float, w: float, ranges: FloatArray, points: FloatArray) -> bool:
+        """:meth:`admissible` of the command; compiled, straight from the scan."""
+        if v <= MIN_SPEED or points.size == 0 or not self.compiled:
+            return self.admissible(v, w, points)
+        from prsa_cli.safety._kernels import command_clear_kernel
+
+        return bool(
+            command_clear_kernel(
+                v, w, self.horizon(v), self.config.arc_samples, ranges, self.cos, self.sin,
+                self.reach, self.clearance * self.clearance,
+            )
+        )  # fmt: skip
 
     def admissible(self, v: float, w: float, points: FloatArray) -> bool:
         """Whether (v, w) keeps the predicted centre ``clearance`` away from every point."""
@@ -167,7 +192,7 @@ class SafetyShield:
         step, turns on the tracking of moving obstacles; ``time`` [s] defaults to steps × dt."""
         v_cmd = min(max(float(v_cmd), self.v_min), self.v_max)
         w_cmd = min(max(float(w_cmd), -self.w_max), self.w_max)
-        scan = np.asarray(ranges, dtype=np.float64)
+        scan = np.ascontiguousarray(ranges, dtype=np.float64)
         points = self._points(scan)
         moving = MovingPoints.none()
         if pose is not None and self.tracker is not None:
@@ -175,12 +200,28 @@ class SafetyShield:
             moving = self.tracker.update(scan, pose, now)
         self._steps += 1
         n_moving = len(moving.points)
-        if self.admissible(v_cmd, w_cmd, points) and self.time_to_conflict(v_cmd, w_cmd, moving) == math.inf:
+        if self._command_admissible(v_cmd, w_cmd, scan, points) and (
+            self.time_to_conflict(v_cmd, w_cmd, moving) == math.inf
+        ):
             self._evading = None
             return Decision(v_cmd, w_cmd, False, 0.0, n_moving)
-        scale = np.array([max(self.v_max, 1e-9), self.w_max])
-        cost = (((self.candidates - (v_cmd, w_cmd)) / scale) ** 2).sum(axis=1)
+        scale = self._scale
         ok = self._admissible_all(points)
+        if self.compiled:
+            from prsa_cli.safety._kernels import choose_kernel
+
+            ttc = self._conflict_times(ok, moving)
+            evading = -1 if self._evading is None else self._evading
+            chosen, latest = choose_kernel(
+                self.candidates, v_cmd, w_cmd, scale, ok, ttc, evading, self.config.escape_tolerance
+            )
+            if chosen < 0:  # unreachable while v_min <= 0 (a standing rotation is a candidate)
+                v, w = max(0.0, self.v_min), w_cmd
+            else:
+                self._evading = chosen if latest < math.inf or n_moving else None
+                v, w = float(self.candidates[chosen, 0]), float(self.candidates[chosen, 1])
+            return Decision(v, w, True, _metric(v, w, v_cmd, w_cmd, scale), n_moving)
+        cost = (((self.candidates - (v_cmd, w_cmd)) / scale) ** 2).sum(axis=1)
         if ok.any():
             ttc = self._conflict_times(ok, moving)
             latest = ttc[ok].max()  # inf: some candidate has no conflict
@@ -202,28 +243,31 @@ class SafetyShield:
         if moving.points.size == 0:
             ttc[ok] = math.inf
             return ttc
-        try:
-            from prsa_cli.safety._kernels import conflict_kernel
-        except ImportError:  # numba missing: the reference, candidate by candidate
+        if not self.compiled:  # the reference, candidate by candidate
             for i in np.flatnonzero(ok):
                 ttc[i] = self.time_to_conflict(
                     float(self.candidates[i, 0]), float(self.candidates[i, 1]), moving
                 )
             return ttc
+        from prsa_cli.safety._kernels import conflict_kernel
+
         conflict_kernel(
             self._candidate_paths, self.times, ok, moving.points, moving.velocities, self.clearance**2, ttc
         )
         return ttc
 
     def _admissible_all(self, points: FloatArray) -> NDArray[np.bool_]:
-        """:meth:`admissible` of every candidate at once (the compiled kernel, or numpy without numba)."""
+        """:meth:`admissible` of every candidate at once (the compiled kernel, or the numpy reference)."""
         ok = np.empty(len(self.candidates), dtype=np.bool_)
         moving = self.candidates[:, 0] > MIN_SPEED
-        try:
-            from prsa_cli.safety._kernels import admissible_kernel
-        except ImportError:  # numba missing: the same test, as one array expression
+        if points.size == 0:
+            ok[:] = True
+            return ok
+        if not self.compiled:  # the same test, as one array expression
             d2 = ((self._candidate_arcs[:, :, None, :] - points[None, None, :, :]) ** 2).sum(axis=3)
             return np.asarray((d2.min(axis=(1, 2)) >= self.clearance**2) | ~moving)
+        from prsa_cli.safety._kernels import admissible_kernel
+
         admissible_kernel(self._candidate_arcs, moving, np.ascontiguousarray(points), self.clearance**2, ok)
         return ok
 

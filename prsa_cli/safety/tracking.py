@@ -62,9 +62,19 @@ class MovingPoints:
 class MovingObstacleTracker:
     """Per-episode state: the previous scan's clusters. :meth:`update` once per control step."""
 
-    def __init__(self, cos: FloatArray, sin: FloatArray, config: TrackerConfig | None = None) -> None:
-        self.cos, self.sin = cos, sin
+    def __init__(
+        self, cos: FloatArray, sin: FloatArray, config: TrackerConfig | None = None, *, compiled: bool = True
+    ) -> None:
+        self.cos, self.sin = np.ascontiguousarray(cos), np.ascontiguousarray(sin)
         self.config = config or TrackerConfig()
+        self.compiled = compiled  # False: the numpy reference, step for step the same (tests compare the two)
+        n = len(cos)
+        self._points_out, self._velocities_out = np.empty((n, 2)), np.empty((n, 2))
+        self._out = _TrackBuffers.of(n)
+        self._params = np.array([
+            self.config.reach, self.config.cluster_gap, self.config.max_extent, self.config.max_speed,
+            self.config.smoothing, self.config.min_closing_speed,
+        ])  # fmt: skip
         self.reset()
 
     def reset(self) -> None:
@@ -73,7 +83,7 @@ class MovingObstacleTracker:
         self._measured = np.zeros(0, dtype=np.bool_)  # whether each velocity was measured yet
         self._ranges = np.zeros(0)  # the last scan [m] and the pose it was taken from
         self._pose = (0.0, 0.0, 0.0)
-        self._clusters: list[tuple[int, int]] = []  # its clusters' [start, end) beam indices
+        self._clusters: list[tuple[int, int]] | NDArray[np.int64] = []  # [start, end) beam indices
         self._time: float | None = None
         self._ghosts: list[_Ghost] = []  # moving objects last seen before they left the field of view
 
@@ -83,6 +93,9 @@ class MovingObstacleTracker:
         cfg = self.config
         x, y, yaw = pose
         c, s = math.cos(yaw), math.sin(yaw)
+        ranges = np.ascontiguousarray(ranges, dtype=np.float64)
+        if self.compiled:
+            return self._update_compiled(ranges, (float(x), float(y), float(yaw)), time)
         clusters, centroids, partial = _scan_clusters(ranges, pose, cfg, self.cos, self.sin)
         velocities = np.zeros_like(centroids)
         measured_now = np.zeros(len(centroids), dtype=np.bool_)
@@ -112,6 +125,32 @@ class MovingObstacleTracker:
         closing = self._closing(clusters, ranges, centroids, velocities, (x, y), (c, s))
         return _join(closing, self._ghost_points(time, (x, y), (c, s)))
 
+    def _update_compiled(
+        self, ranges: FloatArray, pose: tuple[float, float, float], time: float
+    ) -> MovingPoints:
+        """:meth:`update` with its three array parts in one compiled call (:func:`track_kernel`)."""
+        from prsa_cli.safety._kernels import track_kernel
+
+        x, y, yaw = pose
+        o = self._out
+        dt = -1.0 if self._time is None else time - self._time
+        n_c, n_p = track_kernel(
+            ranges, self.cos, self.sin, np.array(pose), self._params, self._centroids, self._velocities,
+            self._measured, dt, o.starts, o.ends, o.centroids, o.partial, o.velocities, o.measured,
+            o.seen_again[: len(self._centroids)], self._points_out, self._velocities_out,
+        )  # fmt: skip
+        self._remember_the_unseen(o.seen_again[: len(self._centroids)], time, pose)
+        self._centroids, self._velocities = o.centroids[:n_c].copy(), o.velocities[:n_c].copy()
+        self._measured, self._time = o.measured[:n_c].copy(), time
+        self._ranges, self._pose = ranges, pose
+        self._clusters = np.stack([o.starts[:n_c], o.ends[:n_c]], axis=1)
+        closing = (
+            MovingPoints(self._points_out[:n_p].copy(), self._velocities_out[:n_p].copy())
+            if n_p
+            else MovingPoints.none()
+        )
+        return _join(closing, self._ghost_points(time, (x, y), (math.cos(yaw), math.sin(yaw))))
+
     def _remember_the_unseen(
         self, seen_again: NDArray[np.bool_], time: float, pose: tuple[float, float, float]
     ) -> None:
@@ -121,10 +160,11 @@ class MovingObstacleTracker:
         x, y, yaw = pose
         half_fov = math.atan2(float(self.sin[-1]), float(self.cos[-1]))
         self._ghosts = [g for g in self._ghosts if time - g.seen <= cfg.memory]
-        for i in np.flatnonzero(~seen_again):
+        if self._time is None or not len(self._velocities):
+            return  # no last scan, or nothing in it: no ghost to make
+        speed = np.hypot(self._velocities[:, 0], self._velocities[:, 1])
+        for i in np.flatnonzero(~seen_again & (speed >= cfg.min_closing_speed)):
             vel = self._velocities[i]
-            if float(np.hypot(*vel)) < cfg.min_closing_speed or self._time is None:
-                continue
             centre = self._centroids[i] + vel * (time - self._time)
             bearing = math.atan2(centre[1] - y, centre[0] - x) - yaw
             bearing = (bearing + math.pi) % (2.0 * math.pi) - math.pi
@@ -182,6 +222,27 @@ class MovingObstacleTracker:
 
 
 @dataclass(frozen=True)
+class _TrackBuffers:
+    """Preallocated outputs of :func:`~prsa_cli.safety._kernels.track_kernel` (N beams)."""
+
+    starts: NDArray[np.int64]
+    ends: NDArray[np.int64]
+    centroids: FloatArray
+    partial: NDArray[np.bool_]
+    velocities: FloatArray
+    measured: NDArray[np.bool_]
+    seen_again: NDArray[np.bool_]
+
+    @staticmethod
+    def of(n: int) -> _TrackBuffers:
+        return _TrackBuffers(
+            np.empty(n, dtype=np.int64), np.empty(n, dtype=np.int64), np.empty((n, 2)),
+            np.empty(n, dtype=np.bool_), np.empty((n, 2)), np.empty(n, dtype=np.bool_),
+            np.empty(n, dtype=np.bool_),
+        )  # fmt: skip
+
+
+@dataclass(frozen=True)
 class _Ghost:
     points: FloatArray  # (n, 2) odometry frame when last seen [m]
     velocity: FloatArray  # (2,) [m/s]
@@ -199,30 +260,18 @@ def _join(a: MovingPoints, b: MovingPoints) -> MovingPoints:
 def _scan_clusters(
     ranges: FloatArray, pose: tuple[float, float, float], cfg: TrackerConfig, cos: FloatArray, sin: FloatArray
 ) -> tuple[list[tuple[int, int]], FloatArray, NDArray[np.bool_]]:
-    """The trackable clusters, their centroids (odometry frame) and which are seen only in part:
-    the compiled kernel, or the same in numpy without numba."""
-    try:
-        from prsa_cli.safety._kernels import cluster_kernel
-    except ImportError:
-        x, y, yaw = pose
-        c, s = math.cos(yaw), math.sin(yaw)
-        local = np.stack([ranges * cos, ranges * sin], axis=1)
-        world = local @ np.array([[c, s], [-s, c]]) + (x, y)
-        clusters = _clusters(ranges, local, cfg)
-        starts = np.array([a for a, _ in clusters], dtype=np.int64)
-        ends = np.array([b for _, b in clusters], dtype=np.int64)
-        summed = np.concatenate([np.zeros((1, 2)), np.cumsum(world, axis=0)])
-        centroids = (summed[ends] - summed[starts]) / np.maximum(ends - starts, 1)[:, None]
-        return clusters, centroids, _partial(ranges, clusters)
-    n = len(ranges)
-    starts_out, ends_out = np.empty(n, dtype=np.int64), np.empty(n, dtype=np.int64)
-    centroids_out, partial_out = np.empty((n, 2)), np.empty(n, dtype=np.bool_)
-    count = cluster_kernel(
-        np.ascontiguousarray(ranges, dtype=np.float64), cos, sin, np.asarray(pose, dtype=np.float64),
-        cfg.reach, cfg.cluster_gap, cfg.max_extent, starts_out, ends_out, centroids_out, partial_out,
-    )  # fmt: skip
-    clusters = list(zip(starts_out[:count].tolist(), ends_out[:count].tolist(), strict=True))
-    return clusters, centroids_out[:count].copy(), partial_out[:count].copy()
+    """The trackable clusters, their centroids (odometry frame) and which are seen only in part
+    (the numpy reference of :func:`~prsa_cli.safety._kernels.cluster_kernel`)."""
+    x, y, yaw = pose
+    c, s = math.cos(yaw), math.sin(yaw)
+    local = np.stack([ranges * cos, ranges * sin], axis=1)
+    world = local @ np.array([[c, s], [-s, c]]) + (x, y)
+    clusters = _clusters(ranges, local, cfg)
+    starts = np.array([a for a, _ in clusters], dtype=np.int64)
+    ends = np.array([b for _, b in clusters], dtype=np.int64)
+    summed = np.concatenate([np.zeros((1, 2)), np.cumsum(world, axis=0)])
+    centroids = (summed[ends] - summed[starts]) / np.maximum(ends - starts, 1)[:, None]
+    return clusters, centroids, _partial(ranges, clusters)
 
 
 def _partial(ranges: FloatArray, clusters: list[tuple[int, int]]) -> NDArray[np.bool_]:

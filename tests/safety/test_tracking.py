@@ -164,3 +164,34 @@ def test_the_compiled_clustering_agrees_with_numpy(seed: int, x: float, y: float
         centroids, np.array([world[a:b].mean(axis=0) for a, b in expected]).reshape(-1, 2)
     )
     np.testing.assert_array_equal(partial, _partial(ranges, expected))
+
+
+@pytest.mark.parametrize("speed", [0.2, 0.4])
+def test_the_compiled_shield_decides_as_its_numpy_reference(speed: float) -> None:
+    """Closed loop in denv0: the compiled shield (tracker included) drives; the numpy reference,
+    fed the same scans and poses, must make the same decision and track the same points."""
+    env = MaplessNavEnv("denv0", dynamic_speed=speed, seed=1)
+    env.reset(seed=5)
+    fast, slow = shield_for(env), shield_for(env)
+    slow.compiled = False
+    assert slow.tracker is not None
+    slow.tracker.compiled = False
+    rng = np.random.default_rng(0)
+    moving_steps = interventions = 0
+    for _ in range(1500):
+        sim = env.sim
+        pose = (float(sim.pose[0]), float(sim.pose[1]), float(sim.pose[2]))
+        v, w = 0.5, float(rng.uniform(-0.4, 0.4))
+        a = fast.filter(sim.ranges, v, w, pose=pose, time=sim.time)
+        b = slow.filter(sim.ranges, v, w, pose=pose, time=sim.time)
+        assert (a.v, a.w, a.intervened, a.moving_points) == (b.v, b.w, b.intervened, b.moving_points)
+        moving_steps += a.moving_points > 0
+        interventions += a.intervened
+        action = np.array([2.0 * a.v / 0.5 - 1.0, a.w / 0.8], dtype=np.float32)
+        _, _, terminated, truncated, _ = env.step(action)
+        if terminated or truncated:
+            env.reset()
+            fast.reset()
+            slow.reset()
+    # measured: 188 and 179 steps with tracked points, 1386 interventions, of 1500
+    assert moving_steps > 100 and interventions > 500  # the comparison covered both paths
