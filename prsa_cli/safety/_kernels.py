@@ -204,7 +204,11 @@ def match_kernel(
         if nearest < 0 or not best <= max_speed * dt:
             continue
         seen_again[nearest] = True
-        if partial[i]:
+        if partial[i]:  # no measurement from a cut-off view: the track keeps its velocity
+            if previous_measured[nearest]:
+                velocities[i, 0] = previous_velocities[nearest, 0]
+                velocities[i, 1] = previous_velocities[nearest, 1]
+                measured[i] = True
             continue
         for a in range(2):
             now = (centroids[i, a] - previous[nearest, a]) / dt

@@ -4,7 +4,9 @@ Each control step the shield gets the commanded velocity (v, ω) and the current
 predicts where the robot goes if it follows the command for one control period ``dt``
 and then brakes to a stop at its maximum deceleration *along the same arc*; the command
 is **admissible** when every predicted centre position stays at least
-``collision_distance + margin`` from every scan point. An inadmissible command is
+``collision_distance + margin`` from every scan point (``margin`` 0.01 m: with 0.05 m the
+shield stopped policies that pass walls at 0.36-0.40 m, and SR fell by up to 5 points in
+senv2/senv3; docs/safety.md). An inadmissible command is
 replaced by the admissible candidate closest to it in the normalised metric
 
     ‖((v − v_cmd) / v_max, (ω − ω_cmd) / ω_max)‖₂,
@@ -17,8 +19,8 @@ anything, so the shield never leaves the robot without an action.
 points from scan to scan (:mod:`.tracking`). The points of a cluster closing in are
 extrapolated at its observed velocity over ``moving_horizon`` seconds, and each candidate
 is followed at constant (v, ω) over the same time: a candidate **conflicts** when the robot
-would come within the clearance of an extrapolated point at the same instant, and its
-time to conflict is when. A command that conflicts is replaced too: by the nearest
+would come within ``collision_distance + moving_margin`` of an extrapolated point at the
+same instant, and its time to conflict is when. A command that conflicts is replaced too: by the nearest
 statically admissible candidate without conflict, or, when every one conflicts, by the
 one whose conflict comes latest (nearest to the command among equals). Static safety
 is never traded: every candidate considered is admissible as above.
@@ -49,7 +51,8 @@ MIN_SPEED = 1e-6  # [m/s] below this a command moves the robot by less than a mi
 @dataclass(frozen=True)
 class ShieldConfig:
     collision_distance: float = D_COLL  # [m] centre-to-surface distance that counts as a collision
-    margin: float = 0.05  # [m] kept on top of it
+    margin: float = 0.01  # [m] kept on top of it from every scan point
+    moving_margin: float = 0.05  # [m] kept on top of it from extrapolated moving points
     v_samples: int = 6  # candidate linear speeds, v_min..v_max
     w_samples: int = 17  # candidate angular speeds, -w_max..w_max
     arc_samples: int = 12  # predicted positions along the horizon
@@ -95,6 +98,7 @@ class SafetyShield:
         self._scale = np.array([max(self.v_max, 1e-9), self.w_max])  # of the metric over (v, ω)
         self.decel = None if decel is None else float(decel)
         self.clearance = self.config.collision_distance + self.config.margin
+        self.moving_clearance = self.config.collision_distance + self.config.moving_margin
         vs = np.linspace(self.v_min, self.v_max, self.config.v_samples)
         ws = np.linspace(-self.w_max, self.w_max, self.config.w_samples)
         self.candidates = np.array([(v, w) for v in vs for w in ws], dtype=np.float64)
@@ -132,7 +136,7 @@ class SafetyShield:
             return math.inf
         path = self.path(v, w)  # (K, 2)
         where = moving.points[None, :, :] + moving.velocities[None, :, :] * self.times[:, None, None]
-        hit = (((where - path[:, None, :]) ** 2).sum(axis=2) < self.clearance**2).any(axis=1)  # (K,)
+        hit = (((where - path[:, None, :]) ** 2).sum(axis=2) < self.moving_clearance**2).any(axis=1)
         return float(self.times[int(np.argmax(hit))]) if hit.any() else math.inf
 
     def horizon(self, v: float) -> float:
@@ -252,7 +256,13 @@ class SafetyShield:
         from prsa_cli.safety._kernels import conflict_kernel
 
         conflict_kernel(
-            self._candidate_paths, self.times, ok, moving.points, moving.velocities, self.clearance**2, ttc
+            self._candidate_paths,
+            self.times,
+            ok,
+            moving.points,
+            moving.velocities,
+            self.moving_clearance**2,
+            ttc,
         )
         return ttc
 

@@ -7,11 +7,13 @@ never tracked. Every other cluster's centroid is put into the odometry frame wit
 robot's pose, and matched to the nearest centroid of the previous scan if that means a
 speed of at most ``max_speed``. Its velocity is the centroid's displacement over the time
 between the scans, smoothed with the previous estimate. A cluster seen only in part (cut
-by the edge of the field of view, or by something nearer beside it) gives no velocity:
-its centroid moves with the cut. A cluster whose velocity has a component towards the
-robot of at least ``min_closing_speed`` is **closing in**; its points are handed to the
-shield with that velocity, to be extrapolated at it. A moving cluster that leaves the
-field of view is remembered, and extrapolated, for ``memory`` seconds.
+by the edge of the field of view, or by something nearer beside it) gives no measurement,
+since its centroid moves with the cut; it keeps the velocity its track had (an object
+coming from the side is cut by the field's edge just before it arrives). A cluster whose
+velocity has a component towards the robot of at least ``min_closing_speed`` is **closing
+in**; its points are handed to the shield with that velocity, to be extrapolated at it. A
+moving cluster that leaves the field of view is remembered, and extrapolated, for
+``memory`` seconds.
 
 Assumptions (docs/safety.md): obstacles keep their velocity over the shield's horizon;
 the pose comes from odometry and is exact between two scans (a drift of d metres per
@@ -117,6 +119,9 @@ class MovingObstacleTracker:
             whole = ~partial  # a cut-off view's centroid moves as the cut moves
             velocities[matched & whole] = smoothed[matched & whole]
             measured_now[matched & whole] = True
+            carried = matched & partial & measured_before  # so it is not measured, but keeps its track's
+            velocities[carried] = previous[carried]
+            measured_now[carried] = True
             seen_again[nearest[matched]] = True
         self._remember_the_unseen(seen_again, time, (x, y, yaw))
         self._centroids, self._velocities, self._time = centroids, velocities, time

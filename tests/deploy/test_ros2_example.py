@@ -72,7 +72,8 @@ def test_the_runtime_applies_the_shield_of_policy_json(tmp_path: Path) -> None:
     assert doc["shield"]["default"] == "off" and doc["shield"]["collision_distance"] == 0.35
     shielded = PolicyRuntime.load(tmp_path / "exported", shield=True)
     plain = PolicyRuntime.load(tmp_path / "exported")
-    boxed_in = np.full(190, 0.42)  # walls 0.42 m away all around the front: 0.02 m of room at 0.40 clearance
+    assert doc["shield"]["margin"] == 0.01
+    boxed_in = np.full(190, 0.38)  # walls 0.38 m away all around the front: 0.02 m of room at 0.36 clearance
     v, _ = shielded.act(boxed_in, 0.0, 0.0, 0.0, 5.0, 0.0, 0.0, 0.0)
     assert v * 0.1 <= 0.02 + 1e-9 and shielded.shield_interventions in (0, 1)
     v_free, w_free = shielded.act(np.full(190, 8.0), 0.0, 0.0, 0.0, 5.0, 0.0, 0.0, 0.0)

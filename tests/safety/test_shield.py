@@ -41,17 +41,22 @@ def test_the_output_is_within_limits_and_admissible(ranges: list[float], v: floa
 
 def test_a_wall_ahead_by_hand() -> None:
     shield = _shield()
-    # a wall 0.42 m straight ahead: one step at 0.5 m/s ends 0.05 m on, 0.37 m from it (< 0.40 needed)
+    assert shield.clearance == pytest.approx(0.35 + 0.01)  # collision distance + margin
+    # a wall 0.40 m straight ahead: one step at 0.5 m/s ends 0.05 m on, 0.35 m from it (< 0.36 needed)
     angles = shield.angles
-    ranges = np.where(np.abs(angles) < 1e-9, 0.42, 8.0)
-    ranges = np.minimum(
-        ranges, np.where(np.abs(np.cos(angles)) > 1e-6, 0.42 / np.maximum(np.cos(angles), 1e-6), 8.0)
-    )
+    wall = 0.40
+    ranges = np.where(np.abs(np.cos(angles)) > 1e-6, wall / np.maximum(np.cos(angles), 1e-6), 8.0)
     ranges = np.clip(ranges, 0.15, 8.0)
     out = shield.filter(ranges, 0.5, 0.0)
     assert out.intervened and out.v < 0.5
     travelled = shield.horizon(out.v)
-    assert 0.42 - travelled >= shield.clearance - 1e-9 or abs(out.w) > 0  # stops short, or turns away
+    assert wall - travelled >= shield.clearance - 1e-9 or abs(out.w) > 0  # stops short, or turns away
+    # 0.42 m ahead, the same step ends 0.37 m from it: admissible, passed unchanged
+    ranges = np.clip(
+        np.where(np.abs(np.cos(angles)) > 1e-6, 0.42 / np.maximum(np.cos(angles), 1e-6), 8.0), 0.15, 8.0
+    )
+    near = shield.filter(ranges, 0.5, 0.0)
+    assert not near.intervened and (near.v, near.w) == (0.5, 0.0)
     far = shield.filter(np.full(190, 3.0), 0.5, 0.0)
     assert not far.intervened and (far.v, far.w) == (0.5, 0.0)
     assert shield.horizon(0.5) == pytest.approx(0.05)

@@ -195,3 +195,21 @@ def test_the_compiled_shield_decides_as_its_numpy_reference(speed: float) -> Non
             slow.reset()
     # measured: 188 and 179 steps with tracked points, 1386 interventions, of 1500
     assert moving_steps > 100 and interventions > 500  # the comparison covered both paths
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+def test_an_object_cut_by_the_edge_of_the_field_keeps_its_velocity(compiled: bool) -> None:
+    """At bearing 86°, a 0.3 m disc is whole at 3 m (80°–92°) and cut by the field's edge (95°)
+    from about 1.9 m on: its cut-off view gives no measurement, but its track keeps the velocity
+    measured before, so it still counts as closing in (it came from the side in denv0 D2)."""
+    tracker = MovingObstacleTracker(np.cos(ANGLES), np.sin(ANGLES), compiled=compiled)
+    bearing = math.radians(86.0)
+    unit = np.array([math.cos(bearing), math.sin(bearing)])
+    seen = MovingPoints.none()
+    for k in range(36):  # 3.0 m to 1.6 m at 0.4 m/s
+        distance = 3.0 - 0.04 * k
+        seen = tracker.update(_disc_scan(tuple(distance * unit), 0.3), (0.0, 0.0, 0.0), 0.1 * k)
+    last = _disc_scan(tuple(1.6 * unit), 0.3)
+    assert last[-1] < 8.0  # the disc reaches the last beam: the view is cut
+    assert len(seen.points) > 0
+    assert np.allclose(seen.velocities.mean(axis=0), -0.4 * unit, atol=0.08)
