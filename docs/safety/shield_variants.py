@@ -1,0 +1,54 @@
+"""Shielded evaluation of a shipped policy with ShieldConfig overrides, outcome counts per world:
+how docs/safety.md chose the shield's margins (tuned on the shipped policies' fixed tasks).
+
+    python docs/safety/shield_variants.py prsa-s0 senv2,senv3 20 margin=0.01
+    python docs/safety/shield_variants.py prsa-s0 denv0@0.4 20 margin=0.01 moving_margin=0.1
+    python docs/safety/shield_variants.py prsa-s0 senv2 20 --no-shield
+
+Episodes are the scenario's fixed tasks (task seed 0), run as ``prsa eval --model`` runs them.
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections import Counter
+from typing import Any
+
+
+def main() -> None:
+    from prsa_cli.agents.policy_file import load_policy_file
+    from prsa_cli.experiments.evaluation import (
+        fixed_tasks,
+        load_scenario_world,
+        make_env,
+        parse_envs,
+        run_tasks,
+    )
+    from prsa_cli.experiments.spec import RunSpec
+    from prsa_cli.policies import resolve
+    from prsa_cli.safety import ShieldConfig, ShieldedPolicy, shield_for
+
+    parser = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
+    parser.add_argument("policy")
+    parser.add_argument("envs", help="comma list, as prsa eval --envs")
+    parser.add_argument("episodes", type=int)
+    parser.add_argument("overrides", nargs="*", help="ShieldConfig field=value")
+    parser.add_argument("--no-shield", action="store_true")
+    args = parser.parse_args()
+    over = {k: float(v) for k, v in (a.split("=", 1) for a in args.overrides)}
+    policy = resolve(args.policy)
+    spec = RunSpec.model_validate(policy.run_spec)
+    for scenario in parse_envs(args.envs, spec.configuration, None):
+        world = load_scenario_world(scenario)
+        env = make_env(spec.configuration, world, seed=0, scenario=scenario)
+        agent: Any = load_policy_file(policy, env)
+        if not args.no_shield:
+            agent = ShieldedPolicy(agent, shield_for(env, ShieldConfig(**over)))  # type: ignore[arg-type]
+        episodes = run_tasks(env, agent, fixed_tasks(world, args.episodes, 0), seed=0)
+        counts = Counter(e.record.outcome for e in episodes)
+        shown = "no shield" if args.no_shield else (over or "defaults")
+        print(f"{args.policy} {scenario.label} {shown}: {dict(counts)}", flush=True)
+
+
+if __name__ == "__main__":
+    main()
