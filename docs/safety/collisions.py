@@ -23,6 +23,7 @@ def main() -> None:
     from prsa_cli.experiments.spec import RunSpec
     from prsa_cli.policies import resolve
     from prsa_cli.safety import ShieldedPolicy, shield_for
+    from prsa_cli.simulator.tasks import static_distance
 
     parser = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
     parser.add_argument("policy")
@@ -53,16 +54,24 @@ def main() -> None:
             if terminated or truncated:
                 break
         outcomes[info["outcome"]] += 1
-        if info["outcome"] != "collision" or not len(sim.dynamic_positions):
+        if info["outcome"] != "collision":
+            continue
+        if not len(sim.dynamic_positions):
+            print(
+                f"task {k:3d}: static world, static geometry "
+                f"{float(static_distance(world, np.array([sim.pose[:2]]))[0]):.3f} m away"
+            )
             continue
         distance = np.hypot(rel[:, 0], rel[:, 1])
         j = int(np.argmin(distance))
         closing = float(sim.dynamic_velocities[j] @ (-rel[j]) / max(float(distance[j]), 1e-9))
         last_seen = next((i for i, b in enumerate(reversed(bearings)) if abs(b[j]) <= half_fov), None)
         seen = "never seen" if last_seen is None else f"last in the field {last_seen} steps before"
+        wall = float(static_distance(world, np.array([[x, y]]))[0])
         print(
             f"task {k:3d}: v {sim.v:.2f} m/s, obstacle at {math.degrees(bearings[-1][j]):+6.1f}°, "
-            f"closing at {closing:.2f} m/s, {seen}"
+            f"{float(distance[j]):.2f} m centre to centre, closing at {closing:.2f} m/s, {seen}; "
+            f"static geometry {wall:.3f} m away"
         )
     print(f"{args.policy} {scenario.label} {'no shield' if args.no_shield else 'shield'}: {dict(outcomes)}")
 

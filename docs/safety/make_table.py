@@ -2,10 +2,11 @@
 
     prsa sweep experiments.toml --exp safety --eval -j 2
     prsa sweep experiments.toml --exp safety-movebase --eval -j 1
-    python docs/safety/make_table.py [--after 2026-12-17T09:22]   # writes docs/safety/results.md, .csv
+    python docs/safety/make_table.py [--stale-before CONFIG,...=2026-12-17T09:22 ...]
 
-``--after`` (UTC) keeps only the evaluations started after that time: the ones made with
-the code the table is meant to show; the others count as not evaluated yet.
+``--stale-before`` (repeatable, UTC) leaves out the evaluations of those configurations
+started before that time: the ones made before a change of the code the table is meant to
+show. Such a world then counts as not evaluated yet, and the table says which are missing.
 
 Per world and deployment: SR, CR, LR, MNR and MNT as the mean over seeds with a 95 %
 t-interval (MoveBase: one seed, deterministic), the share of steps on which the shield
@@ -39,12 +40,20 @@ def main() -> None:
     from datetime import UTC, datetime
 
     parser = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
-    parser.add_argument("--after", help="UTC time, e.g. 2026-12-17T09:22: older evaluations are left out")
-    parser.add_argument("--for", dest="only", default="", help="configurations --after applies to (a,b,...)")
+    parser.add_argument(
+        "--stale-before",
+        action="append",
+        default=[],
+        metavar="CONFIGS=TIME",
+        help="e.g. prsa-shield,movebase-shield=2026-12-17T11:31: their older evaluations are left out",
+    )
     args = parser.parse_args()
-    after_ms = 0
-    if args.after:
-        after_ms = int(datetime.fromisoformat(args.after).replace(tzinfo=UTC).timestamp() * 1000)
+    cutoffs: dict[str, int] = {}  # configuration -> the newest cutoff [ms since the epoch]
+    for rule in args.stale_before:
+        configs, _, when = rule.partition("=")
+        ms = int(datetime.fromisoformat(when).replace(tzinfo=UTC).timestamp() * 1000)
+        for config in filter(None, configs.split(",")):
+            cutoffs[config] = max(cutoffs.get(config, 0), ms)
     sys.path.insert(0, str(ROOT))
     from prsa_cli.env import metrics as m
     from prsa_cli.experiments.claims import mean_ci
@@ -56,12 +65,11 @@ def main() -> None:
     store = Store.open(create=False)
     sets, _ = collect_eval_sets(store, EXPERIMENT)
     starts = {s.eval_run: store.client.get_run(s.eval_run).info.start_time for s in sets}
-    scope = {c for c in args.only.split(",") if c}
 
     def stale(s: Any) -> bool:
-        return starts[s.eval_run] < after_ms and (not scope or s.configuration in scope)
+        return starts[s.eval_run] < cutoffs.get(s.configuration, 0)
 
-    left_out = sorted({(s.label, s.seed) for s in sets if stale(s)})
+    left_out = sorted({(s.label, s.seed, s.env) for s in sets if stale(s)})
     sets = [s for s in sets if not stale(s)]
     if not sets:
         raise SystemExit(f"no evaluated runs in MLflow experiment '{EXPERIMENT}': run the sweeps first")
@@ -105,12 +113,14 @@ def main() -> None:
         "Mean over seeds [95 % t-interval]; MoveBase: one seed (deterministic). shield: share of steps",
         "on which the shield replaced the action. static: collision episodes that ended on static",
         "geometry (summed over seeds).",
-        f"Evaluations of {args.only or 'every configuration'} started after {args.after} UTC only."
-        if args.after
+        "Left out, as evaluated before a change of their code: "
+        + "; ".join(f"{', '.join(c)} before {args_time} UTC" for args_time, c in _rules(cutoffs))
+        + "."
+        if cutoffs
         else "All evaluations.",
         (
-            "Left out, evaluated before that (so those worlds are missing): "
-            + ", ".join(f"{lab} s{seed}" for lab, seed in left_out)
+            "So these worlds are missing: "
+            + ", ".join(f"{lab} s{seed} {env}" for lab, seed, env in left_out)
             + "."
         )
         if left_out
@@ -139,6 +149,19 @@ def main() -> None:
     writer.writerows(rows)
     (OUT / "results.csv").write_text(buffer.getvalue())
     print(f"wrote {OUT / 'results.md'} and results.csv ({len(sets)} record sets)")
+
+
+def _rules(cutoffs: dict[str, int]) -> list[tuple[str, list[str]]]:
+    """The cutoffs as (UTC time, its configurations), oldest first."""
+    from datetime import UTC, datetime
+
+    by_time: dict[int, list[str]] = defaultdict(list)
+    for config, ms in cutoffs.items():
+        by_time[ms].append(config)
+    return [
+        (datetime.fromtimestamp(ms / 1000, tz=UTC).strftime("%Y-%m-%dT%H:%M"), sorted(configs))
+        for ms, configs in sorted(by_time.items())
+    ]
 
 
 def targets(per: dict[tuple[str, str], dict[str, list[float]]], envs: list[str]) -> list[str]:

@@ -27,15 +27,18 @@ def main() -> None:
     from prsa_cli.experiments.spec import RunSpec
     from prsa_cli.policies import resolve
     from prsa_cli.safety import ShieldConfig, ShieldedPolicy, shield_for
+    from prsa_cli.safety.tracking import MovingObstacleTracker, TrackerConfig
 
     parser = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
     parser.add_argument("policy")
     parser.add_argument("envs", help="comma list, as prsa eval --envs")
     parser.add_argument("episodes", type=int)
-    parser.add_argument("overrides", nargs="*", help="ShieldConfig field=value")
+    parser.add_argument("overrides", nargs="*", help="ShieldConfig field=value, or tracker.FIELD=value")
     parser.add_argument("--no-shield", action="store_true")
     args = parser.parse_args()
-    over = {k: float(v) for k, v in (a.split("=", 1) for a in args.overrides)}
+    pairs = [a.split("=", 1) for a in args.overrides]
+    over = {k: float(v) for k, v in pairs if not k.startswith("tracker.")}
+    tracker_over = {k.removeprefix("tracker."): float(v) for k, v in pairs if k.startswith("tracker.")}
     policy = resolve(args.policy)
     spec = RunSpec.model_validate(policy.run_spec)
     for scenario in parse_envs(args.envs, spec.configuration, None):
@@ -43,10 +46,13 @@ def main() -> None:
         env = make_env(spec.configuration, world, seed=0, scenario=scenario)
         agent: Any = load_policy_file(policy, env)
         if not args.no_shield:
-            agent = ShieldedPolicy(agent, shield_for(env, ShieldConfig(**over)))  # type: ignore[arg-type]
+            shield = shield_for(env, ShieldConfig(**over))  # type: ignore[arg-type]
+            if tracker_over:
+                shield.tracker = MovingObstacleTracker(shield.cos, shield.sin, TrackerConfig(**tracker_over))  # type: ignore[arg-type]
+            agent = ShieldedPolicy(agent, shield)
         episodes = run_tasks(env, agent, fixed_tasks(world, args.episodes, 0), seed=0)
         counts = Counter(e.record.outcome for e in episodes)
-        shown = "no shield" if args.no_shield else (over or "defaults")
+        shown = "no shield" if args.no_shield else ({**over, **tracker_over} or "defaults")
         print(f"{args.policy} {scenario.label} {shown}: {dict(counts)}", flush=True)
 
 

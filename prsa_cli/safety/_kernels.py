@@ -229,7 +229,8 @@ def closing_points_kernel(
     sin: NDArray[np.float64],
     robot: NDArray[np.float64],  # (2,) odometry frame [m]
     yaw: float,  # [rad]
-    min_closing_speed: float,  # [m/s]
+    min_speed: float,  # [m/s] slower clusters are static
+    min_closing_speed: float,  # [m/s] of the velocity's component towards the robot
     points: NDArray[np.float64],  # (N, 2) out: robot frame [m]
     point_velocities: NDArray[np.float64],  # (N, 2) out: robot frame [m/s]
 ) -> int:
@@ -241,7 +242,7 @@ def closing_points_kernel(
         tx, ty = robot[0] - centroids[k, 0], robot[1] - centroids[k, 1]
         distance = max(np.hypot(tx, ty), 1e-9)
         vx, vy = velocities[k, 0], velocities[k, 1]
-        if (vx * tx + vy * ty) / distance < min_closing_speed:
+        if np.hypot(vx, vy) < min_speed or (vx * tx + vy * ty) / distance < min_closing_speed:
             continue
         rx, ry = c * vx + s * vy, -s * vx + c * vy
         for i in range(starts[k], ends[k]):
@@ -259,7 +260,7 @@ def track_kernel(
     cos: NDArray[np.float64],
     sin: NDArray[np.float64],
     pose: NDArray[np.float64],  # (3,) x [m], y [m], yaw [rad], odometry frame
-    params: NDArray[np.float64],  # reach, gap, max_extent, max_speed, smoothing, min_closing_speed
+    params: NDArray[np.float64],  # reach, gap, max_extent, max_speed, smoothing, min_speed, min_closing_speed
     previous: NDArray[np.float64],  # (L, 2) the last scan's centroids [m]
     previous_velocities: NDArray[np.float64],  # (L, 2) [m/s]
     previous_measured: NDArray[np.bool_],  # (L,)
@@ -300,7 +301,7 @@ def track_kernel(
     if moving:
         n_p = closing_points_kernel(
             starts[:n_c], ends[:n_c], centroids[:n_c], velocities[:n_c], ranges, cos, sin, pose[:2],
-            pose[2], params[5], points, point_velocities,
+            pose[2], params[5], params[6], points, point_velocities,
         )  # fmt: skip
     return n_c, n_p
 

@@ -10,10 +10,10 @@ between the scans, smoothed with the previous estimate. A cluster seen only in p
 by the edge of the field of view, or by something nearer beside it) gives no measurement,
 since its centroid moves with the cut; it keeps the velocity its track had (an object
 coming from the side is cut by the field's edge just before it arrives). A cluster whose
-velocity has a component towards the robot of at least ``min_closing_speed`` is **closing
-in**; its points are handed to the shield with that velocity, to be extrapolated at it. A
-moving cluster that leaves the field of view is remembered, and extrapolated, for
-``memory`` seconds.
+speed is at least ``min_speed`` and whose velocity has a component towards the robot of at
+least ``min_closing_speed`` (0: it is not moving away) is **closing in**; its points are
+handed to the shield with that velocity, to be extrapolated at it. A moving cluster that
+leaves the field of view is remembered, and extrapolated, for ``memory`` seconds.
 
 Assumptions (docs/safety.md): obstacles keep their velocity over the shield's horizon;
 the pose comes from odometry and is exact between two scans (a drift of d metres per
@@ -44,7 +44,9 @@ class TrackerConfig:
     max_speed: float = (
         1.0  # [m/s] a centroid that seems faster jumped (the cluster split or merged): a new track
     )
-    min_closing_speed: float = 0.1  # [m/s] slower approach is read as static
+    min_speed: float = 0.1  # [m/s] slower clusters are read as static (centroid noise)
+    min_closing_speed: float = 0.0  # [m/s] clusters moving away faster than this are not extrapolated
+    # (0.1 missed obstacles passing at an angle, which still clip the robot: docs/safety.md)
     smoothing: float = 0.5  # weight of the newest velocity measurement (exponential average)
     memory: float = 2.0  # [s] a moving object that left the field of view is extrapolated this long
 
@@ -75,7 +77,7 @@ class MovingObstacleTracker:
         self._out = _TrackBuffers.of(n)
         self._params = np.array([
             self.config.reach, self.config.cluster_gap, self.config.max_extent, self.config.max_speed,
-            self.config.smoothing, self.config.min_closing_speed,
+            self.config.smoothing, self.config.min_speed, self.config.min_closing_speed,
         ])  # fmt: skip
         self.reset()
 
@@ -168,7 +170,7 @@ class MovingObstacleTracker:
         if self._time is None or not len(self._velocities):
             return  # no last scan, or nothing in it: no ghost to make
         speed = np.hypot(self._velocities[:, 0], self._velocities[:, 1])
-        for i in np.flatnonzero(~seen_again & (speed >= cfg.min_closing_speed)):
+        for i in np.flatnonzero(~seen_again & (speed >= cfg.min_speed)):
             vel = self._velocities[i]
             centre = self._centroids[i] + vel * (time - self._time)
             bearing = math.atan2(centre[1] - y, centre[0] - x) - yaw
@@ -214,7 +216,11 @@ class MovingObstacleTracker:
             return MovingPoints.none()
         towards = np.asarray(robot) - centroids
         distance = np.maximum(np.hypot(towards[:, 0], towards[:, 1]), 1e-9)
-        closing = (velocities * towards).sum(axis=1) / distance >= self.config.min_closing_speed
+        cfg = self.config
+        speed = np.hypot(velocities[:, 0], velocities[:, 1])
+        closing = (speed >= cfg.min_speed) & (
+            (velocities * towards).sum(axis=1) / distance >= cfg.min_closing_speed
+        )
         points, vels = [], []
         for k in np.flatnonzero(closing):
             (a, b), vel = clusters[k], velocities[k]
