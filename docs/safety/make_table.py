@@ -11,7 +11,7 @@ show. Such a world then counts as not evaluated yet, and the table says which ar
 Per world and deployment: SR, CR, LR, MNR and MNT as the mean over seeds with a 95 %
 t-interval (MoveBase: one seed, deterministic), the share of steps on which the shield
 replaced the action, and the collisions with a *static* obstacle: collision episodes that
-ended within the collision distance (+ 2 cm) of the world's static geometry, from the
+ended within the collision distance (+ 5 mm) of the world's static geometry, from the
 logged trajectories. Then the five targets of issue 16, each checked against the numbers.
 """
 
@@ -31,7 +31,10 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[2]
 OUT = Path(__file__).resolve().parent
 EXPERIMENT = "safety"
-STATIC_HIT = 0.35 + 0.02  # [m] D_COLL and a tolerance: the robot ended touching static geometry
+# [m] D_COLL and 5 mm: the robot ended touching static geometry. Of unshielded PRSA's 132 collisions
+# on these worlds, 90 ended at 0.324-0.350 m from static geometry and 42 at 0.37 m or more, none in
+# between; with the shield's 0.01 m margin, a robot hit by a moving obstacle may stand 0.36 m from a wall
+STATIC_HIT = 0.35 + 0.005
 WORLDS = ("senv0", "senv1", "senv2", "senv3", "S", "D1", "D2")
 
 
