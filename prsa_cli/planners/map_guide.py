@@ -8,7 +8,8 @@ once it is closer than that): its observation and network are unchanged, only th
 sees moves. The path is planned again every ``REPLAN_PERIOD`` control steps, and at once
 when the robot is more than ``DEVIATION`` from it; each plan uses the map plus the
 obstacles the LiDAR has marked (MoveBase's obstacle layer), so that a path through an
-obstacle the map does not show is planned around. When the planner finds no path the
+obstacle the map does not show is planned around. When the marks close every way, the plan
+uses the map alone (as move_base's recovery clears the obstacle layer). When the planner finds no path the
 guide says so (:class:`NoPathError`), with the planner's reason: the caller decides (the
 evaluation ends the episode as "lost", since a mapless policy would be guessing).
 """
@@ -64,6 +65,7 @@ class MapGuide:
         if lookahead <= 0 or replan_period < 1 or deviation <= 0:
             raise ValueError("lookahead and deviation must be > 0 m, replan_period >= 1 step")
         self.costmap, self.goal = costmap, (float(goal[0]), float(goal[1]))
+        self.static_costmap = costmap  # the map alone: what no sensed obstacle can change
         self.lookahead, self.replan_period, self.deviation = lookahead, replan_period, deviation
         self.planner = planner or GlobalPlannerConfig()
         self.costmap_now = costmap_now  # the map plus what the robot sees now, when given: plans use it
@@ -79,6 +81,11 @@ class MapGuide:
             if self.costmap_now is not None:
                 self.costmap = self.costmap_now()
             result = plan(self.costmap, (x, y), self.goal, self.planner)
+            if not result.ok and self.costmap is not self.static_costmap:
+                # what the LiDAR marked closes every way (a wall seen a cell off the map's, inflated
+                # over the goal, say): route on the map alone, as move_base's recovery clears the
+                # obstacle layer; the learned local planner still avoids what it sees
+                result = plan(self.static_costmap, (x, y), self.goal, self.planner)
             if not result.ok or result.path is None:
                 raise NoPathError(result.reason)
             self.path, self._planned_at, replanned = result.path, step, True
@@ -86,6 +93,11 @@ class MapGuide:
         assert self.path is not None
         point, is_goal = self._ahead(x, y)
         return Subgoal(point[0], point[1], replanned, is_goal)
+
+    def reachable_on_map(self, x: float, y: float) -> bool:
+        """Whether the map alone has a path from (x, y) [m] to the goal. If not, none ever will:
+        sensed obstacles only add to the map."""
+        return plan(self.static_costmap, (x, y), self.goal, self.planner).ok
 
     def _distance_to_path(self, x: float, y: float) -> float:
         if self.path is None:
@@ -114,7 +126,10 @@ class GuidedPolicy:
     everything else it sees, and its network, are unchanged.
 
     With no path to the goal the robot stops (v = 0, ω = 0) and ``no_path`` holds the
-    planner's reason; the episode then runs out of time ("lost").
+    planner's reason; the episode then runs out of time ("lost"). It plans again every step,
+    unless the map alone has no path from where it stands (``unreachable``): then it stays
+    stopped without planning, which is the same outcome at a fraction of the cost (each plan
+    on a 30 m map takes tens of milliseconds).
     """
 
     def __init__(self, policy: object, *, lookahead: float = LOOKAHEAD) -> None:
@@ -144,6 +159,7 @@ class GuidedPolicy:
             costmap_now=self.movebase.global_costmap,  # obstacles the LiDAR sees are planned around
         )
         self.no_path, self._step = None, 0
+        self.unreachable = False  # the map alone has no path from where the robot stopped
         self.policy.reset(env)  # type: ignore[attr-defined]
 
     def act(self, obs: np.ndarray, env: object) -> np.ndarray:
@@ -155,11 +171,16 @@ class GuidedPolicy:
         sim = base.sim
         self.movebase.layer.update((float(x), float(y), float(theta)), sim.ranges, sim.beam_angles,
                                    float(base.lidar.range_max))  # fmt: skip
+        stop = np.array([-1.0, 0.0], dtype=np.float32)  # a_v = -1: v = v_min = 0; a_w = 0: no turn
+        if self.unreachable:  # stopped where the map has no path: nothing can change that
+            self._step += 1
+            return stop
         try:
             sub = self.guide.subgoal(float(x), float(y), self._step)
         except NoPathError as exc:
             self.no_path = exc.reason
-            return np.array([-1.0, 0.0], dtype=np.float32)  # a_v = -1: v = v_min = 0; a_w = 0: no turn
+            self.unreachable = not self.guide.reachable_on_map(float(x), float(y))
+            return stop
         finally:
             self._step += 1
         strategy = base.obs_strategy

@@ -68,6 +68,22 @@ def test_no_path_is_a_clear_outcome() -> None:
     assert math.isfinite(MapGuide(_room(), goal=(9.0, 2.0)).lookahead)
 
 
+def test_when_the_sensed_obstacles_close_every_way_the_map_alone_routes() -> None:
+    """Marks (here: a closed wall the map does not have) that leave no path make the guide plan
+    on the map alone, as move_base's recovery clears the obstacle layer; a map without a path
+    stays a clear NoPathError, and reachable_on_map tells the two apart."""
+    sensed = _room(closed=True)
+    guide = MapGuide(_room(), goal=(8.0, 2.0), costmap_now=lambda: sensed)
+    sub = guide.subgoal(2.0, 2.0, step=0)
+    assert sub.replanned and guide.path is not None and guide.costmap is sensed
+    assert guide.path[:, 1].max() < 2.5  # straight through, on the map's free space
+    assert guide.reachable_on_map(2.0, 2.0)
+    closed = MapGuide(_room(closed=True), goal=(8.0, 2.0), costmap_now=lambda: sensed)
+    with pytest.raises(NoPathError, match="unreachable"):
+        closed.subgoal(2.0, 2.0, step=0)
+    assert not closed.reachable_on_map(2.0, 2.0)
+
+
 class _Recorder:
     def __init__(self) -> None:
         self.seen: list[np.ndarray] = []
