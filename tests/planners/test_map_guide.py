@@ -166,3 +166,31 @@ def test_a_walled_world_is_planned_inside_its_walls() -> None:
                   cfg.global_planner)  # fmt: skip
     assert result.ok and result.path is not None
     assert result.path[:, 0].max() <= 6.0 - RobotConfig().radius  # inside the east wall, clear of it
+
+
+def test_a_guided_robot_stopped_where_the_map_has_no_path_plans_no_more(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    import prsa_cli.planners.map_guide as map_guide
+    from prsa_cli.env.nav_env import MaplessNavEnv
+    from prsa_cli.simulator.geometry import Pose, Task
+
+    calls = []
+    real_plan = map_guide.plan
+
+    def counting_plan(*args: object, **kwargs: object) -> object:
+        calls.append(1)
+        return real_plan(*args, **kwargs)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(map_guide, "plan", counting_plan)
+    env = MaplessNavEnv("senv1", seed=0)
+    obs, _ = env.reset(seed=0, options={"task": Task(start=Pose(-5.0, 4.0, 0.0), goal=(40.0, 40.0))})
+    guided = map_guide.GuidedPolicy(_Recorder())
+    guided.reset(env)
+    first = guided.act(obs, env)
+    assert guided.no_path is not None and guided.unreachable
+    assert first.tolist() == [-1.0, 0.0]  # v = 0, no turn
+    planned = len(calls)
+    for _ in range(5):
+        assert guided.act(obs, env).tolist() == [-1.0, 0.0]
+    assert len(calls) == planned  # nothing sensed can open a path the map does not have
