@@ -195,19 +195,21 @@ def targets(per: dict[tuple[str, str], dict[str, list[float]]], envs: list[str])
         f"| shield: SR at most 2 points below unshielded in senv0–senv3 | drop {text} | "
         f"{verdict(worst_drop <= 2, *drops.values())} |"
     )
-    guided = {e: mean(e, "PRSA, map-guided", "SR") for e in ("S", "D1")}
-    out.append(
-        "| guidance: SR ≥ 90 % in denv0 S and D1 | "
-        + ", ".join(f"{e} {v:.1f} %" for e, v in guided.items())
-        + " | "
-        f"{verdict(all(v >= 90 for v in guided.values()), *guided.values())} |"
-    )
-    versus = {e: (mean(e, "PRSA, map-guided", "SR"), mean(e, "MoveBase", "SR")) for e in real}
-    out.append(
-        "| guidance: SR ≥ MoveBase's on every real map | "
-        + ", ".join(f"{e} {a:.1f} vs {b:.1f}" for e, (a, b) in versus.items())
-        + f" | {verdict(all(a >= b for a, b in versus.values()), *(v for p in versus.values() for v in p))} |"
-    )
+    for label in ("PRSA, map-guided", "PRSA, map-guided + shield"):  # "with guidance": either deployment
+        guided = {e: mean(e, label, "SR") for e in ("S", "D1")}
+        out.append(
+            f"| guidance: SR ≥ 90 % in denv0 S and D1 | {label}: "
+            + ", ".join(f"{e} {v:.1f} %" for e, v in guided.items())
+            + f" | {verdict(all(v >= 90 for v in guided.values()), *guided.values())} |"
+        )
+    for label in ("PRSA, map-guided", "PRSA, map-guided + shield"):
+        versus = {e: (mean(e, label, "SR"), mean(e, "MoveBase", "SR")) for e in real}
+        met = verdict(all(a >= b for a, b in versus.values()), *(v for p in versus.values() for v in p))
+        out.append(
+            f"| guidance: SR ≥ MoveBase's on every real map | {label} vs MoveBase: "
+            + ", ".join(f"{e} {a:.1f} vs {b:.1f}" for e, (a, b) in versus.items())
+            + f" | {met} |"
+        )
     return out
 
 

@@ -5,7 +5,8 @@ how docs/safety.md chose the shield's margins (tuned on the shipped policies' fi
     python docs/safety/shield_variants.py prsa-s0 denv0@0.4 20 margin=0.01 moving_margin=0.1
     python docs/safety/shield_variants.py prsa-s0 senv2 20 --no-shield
 
-Episodes are the scenario's fixed tasks (task seed 0), run as ``prsa eval --model`` runs them.
+Episodes are the scenario's fixed tasks (task seed 0, or ``--task-seed``), run as ``prsa eval --model``
+runs them.
 """
 
 from __future__ import annotations
@@ -35,6 +36,7 @@ def main() -> None:
     parser.add_argument("episodes", type=int)
     parser.add_argument("overrides", nargs="*", help="ShieldConfig field=value, or tracker.FIELD=value")
     parser.add_argument("--no-shield", action="store_true")
+    parser.add_argument("--task-seed", type=int, default=0, help="seed of the task lists (0: the table's)")
     args = parser.parse_args()
     pairs = [a.split("=", 1) for a in args.overrides]
     over = {k: float(v) for k, v in pairs if not k.startswith("tracker.")}
@@ -50,7 +52,8 @@ def main() -> None:
             if tracker_over:
                 shield.tracker = MovingObstacleTracker(shield.cos, shield.sin, TrackerConfig(**tracker_over))  # type: ignore[arg-type]
             agent = ShieldedPolicy(agent, shield)
-        episodes = run_tasks(env, agent, fixed_tasks(world, args.episodes, 0), seed=0)
+        tasks = fixed_tasks(world, args.episodes, args.task_seed)
+        episodes = run_tasks(env, agent, tasks, seed=args.task_seed)
         counts = Counter(e.record.outcome for e in episodes)
         shown = "no shield" if args.no_shield else ({**over, **tracker_over} or "defaults")
         print(f"{args.policy} {scenario.label} {shown}: {dict(counts)}", flush=True)
