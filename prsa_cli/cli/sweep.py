@@ -216,9 +216,11 @@ def live_view(console: Console | None, result: SweepResult) -> Iterator[Callable
             seen[id(s)] = now
             if console is not None:
                 note = f" ({s.message.splitlines()[0]})" if s.message else ""
+                where = f"step {s.steps:,}"
+                if s.status == "running" and s.job.resume_run_id:  # its step is known once it reports
+                    where = f"resuming run {s.job.resume_run_id[:12]} from its last checkpoint"
                 console.print(
-                    f"{s.job.name}: {s.status} (attempt {s.attempts}, step {s.steps:,}){note}",
-                    highlight=False,
+                    f"{s.job.name}: {s.status} (attempt {s.attempts}, {where}){note}", highlight=False
                 )
 
     if console is not None:
