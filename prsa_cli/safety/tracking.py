@@ -72,9 +72,7 @@ class MovingObstacleTracker:
         self.cos, self.sin = np.ascontiguousarray(cos), np.ascontiguousarray(sin)
         self.config = config or TrackerConfig()
         self.compiled = compiled  # False: the numpy reference, step for step the same (tests compare the two)
-        n = len(cos)
-        self._points_out, self._velocities_out = np.empty((n, 2)), np.empty((n, 2))
-        self._out = _TrackBuffers.of(n)
+        self._out = _TrackBuffers.of(len(cos))
         self._params = np.array([
             self.config.reach, self.config.cluster_gap, self.config.max_extent, self.config.max_speed,
             self.config.smoothing, self.config.min_speed, self.config.min_closing_speed,
@@ -94,12 +92,12 @@ class MovingObstacleTracker:
     def update(self, ranges: FloatArray, pose: tuple[float, float, float], time: float) -> MovingPoints:
         """Track the clusters of ``ranges`` seen from ``pose`` (x, y, yaw in the odometry frame) at
         ``time`` [s]; the points of the clusters closing in, with their velocities."""
+        ranges = np.ascontiguousarray(ranges, dtype=np.float64)
+        if self.compiled:
+            return self._update_compiled(ranges, (float(pose[0]), float(pose[1]), float(pose[2])), time)
         cfg = self.config
         x, y, yaw = pose
         c, s = math.cos(yaw), math.sin(yaw)
-        ranges = np.ascontiguousarray(ranges, dtype=np.float64)
-        if self.compiled:
-            return self._update_compiled(ranges, (float(x), float(y), float(yaw)), time)
         clusters, centroids, partial = _scan_clusters(ranges, pose, cfg, self.cos, self.sin)
         velocities = np.zeros_like(centroids)
         measured_now = np.zeros(len(centroids), dtype=np.bool_)
@@ -141,18 +139,19 @@ class MovingObstacleTracker:
         x, y, yaw = pose
         o = self._out
         dt = -1.0 if self._time is None else time - self._time
+        seen_again = o.seen_again[: len(self._centroids)]
         n_c, n_p = track_kernel(
             ranges, self.cos, self.sin, np.array(pose), self._params, self._centroids, self._velocities,
             self._measured, dt, o.starts, o.ends, o.centroids, o.partial, o.velocities, o.measured,
-            o.seen_again[: len(self._centroids)], self._points_out, self._velocities_out,
+            seen_again, o.points, o.point_velocities,
         )  # fmt: skip
-        self._remember_the_unseen(o.seen_again[: len(self._centroids)], time, pose)
+        self._remember_the_unseen(seen_again, time, pose)
         self._centroids, self._velocities = o.centroids[:n_c].copy(), o.velocities[:n_c].copy()
         self._measured, self._time = o.measured[:n_c].copy(), time
         self._ranges, self._pose = ranges, pose
         self._clusters = np.stack([o.starts[:n_c], o.ends[:n_c]], axis=1)
         closing = (
-            MovingPoints(self._points_out[:n_p].copy(), self._velocities_out[:n_p].copy())
+            MovingPoints(o.points[:n_p].copy(), o.point_velocities[:n_p].copy())
             if n_p
             else MovingPoints.none()
         )
@@ -243,13 +242,15 @@ class _TrackBuffers:
     velocities: FloatArray
     measured: NDArray[np.bool_]
     seen_again: NDArray[np.bool_]
+    points: FloatArray  # the closing points, robot frame [m]
+    point_velocities: FloatArray  # [m/s]
 
     @staticmethod
     def of(n: int) -> _TrackBuffers:
         return _TrackBuffers(
             np.empty(n, dtype=np.int64), np.empty(n, dtype=np.int64), np.empty((n, 2)),
             np.empty(n, dtype=np.bool_), np.empty((n, 2)), np.empty(n, dtype=np.bool_),
-            np.empty(n, dtype=np.bool_),
+            np.empty(n, dtype=np.bool_), np.empty((n, 2)), np.empty((n, 2)),
         )  # fmt: skip
 
 
