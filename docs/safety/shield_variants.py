@@ -39,8 +39,12 @@ def main() -> None:
     parser.add_argument("--task-seed", type=int, default=0, help="seed of the task lists (0: the table's)")
     args = parser.parse_args()
     pairs = [a.split("=", 1) for a in args.overrides]
-    over = {k: float(v) for k, v in pairs if not k.startswith("tracker.")}
-    tracker_over = {k.removeprefix("tracker."): float(v) for k, v in pairs if k.startswith("tracker.")}
+    over = {k: _typed(ShieldConfig, k, v) for k, v in pairs if not k.startswith("tracker.")}
+    tracker_over = {
+        k.removeprefix("tracker."): _typed(TrackerConfig, k.removeprefix("tracker."), v)
+        for k, v in pairs
+        if k.startswith("tracker.")
+    }
     policy = resolve(args.policy)
     spec = RunSpec.model_validate(policy.run_spec)
     for scenario in parse_envs(args.envs, spec.configuration, None):
@@ -57,6 +61,12 @@ def main() -> None:
         counts = Counter(e.record.outcome for e in episodes)
         shown = "no shield" if args.no_shield else ({**over, **tracker_over} or "defaults")
         print(f"{args.policy} {scenario.label} {shown}: {dict(counts)}", flush=True)
+
+
+def _typed(config: Any, field: str, value: str) -> float | int:
+    """``value`` as the type of ``config``'s default for ``field`` (sample counts are ints)."""
+    default = getattr(config(), field)
+    return int(value) if isinstance(default, int) else float(value)
 
 
 if __name__ == "__main__":

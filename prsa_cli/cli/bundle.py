@@ -33,6 +33,14 @@ def export(
             "replay buffer (large); by default the policy travels as the actor alone.",
         ),
     ] = False,
+    newest_evals: Annotated[
+        bool,
+        typer.Option(
+            "--newest-evals",
+            help="Only the evaluations the tables read: per training run, the newest finished one of "
+            "each env. Evaluations superseded by a later one of the same envs stay behind.",
+        ),
+    ] = False,
     json_: Annotated[bool, typer.Option("--json", help="Print what was written as JSON.")] = False,
 ) -> None:
     """Write finished runs of one experiment as a versioned bundle: specs, params, tags,
@@ -43,7 +51,9 @@ def export(
     """
     from prsa_cli.tracking.bundle import export_runs
 
-    report = export_runs(exp, out, configurations=config or (), run_ids=run or (), full=full)
+    report = export_runs(
+        exp, out, configurations=config or (), run_ids=run or (), full=full, newest_evals=newest_evals
+    )
     if json_:
         print_json(
             {

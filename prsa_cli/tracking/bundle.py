@@ -23,6 +23,7 @@ half-way, the runs created so far are deleted again.
 from __future__ import annotations
 
 import contextlib
+import json
 import shutil
 import tempfile
 from collections.abc import Iterable, Sequence
@@ -82,8 +83,12 @@ def export_runs(
     configurations: Sequence[str] = (),
     run_ids: Sequence[str] = (),
     full: bool = False,
+    newest_evals: bool = False,
 ) -> ExportReport:
-    """Write the selected runs of MLflow experiment ``experiment`` as a bundle at ``out``."""
+    """Write the selected runs of MLflow experiment ``experiment`` as a bundle at ``out``.
+
+    ``newest_evals`` keeps only the evaluation runs the tables read (:func:`newest_evaluations`);
+    the superseded ones stay behind."""
     store = Store.open(create=False)
     exp = store.experiment(experiment)
     if exp is None:
@@ -98,6 +103,12 @@ def export_runs(
     for run in unfinished:  # an unfinished run and what hangs below it stay behind
         chosen.pop(run.info.run_id, None)
     chosen = {k: r for k, r in chosen.items() if _ancestors_present(r, chosen)}
+    if newest_evals:
+        keep = newest_evaluations(chosen.values())
+        chosen = {
+            k: r for k, r in chosen.items() if r.data.tags.get(tags.RUN_TYPE) != "eval" or k in keep
+        }
+        chosen = {k: r for k, r in chosen.items() if _ancestors_present(r, chosen)}
     if not chosen:
         raise InputError(
             f"--exp {experiment}: no finished run to export"
@@ -180,6 +191,36 @@ def _select(
                 chosen[key] = run
                 grew = True
     return chosen
+
+
+def newest_evaluations(runs: Iterable[Run]) -> set[str]:
+    """The ids of the evaluation runs among ``runs`` that some table reads.
+
+    As :func:`prsa_cli.experiments.tables.collect_eval_sets` reads them: for each training run,
+    its FINISHED evaluations of the deployment its configuration declares, newest first, and of
+    those, each one that is the newest to cover some env. Older evaluations of the same envs,
+    killed ones and those of another deployment (``prsa eval --shield on`` of a plain
+    configuration) are what a table never shows.
+    """
+    runs = list(runs)
+    evals = sorted(
+        (r for r in runs if r.data.tags.get(tags.RUN_TYPE) == "eval" and r.info.status == "FINISHED"),
+        key=lambda r: (-r.info.start_time, r.info.run_id),
+    )
+    keep: set[str] = set()
+    for train in runs:
+        if train.data.tags.get(tags.RUN_TYPE) != "train":
+            continue
+        rid, variant = train.info.run_id, train.data.tags.get(tags.EVAL_VARIANT, "")
+        covered: set[str] = set()
+        for ev in evals:
+            if ev.data.tags.get(tags.SOURCE_RUN) != rid or ev.data.tags.get(tags.EVAL_VARIANT, "") != variant:
+                continue
+            envs = set(json.loads(ev.data.tags.get(tags.ENVS, "[]")))
+            if envs - covered:
+                keep.add(ev.info.run_id)
+                covered |= envs
+    return keep
 
 
 def _ancestors_present(run: Run, chosen: dict[str, Run]) -> bool:
