@@ -168,6 +168,40 @@ def test_exporting_an_imported_bundle_gives_the_same_bytes(
     assert (tmp_path / "re-exported.zip").read_bytes() == source.bundle.read_bytes()
 
 
+def test_newest_evals_leaves_the_superseded_evaluations_behind_and_keeps_the_table(
+    source: Source, store_dir: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    report = json.loads(_invoke("import", str(source.bundle), "--json"))["bundles"][0]
+    rows = {r["run_id"]: r for r in _rows()}
+    run = next(
+        new
+        for new in report["id_map"].values()
+        if rows[new]["run_type"] == "train" and rows[new]["configuration"] == "irsac"
+    )
+    _invoke("eval", "--run", run, "--envs", "train,senv0")  # supersedes the imported evaluation
+    _invoke("eval", "--run", run, "--envs", "train")  # newest for train only: the one before keeps senv0
+    _invoke("table", "tiny", "--spec", str(source.spec), "--out", str(tmp_path / "here"))
+
+    def evals_in(bundle: Path) -> int:
+        with zipfile.ZipFile(bundle) as zf:
+            manifest = json.loads(zf.read("manifest.json"))
+            kinds = [json.loads(zf.read(f"runs/{rid}/run.json"))["tags"]["prsa.run_type"] for rid in manifest["runs"]]
+        return kinds.count("eval")
+
+    _invoke("export", "--exp", "tiny", str(tmp_path / "all.zip"))
+    _invoke("export", "--exp", "tiny", "--newest-evals", str(tmp_path / "newest.zip"))
+    assert evals_in(tmp_path / "all.zip") == 4 + 2
+    assert evals_in(tmp_path / "newest.zip") == 4 + 1  # the imported one of `run` stayed behind
+
+    monkeypatch.setenv("PRSA_RUNS_DIR", str(tmp_path / "elsewhere"))
+    _invoke("import", str(tmp_path / "newest.zip"))
+    _invoke("table", "tiny", "--spec", str(source.spec), "--out", str(tmp_path / "there"))
+    for suffix in ("md", "csv", "tex"):
+        assert (tmp_path / "there" / f"tiny.{suffix}").read_bytes() == (
+            tmp_path / "here" / f"tiny.{suffix}"
+        ).read_bytes()
+
+
 def test_a_full_bundle_keeps_the_whole_agent_and_the_resumable_checkpoint(
     source: Source, store_dir: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
