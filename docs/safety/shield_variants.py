@@ -4,6 +4,7 @@ how docs/safety.md chose the shield's margins (tuned on the shipped policies' fi
     python docs/safety/shield_variants.py prsa-s0 senv2,senv3 20 margin=0.01
     python docs/safety/shield_variants.py prsa-s0 denv0@0.4 20 margin=0.01 moving_margin=0.1
     python docs/safety/shield_variants.py prsa-s0 senv2 20 --no-shield
+    python docs/safety/shield_variants.py prsa-s0 S,D1 20 --guide guide.lookahead=2.0
 
 Episodes are the scenario's fixed tasks (task seed 0, or ``--task-seed``), run as ``prsa eval --model``
 runs them.
@@ -36,9 +37,12 @@ def main() -> None:
     parser.add_argument("episodes", type=int)
     parser.add_argument("overrides", nargs="*", help="ShieldConfig field=value, or tracker.FIELD=value")
     parser.add_argument("--no-shield", action="store_true")
+    parser.add_argument("--guide", action="store_true", help="drive to sub-goals on the map's plan")
     parser.add_argument("--task-seed", type=int, default=0, help="seed of the task lists (0: the table's)")
-    args = parser.parse_args()
+    args = parser.parse_intermixed_args()
     pairs = [a.split("=", 1) for a in args.overrides]
+    guide_over = {k.removeprefix("guide."): float(v) for k, v in pairs if k.startswith("guide.")}
+    pairs = [(k, v) for k, v in pairs if not k.startswith("guide.")]
     over = {k: _typed(ShieldConfig, k, v) for k, v in pairs if not k.startswith("tracker.")}
     tracker_over = {
         k.removeprefix("tracker."): _typed(TrackerConfig, k.removeprefix("tracker."), v)
@@ -51,6 +55,10 @@ def main() -> None:
         world = load_scenario_world(scenario)
         env = make_env(spec.configuration, world, seed=0, scenario=scenario)
         agent: Any = load_policy_file(policy, env)
+        if args.guide:
+            from prsa_cli.planners.map_guide import GuidedPolicy
+
+            agent = GuidedPolicy(agent, **guide_over)
         if not args.no_shield:
             shield = shield_for(env, ShieldConfig(**over))  # type: ignore[arg-type]
             if tracker_over:
@@ -60,6 +68,8 @@ def main() -> None:
         episodes = run_tasks(env, agent, tasks, seed=args.task_seed)
         counts = Counter(e.record.outcome for e in episodes)
         shown = "no shield" if args.no_shield else ({**over, **tracker_over} or "defaults")
+        if args.guide:
+            shown = f"guided {guide_over or ''}, {shown}"
         print(f"{args.policy} {scenario.label} {shown}: {dict(counts)}", flush=True)
 
 

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -34,6 +34,7 @@ from prsa_cli.experiments.tables import (
     collect_eval_sets,
     latest_train_runs,
     resolve_layout,
+    row_position,
     table_from_store,
 )
 from prsa_cli.fileio import atomic_write
@@ -62,12 +63,12 @@ def _open(which: str) -> tuple[Store, Layout]:
     return Store.open(create=False), resolve_layout(which)
 
 
-def _by_config(runs: Sequence[Run]) -> list[tuple[str, list[Run]]]:
+def _by_config(runs: Sequence[Run], positions: Mapping[str, int]) -> list[tuple[str, list[Run]]]:
     """Training runs grouped by configuration label, in the spec's order."""
     groups: dict[tuple[int, str], list[Run]] = {}
     for run in runs:
         t = run.data.tags
-        key = (int(t.get(tags.CONFIG_INDEX, "0") or 0), t.get(tags.LABEL, t.get(tags.CONFIGURATION, "")))
+        key = (row_position(run, positions), t.get(tags.LABEL, t.get(tags.CONFIGURATION, "")))
         groups.setdefault(key, []).append(run)
     return [
         (label, sorted(rs, key=lambda r: int(r.data.tags.get(tags.SEED, "0"))))
@@ -144,7 +145,7 @@ def draw_figure7(out: Path, which: str = "7") -> Path:
         ("train/R_Ae", axes[0], "R_Ae (eq. 24)"),
         ("train/total_risk", axes[1], "total navigation risk Σ R_I"),
     ):
-        for label, group in _by_config(runs):
+        for label, group in _by_config(runs, layout.positions):
             series = []
             for run in group:
                 steps, values = _history(store, run, key)
@@ -231,7 +232,7 @@ def _panel_grid(
     """The evaluated record sets of figure ``which`` and a grid of ``size``-inch panels, one per
     (env, configuration), rows in the spec's env order."""
     store, layout = _open(which)
-    sets, _ = collect_eval_sets(store, layout.tracking)
+    sets, _ = collect_eval_sets(store, layout.tracking, layout.positions)
     if not sets:
         raise NotFoundError(
             f"no evaluated runs in MLflow experiment '{layout.tracking}'. Fix: prsa eval --exp "
@@ -392,7 +393,7 @@ def draw_figure9(out: Path, which: str = "9") -> Path:
     plt = _plt()
     n = len(envs) + 1
     fig, axes = plt.subplots(1, n, figsize=(3.6 * n, 3.4), squeeze=False)
-    groups = _by_config(runs)
+    groups = _by_config(runs, layout.positions)
     colors = [f"C{i}" for i in range(len(groups))]
     rows: list[dict[str, Any]] = []
     for ax, env in zip(axes[0], envs, strict=False):

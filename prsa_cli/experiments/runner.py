@@ -119,7 +119,7 @@ def _parent_run(store: Store, exp_id: str, spec: ExperimentSpec, index: int) -> 
             tags.CONFIG_HASH: h,
             tags.ALGORITHM: config.algorithm.kind,
             tags.LABEL: config.display,
-            tags.CONFIG_INDEX: str(index),
+            tags.CONFIG_INDEX: str(spec.position(config.name)),
             tags.REPORT: spec.report.model_dump_json(),
             "mlflow.note.content": spec.description,
         },
@@ -146,7 +146,6 @@ def train_experiment(
     store = Store.open(create=True)
     plan = prepare(store, spec)
     results: list[RunResult] = []
-    index = {c.name: i for i, c in enumerate(spec.configurations)}
     for run_spec in spec.runs():
         name = run_spec.configuration.name
         done = None if force else tags.complete_training_run(store, plan.experiment_id, run_spec.spec_hash)
@@ -164,7 +163,7 @@ def train_experiment(
             run_spec,
             parent_id=plan.parents[name],
             report=spec.report,
-            config_index=index[name],
+            config_index=spec.position(name),
             console=console,
         )
         results.append(result)

@@ -158,7 +158,6 @@ def plan_jobs(store: Store | None, spec: ExperimentSpec, options: SweepOptions) 
     evaluation yet stays queued: its worker finds it finished and only evaluates it.
     """
     found = store.experiment(spec.tracking_name) if store is not None else None
-    index = {c.name: i for i, c in enumerate(spec.configurations)}
     states: list[JobState] = []
     live: list[str] = []
     for run_spec in spec.runs():
@@ -171,7 +170,7 @@ def plan_jobs(store: Store | None, spec: ExperimentSpec, options: SweepOptions) 
             run_spec_json=run_spec.model_dump_json(),
             report_json=spec.report.model_dump_json(),
             parent_id="",  # known after prepare()
-            config_index=index[config.name],
+            config_index=spec.position(config.name),
             evaluate=options.evaluate,
         )
         state = JobState(job, 0 if config.evaluation_only else config.training.total_steps)

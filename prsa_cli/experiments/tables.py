@@ -16,7 +16,7 @@ import csv
 import io
 import json
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -332,13 +332,26 @@ def latest_train_runs(store: Store, experiment: str) -> list[Run]:
     return list(best.values())
 
 
-def collect_eval_sets(store: Store, experiment: str) -> tuple[list[EvalSet], list[Run]]:
+def row_position(run: Run, positions: Mapping[str, int] | None = None) -> int:
+    """Where a training run's configuration goes in a table: its place in the spec when the spec
+    is known (``positions``), else the ``prsa.config_index`` it was trained with."""
+    t = run.data.tags
+    logged = int(t.get(tags.CONFIG_INDEX, "0") or 0)
+    if not positions:
+        return logged
+    return positions.get(t.get(tags.CONFIGURATION, ""), len(positions) + logged)
+
+
+def collect_eval_sets(
+    store: Store, experiment: str, positions: Mapping[str, int] | None = None
+) -> tuple[list[EvalSet], list[Run]]:
     """Every (configuration, seed, env) record set of the latest evaluations in ``experiment``.
 
     For each training run the newest FINISHED evaluation run that covers an env wins; only
     evaluations of the deployment its configuration declares count (an evaluation with
     ``prsa eval --shield on`` of a plain configuration stays out of its table).
-    Returns the sets and the training runs that had no evaluation at all.
+    Returns the sets and the training runs that had no evaluation at all, ordered by
+    :func:`row_position`.
     """
     trains = latest_train_runs(store, experiment)
     evals = tags.all_runs(store, run_type="eval", experiments=[experiment])
@@ -367,7 +380,7 @@ def collect_eval_sets(store: Store, experiment: str) -> tuple[list[EvalSet], lis
                     EvalSet(
                         configuration=run.data.tags.get(tags.CONFIGURATION, ""),
                         label=run.data.tags.get(tags.LABEL, run.data.tags.get(tags.CONFIGURATION, "")),
-                        order=int(run.data.tags.get(tags.CONFIG_INDEX, "0") or 0),
+                        order=row_position(run, positions),
                         seed=int(run.data.tags.get(tags.SEED, "0") or 0),
                         env=env,
                         records=tuple(m.read_records_json(path)),
@@ -411,6 +424,7 @@ class Layout:
     tracking: str
     title: str
     report: ReportSpec | None
+    positions: Mapping[str, int] = field(default_factory=dict)  # configuration -> its row, in spec order
 
 
 def resolve_layout(which: str, spec_file: Path | None = None) -> Layout:
@@ -427,7 +441,8 @@ def resolve_layout(which: str, spec_file: Path | None = None) -> Layout:
     if spec_file is not None or (candidate.is_file() and name in experiment_names(candidate)):
         spec = load_experiment(candidate, name, check_files=False)
         title = f"{name}: {spec.description}" if spec.description else name
-        return Layout(name, spec.tracking_name, title, spec.report)
+        positions = {c.name: spec.position(c.name) for c in spec.configurations}
+        return Layout(name, spec.tracking_name, title, spec.report, positions)
     return Layout(name, name, name, None)
 
 
@@ -446,7 +461,7 @@ def make_table(which: str, *, spec_file: Path | None, out_dir: Path | None) -> t
 
 
 def table_from_store(store: Store, layout: Layout, metrics: Sequence[str] | None = None) -> Table:
-    sets, missing = collect_eval_sets(store, layout.tracking)
+    sets, missing = collect_eval_sets(store, layout.tracking, layout.positions)
     if not sets:
         hint = f" ({len(missing)} finished training run(s) have no evaluation yet)" if missing else ""
         raise NotFoundError(

@@ -105,9 +105,7 @@ def export_runs(
     chosen = {k: r for k, r in chosen.items() if _ancestors_present(r, chosen)}
     if newest_evals:
         keep = newest_evaluations(chosen.values())
-        chosen = {
-            k: r for k, r in chosen.items() if r.data.tags.get(tags.RUN_TYPE) != "eval" or k in keep
-        }
+        chosen = {k: r for k, r in chosen.items() if r.data.tags.get(tags.RUN_TYPE) != "eval" or k in keep}
         chosen = {k: r for k, r in chosen.items() if _ancestors_present(r, chosen)}
     if not chosen:
         raise InputError(

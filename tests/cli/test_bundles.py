@@ -185,7 +185,8 @@ def test_newest_evals_leaves_the_superseded_evaluations_behind_and_keeps_the_tab
     def evals_in(bundle: Path) -> int:
         with zipfile.ZipFile(bundle) as zf:
             manifest = json.loads(zf.read("manifest.json"))
-            kinds = [json.loads(zf.read(f"runs/{rid}/run.json"))["tags"]["prsa.run_type"] for rid in manifest["runs"]]
+            runs = [json.loads(zf.read(f"runs/{rid}/run.json")) for rid in manifest["runs"]]
+        kinds = [run["tags"]["prsa.run_type"] for run in runs]
         return kinds.count("eval")
 
     _invoke("export", "--exp", "tiny", str(tmp_path / "all.zip"))

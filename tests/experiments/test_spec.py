@@ -211,6 +211,18 @@ def test_every_paper_experiment_is_declared_and_valid() -> None:
             assert config.evaluation_only or config.training.total_steps <= 300_000
 
 
+def test_a_configuration_keeps_its_place_in_the_file_when_others_are_filtered_out() -> None:
+    # `prsa sweep -c sac-r3` trains one configuration; its table row still comes sixth
+    whole = load_experiment(EXPERIMENTS, "table3")
+    names = [c.name for c in whole.configurations]
+    assert [whole.position(n) for n in names] == list(range(len(names)))
+    some = load_experiment(EXPERIMENTS, "table3", configurations=["sac-r3", "irsac-r2"])
+    assert [c.name for c in some.configurations] == ["irsac-r2", "sac-r3"]
+    assert some.position("sac-r3") == names.index("sac-r3") == 5
+    assert some.position("irsac-r2") == names.index("irsac-r2") == 1
+    assert some.model_dump() == some.model_copy().model_dump()  # the place is no spec field
+
+
 def test_table3_is_irsac_and_sac_times_three_rewards() -> None:
     spec = load_experiment(EXPERIMENTS, "table3")
     pairs = {(c.algorithm.kind, c.reward.kind) for c in spec.configurations}

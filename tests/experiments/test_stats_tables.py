@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import io
 import math
+from typing import Any
 
 import numpy as np
 import pytest
@@ -131,3 +132,20 @@ def test_table_per_env_and_renderings() -> None:
     )
     assert float(sr_a_e1["mean"]) == 25.0 and sr_a_e1["n_seeds"] == "2"
     assert table.as_json()["rows"][0]["cells"]["SR"]["per_seed"] == [50.0, 0.0]
+
+
+def test_rows_follow_the_spec_not_the_index_a_filtered_sweep_logged() -> None:
+    from types import SimpleNamespace
+
+    from prsa_cli.experiments.tables import row_position
+
+    def run(config: str, logged: int) -> Any:
+        tags = {"prsa.configuration": config, "prsa.config_index": str(logged)}
+        return SimpleNamespace(data=SimpleNamespace(tags=tags))
+
+    # irsac-r3 was trained by `-c irsac-r3 -c sac-r3`: it logged index 0, as sac-r1 did
+    runs = [run("sac-r1", 0), run("irsac-r3", 0), run("irsac-r1", 0), run("other", 1)]
+    positions = {"irsac-r1": 0, "irsac-r3": 2, "sac-r1": 3}
+    assert sorted(runs, key=lambda r: row_position(r, positions)) == [runs[2], runs[1], runs[0], runs[3]]
+    assert row_position(runs[3], positions) == 3 + 1  # not in the spec: after every row that is
+    assert [row_position(r) for r in runs] == [0, 0, 0, 1]  # no spec: the logged index

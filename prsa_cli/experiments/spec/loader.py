@@ -96,6 +96,7 @@ def load_experiment(
     context = f"experiment '{name}'"
     _reject_nonfinite(resolved, origin_of, shown, context)
     spec = _validate(resolved, origin_of, spec_path, shown, context)
+    spec._positions = layers.positions()
     problems = list(_check_policy_sources(spec, spec_path, shown, origin_of))
     if check_files:
         problems += list(_check_worlds(spec, shown, origin_of))
@@ -257,6 +258,13 @@ class _Resolution:
         exp_part = {k: v for k, v in norm.items() if k not in (*CONFIG_KEYS, "extends", "configurations")}
         self.experiment.add(exp_part, origin)
         self.configuration_base.add({k: v for k, v in norm.items() if k in CONFIG_KEYS}, origin)
+
+    def positions(self) -> dict[str, int]:
+        """Each kept configuration's index in the array of tables that declared it."""
+        return {
+            str(entry.get("name")): int(origin[-1]) if isinstance(origin[-1], int) else 0
+            for entry, origin in self.entries
+        }
 
     def keep_configurations(self, names: Sequence[str] | None) -> None:
         if not names:

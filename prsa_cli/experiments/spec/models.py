@@ -11,6 +11,7 @@ from pydantic import (
     BaseModel,
     ConfigDict,
     Field,
+    PrivateAttr,
     SerializerFunctionWrapHandler,
     ValidationInfo,
     field_validator,
@@ -376,6 +377,16 @@ class ExperimentSpec(_Strict):
         if dupes:
             raise ValueError(f"duplicate configuration name(s): {', '.join(dupes)}")
         return configurations
+
+    # each configuration's place in the experiment as the file declares it: ``-c`` keeps only some,
+    # but a table lists its rows in the file's order whichever sweep trained them
+    _positions: dict[str, int] = PrivateAttr(default_factory=dict)
+
+    def position(self, name: str) -> int:
+        """The index of configuration ``name`` among all of its experiment's configurations."""
+        if name in self._positions:
+            return self._positions[name]
+        return [c.name for c in self.configurations].index(name)
 
     @property
     def tracking_name(self) -> str:
