@@ -4,7 +4,7 @@ how docs/safety.md chose the shield's margins (tuned on the shipped policies' fi
     python docs/safety/shield_variants.py prsa-s0 senv2,senv3 20 margin=0.01
     python docs/safety/shield_variants.py prsa-s0 denv0@0.4 20 margin=0.01 moving_margin=0.1
     python docs/safety/shield_variants.py prsa-s0 senv2 20 --no-shield
-    python docs/safety/shield_variants.py prsa-s0 S,D1 20 --guide guide.lookahead=2.0
+    python docs/safety/shield_variants.py prsa-s0 S,D1,maze 20 --envs-of safety --guide guide.lookahead=2.0
 
 Episodes are the scenario's fixed tasks (task seed 0, or ``--task-seed``), run as ``prsa eval --model``
 runs them.
@@ -14,7 +14,10 @@ from __future__ import annotations
 
 import argparse
 from collections import Counter
+from pathlib import Path
 from typing import Any
+
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def main() -> None:
@@ -38,6 +41,9 @@ def main() -> None:
     parser.add_argument("overrides", nargs="*", help="ShieldConfig field=value, or tracker.FIELD=value")
     parser.add_argument("--no-shield", action="store_true")
     parser.add_argument("--guide", action="store_true", help="drive to sub-goals on the map's plan")
+    parser.add_argument(
+        "--envs-of", metavar="EXP", help="env labels as experiments.toml's EXP has them (maze: T_max 3000)"
+    )
     parser.add_argument("--task-seed", type=int, default=0, help="seed of the task lists (0: the table's)")
     args = parser.parse_intermixed_args()
     pairs = [a.split("=", 1) for a in args.overrides]
@@ -51,7 +57,12 @@ def main() -> None:
     }
     policy = resolve(args.policy)
     spec = RunSpec.model_validate(policy.run_spec)
-    for scenario in parse_envs(args.envs, spec.configuration, None):
+    declared = spec.configuration
+    if args.envs_of:
+        from prsa_cli.experiments.spec import load_experiment
+
+        declared = load_experiment(ROOT / "experiments.toml", args.envs_of).configurations[0]
+    for scenario in parse_envs(args.envs, declared, None):
         world = load_scenario_world(scenario)
         env = make_env(spec.configuration, world, seed=0, scenario=scenario)
         agent: Any = load_policy_file(policy, env)
