@@ -27,7 +27,7 @@ from prsa_cli.planners.config import GlobalPlannerConfig
 from prsa_cli.planners.costmap import Costmap
 from prsa_cli.planners.global_planner import plan
 
-LOOKAHEAD = 1.5  # [m] along the path, from the robot's nearest path point
+LOOKAHEAD = 1.0  # [m] along the path, from the robot's nearest path point (docs/safety.md: 1.0 vs 1.5-2.5)
 REPLAN_PERIOD = 20  # [control steps] = 2 s at dt = 0.1 s
 DEVIATION = 0.5  # [m] from the path that triggers a replan
 
