@@ -25,6 +25,14 @@ statically admissible candidate without conflict, or, when every one conflicts, 
 one whose conflict comes latest (nearest to the command among equals). Static safety
 is never traded: every candidate considered is admissible as above.
 
+**Deadlock.** A policy that drives into a wall gets the same scan, and so sends the same
+command, on every step the shield stops it; when that command barely turns, the robot
+stands still until time runs out. So once ``unstick_after`` steps in a row ended in a
+replaced command with v = 0, the replacement turns in place at ``w_max``: towards the
+command's turn, or, when the command hardly turns, towards the side of the scan with more
+room, until the shield lets a command pass again (move_base's rotate recovery). A standing
+rotation is admissible, so this trades nothing away.
+
 Assumptions (documented, not hidden): the scan is the robot's only knowledge, static
 points stay where they are during the horizon, moving ones keep their velocity, and the
 braking deceleration is the robot's ``accel_lin`` (with unlimited acceleration the robot
@@ -60,6 +68,8 @@ class ShieldConfig:
     moving_samples: int = 25  # instants checked over it
     escape_tolerance: float = 0.3  # [s] when every candidate conflicts, last step's choice is kept while
     # its conflict comes at most this much earlier than the latest one
+    unstick_after: int = 10  # [control steps] of commands replaced by a stop, after which the stop
+    # turns at full rate (0: never); see SafetyShield.filter
 
 
 @dataclass(frozen=True)
@@ -115,6 +125,8 @@ class SafetyShield:
         )
         self._steps = 0
         self._evading: int | None = None  # the candidate chosen last step to get out of a conflict
+        self._stopped = 0  # steps in a row the command was replaced by a stop
+        self._turn = 0.0  # the direction of the recovery rotation, once it started (+1 left, -1 right)
 
     def reset(self) -> None:
         """Forget the tracked obstacles (a new episode, or the robot was moved)."""
@@ -122,6 +134,7 @@ class SafetyShield:
             self.tracker.reset()
         self._steps = 0
         self._evading = None
+        self._stopped, self._turn = 0, 0.0
 
     def path(self, v: float, w: float) -> FloatArray:
         """(moving_samples, 2) [m] the centre at each instant of ``times`` when (v, w) is kept."""
@@ -208,7 +221,35 @@ class SafetyShield:
             self.time_to_conflict(v_cmd, w_cmd, moving) == math.inf
         ):
             self._evading = None
+            self._stopped, self._turn = 0, 0.0
             return Decision(v_cmd, w_cmd, False, 0.0, n_moving)
+        v, w = self._replacement(v_cmd, w_cmd, points, moving)
+        v, w = self._unstick(v, w, w_cmd, scan)
+        return Decision(v, w, True, _metric(v, w, v_cmd, w_cmd, self._scale), n_moving)
+
+    def _unstick(self, v: float, w: float, w_cmd: float, scan: FloatArray) -> tuple[float, float]:
+        """The replacement (v, w), turned into a full-rate rotation once the robot has been held
+        still for ``unstick_after`` steps (see the module docstring)."""
+        after = self.config.unstick_after
+        if v > MIN_SPEED or after <= 0:
+            self._stopped, self._turn = 0, 0.0
+            return v, w
+        self._stopped += 1
+        if self._stopped <= after:
+            return v, w
+        if self._turn == 0.0:
+            if abs(w_cmd) > 0.1 * self.w_max:
+                self._turn = math.copysign(1.0, w_cmd)
+            else:  # beam 0 is the rightmost: the left half has the larger indices
+                half = len(scan) // 2
+                self._turn = 1.0 if float(scan[half:].sum()) >= float(scan[:half].sum()) else -1.0
+        return 0.0, self._turn * self.w_max
+
+    def _replacement(
+        self, v_cmd: float, w_cmd: float, points: FloatArray, moving: MovingPoints
+    ) -> tuple[float, float]:
+        """The admissible candidate that replaces an inadmissible (or conflicting) command."""
+        n_moving = len(moving.points)
         scale = self._scale
         ok = self._admissible_all(points)
         if self.compiled:
@@ -220,11 +261,9 @@ class SafetyShield:
                 self.candidates, v_cmd, w_cmd, scale, ok, ttc, evading, self.config.escape_tolerance
             )
             if chosen < 0:  # unreachable while v_min <= 0 (a standing rotation is a candidate)
-                v, w = max(0.0, self.v_min), w_cmd
-            else:
-                self._evading = chosen if latest < math.inf or n_moving else None
-                v, w = float(self.candidates[chosen, 0]), float(self.candidates[chosen, 1])
-            return Decision(v, w, True, _metric(v, w, v_cmd, w_cmd, scale), n_moving)
+                return max(0.0, self.v_min), w_cmd
+            self._evading = chosen if latest < math.inf or n_moving else None
+            return float(self.candidates[chosen, 0]), float(self.candidates[chosen, 1])
         cost = (((self.candidates - (v_cmd, w_cmd)) / scale) ** 2).sum(axis=1)
         if ok.any():
             ttc = self._conflict_times(ok, moving)
@@ -239,7 +278,7 @@ class SafetyShield:
             v, w = float(self.candidates[i, 0]), float(self.candidates[i, 1])
         else:  # unreachable while v_min <= 0 (a standing rotation is a candidate)
             v, w = max(0.0, self.v_min), w_cmd
-        return Decision(v, w, True, _metric(v, w, v_cmd, w_cmd, scale), n_moving)
+        return v, w
 
     def _conflict_times(self, ok: NDArray[np.bool_], moving: MovingPoints) -> FloatArray:
         """:meth:`time_to_conflict` of every candidate marked ``ok`` (others: -inf)."""

@@ -12,7 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from prsa_cli.env.nav_env import MaplessNavEnv
-from prsa_cli.safety import SafetyShield, ShieldedPolicy, shield_for
+from prsa_cli.safety import SafetyShield, ShieldConfig, ShieldedPolicy, shield_for
 
 LIMITS = {"v_min": 0.0, "v_max": 0.5, "w_max": 0.8}
 
@@ -60,6 +60,30 @@ def test_a_wall_ahead_by_hand() -> None:
     far = shield.filter(np.full(190, 3.0), 0.5, 0.0)
     assert not far.intervened and (far.v, far.w) == (0.5, 0.0)
     assert shield.horizon(0.5) == pytest.approx(0.05)
+
+
+def test_a_robot_held_against_a_wall_turns_after_unstick_after_steps() -> None:
+    shield = _shield()
+    after = shield.config.unstick_after
+    # a wall 0.362 m ahead, where the robot crept to (0.1 m/s would end 0.352 m from it, < 0.36);
+    # beyond ±1.2 rad the left (larger beam indices) is open to 8 m, the right to 2 m
+    angles = shield.angles
+    ranges = np.clip(0.362 / np.maximum(np.cos(angles), 1e-6), 0.15, 8.0)
+    ranges[angles > 1.2] = 8.0
+    ranges[angles < -1.2] = 2.0
+    stops = [shield.filter(ranges, 0.5, 0.02) for _ in range(after)]
+    assert all(d.intervened and d.v == 0.0 and abs(d.w) < 0.1 for d in stops)  # closest: stand, barely turn
+    turned = [shield.filter(ranges, 0.5, 0.02) for _ in range(5)]
+    assert all((d.v, d.w) == (0.0, LIMITS["w_max"]) for d in turned)  # then turn in place, to the left
+    assert shield.filter(np.full(190, 8.0), 0.5, 0.0).intervened is False  # free again: the command passes
+    assert [shield.filter(ranges, 0.5, 0.02).w for _ in range(after)] == [d.w for d in stops]  # reset
+
+    right = _shield()  # a command that turns picks the direction, whatever the scan
+    for _ in range(after):
+        right.filter(ranges, 0.5, -0.3)
+    assert right.filter(ranges, 0.5, -0.3).w == -LIMITS["w_max"]
+    off = SafetyShield(n_beams=190, fov_deg=190.0, dt=0.1, config=ShieldConfig(unstick_after=0), **LIMITS)
+    assert all(abs(off.filter(ranges, 0.5, 0.02).w) < 0.1 for _ in range(3 * after))
 
 
 class FullSpeedAhead:
