@@ -245,9 +245,9 @@ def bench_train(
                     rounds=[round(x, 2) for x in measured[kind]],
                     ratio_vs_sb3=None if sb3 is None else round(medians[kind] / sb3, 3),
                     target_ratio=TARGETS.get(kind),
-                    gflop_per_update=round(work, 4),
-                    attained_gflop_s=round(work * medians[kind], 2),
-                    floor_steps_per_s=round(floor, 2),
+                    gflop_per_update=_significant(work),
+                    attained_gflop_s=_significant(work * medians[kind]),
+                    floor_steps_per_s=_significant(floor),
                     max_ratio_vs_sb3=None if sb3 is None else round(floor / sb3, 3),
                 )
             )
@@ -262,3 +262,10 @@ def bench_train(
         load_average_1min_after=round(os.getloadavg()[0], 2),
         results=rows,
     )
+
+
+def _significant(x: float, digits: int = 4) -> float:
+    """``x`` to ``digits`` significant digits. Fixed decimals lose the small values of tiny sizes
+    (hidden 16 on a loaded machine): an attained 0.25 GFLOP/s to two decimals is up to 2 % off
+    the product of the columns it comes from."""
+    return float(f"{x:.{digits}g}")
