@@ -69,7 +69,7 @@ class ShieldConfig:
     escape_tolerance: float = 0.3  # [s] when every candidate conflicts, last step's choice is kept while
     # its conflict comes at most this much earlier than the latest one
     unstick_after: int = 10  # [control steps] of commands replaced by a stop, after which the stop
-    # turns at full rate (0: never); see SafetyShield.filter
+    # turns at full rate (0: never); see "Deadlock" in the module docstring
 
 
 @dataclass(frozen=True)
