@@ -359,14 +359,7 @@ def collect_eval_sets(
     missing: list[Run] = []
     for run in trains:
         rid = run.info.run_id
-        variant = run.data.tags.get(tags.EVAL_VARIANT, "")  # shield / guidance, as the spec deploys it
-        mine = [
-            e
-            for e in evals
-            if e.data.tags.get(tags.SOURCE_RUN) == rid
-            and e.info.status == "FINISHED"
-            and e.data.tags.get(tags.EVAL_VARIANT, "") == variant
-        ]
+        mine = tags.deployed_evaluations(run, evals)
         covered: set[str] = set()
         for ev in mine:  # newest first
             for env in json.loads(ev.data.tags.get(tags.ENVS, "[]")):

@@ -106,7 +106,6 @@ def export_runs(
     if newest_evals:
         keep = newest_evaluations(chosen.values())
         chosen = {k: r for k, r in chosen.items() if r.data.tags.get(tags.RUN_TYPE) != "eval" or k in keep}
-        chosen = {k: r for k, r in chosen.items() if _ancestors_present(r, chosen)}
     if not chosen:
         raise InputError(
             f"--exp {experiment}: no finished run to export"
@@ -194,26 +193,20 @@ def _select(
 def newest_evaluations(runs: Iterable[Run]) -> set[str]:
     """The ids of the evaluation runs among ``runs`` that some table reads.
 
-    As :func:`prsa_cli.experiments.tables.collect_eval_sets` reads them: for each training run,
-    its FINISHED evaluations of the deployment its configuration declares, newest first, and of
-    those, each one that is the newest to cover some env. Older evaluations of the same envs,
+    As :func:`prsa_cli.experiments.tables.collect_eval_sets` reads them: of each training run's
+    :func:`~prsa_cli.tracking.runs.deployed_evaluations`, each one that is the newest to cover
+    some env. Older evaluations of the same envs,
     killed ones and those of another deployment (``prsa eval --shield on`` of a plain
     configuration) are what a table never shows.
     """
     runs = list(runs)
-    evals = sorted(
-        (r for r in runs if r.data.tags.get(tags.RUN_TYPE) == "eval" and r.info.status == "FINISHED"),
-        key=lambda r: (-r.info.start_time, r.info.run_id),
-    )
+    evals = [r for r in runs if r.data.tags.get(tags.RUN_TYPE) == "eval"]
     keep: set[str] = set()
     for train in runs:
         if train.data.tags.get(tags.RUN_TYPE) != "train":
             continue
-        rid, variant = train.info.run_id, train.data.tags.get(tags.EVAL_VARIANT, "")
         covered: set[str] = set()
-        for ev in evals:
-            if ev.data.tags.get(tags.SOURCE_RUN) != rid or ev.data.tags.get(tags.EVAL_VARIANT, "") != variant:
-                continue
+        for ev in tags.deployed_evaluations(train, evals):
             envs = set(json.loads(ev.data.tags.get(tags.ENVS, "[]")))
             if envs - covered:
                 keep.add(ev.info.run_id)

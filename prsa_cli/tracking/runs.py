@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import os
 import time
+from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -177,6 +178,21 @@ class RunRow:
             "parent": self.parent,
             "metrics": self.metrics,
         }
+
+
+def deployed_evaluations(train: Run, evals: Iterable[Run]) -> list[Run]:
+    """The FINISHED evaluations of training run ``train`` in the deployment its configuration
+    declares (shield / guidance: an evaluation with ``prsa eval --shield on`` of a plain
+    configuration is not one of them), newest first: what a table reads, env by env."""
+    rid, variant = train.info.run_id, train.data.tags.get(EVAL_VARIANT, "")
+    mine = [
+        e
+        for e in evals
+        if e.data.tags.get(SOURCE_RUN) == rid
+        and e.info.status == "FINISHED"
+        and e.data.tags.get(EVAL_VARIANT, "") == variant
+    ]
+    return sorted(mine, key=lambda r: (-r.info.start_time, r.info.run_id))
 
 
 def run_row(run: Run, now: float | None = None) -> RunRow:
