@@ -4,7 +4,9 @@ the IPAPRec input layer and the 1-D convolutional laser encoder (CLN).
 Speed note: on a 2-core CPU most of the time of a small-network update is per-op
 overhead, so the twin critics are one *ensemble*: each layer holds a stacked weight
 ``(n, in, out)`` and runs both critics in one ``torch.baddbmm``. Input encoders
-(IPAPRec, CLN) are ensembles too (one α per network; CLN as a grouped convolution).
+(IPAPRec, CLN) are ensembles too (one α per network; CLN's weights stored as one grouped
+convolution but run member by member, see :class:`CLNEncoder`). Every ensemble can run
+its first ``members`` networks only: TD3's actor step needs Q_1 alone.
 
 The actor's loss goes through the critics inside :func:`frozen`: their parameters do not
 require gradients there, so the loss back-propagates into the actions only and autograd
@@ -83,9 +85,9 @@ class IPAPRec(nn.Module):
         """The offsets α, shape ``(n,)``."""
         return IPAPREC_ALPHA_MIN + F.softplus(self.rho)
 
-    def forward(self, obs: Tensor) -> Tensor:
-        n, (B, _) = self.n, obs.shape
-        alpha = self.alpha().view(n, 1, 1)
+    def forward(self, obs: Tensor, members: int | None = None) -> Tensor:
+        n, (B, _) = members or self.n, obs.shape
+        alpha = self.alpha()[:n].view(n, 1, 1)
         rec = 1.0 / (obs[:, self.lo : self.hi].unsqueeze(0) + alpha)  # (n, B, hi-lo)
         head = obs[:, : self.lo].unsqueeze(0).expand(n, B, self.lo)
         tail = obs[:, self.hi :].unsqueeze(0).expand(n, B, obs.shape[1] - self.hi)
@@ -97,8 +99,13 @@ class CLNEncoder(nn.Module):
 
     The LiDAR slice of the observation is a 1-channel signal; 1-D convolutions
     (ReLU) turn it into ``channels[-1]`` feature maps, which are flattened and
-    concatenated with the rest of the observation. The ``n`` member networks run as one
-    grouped convolution (``groups=n``).
+    concatenated with the rest of the observation.
+
+    The ``n`` member networks' weights are stored as one grouped convolution
+    (``groups=n``; the layout of every checkpoint), but each member runs its own
+    ``conv1d`` on slices of them: on a CPU, oneDNN's grouped convolution took 1.5× as
+    long, forward and backward, as the members one by one (``docs/agents.md``, ITD3-CLN).
+    Both compute the same network; results agree to float32 rounding (tested).
     """
 
     def __init__(
@@ -125,15 +132,19 @@ class CLNEncoder(nn.Module):
         self.feature_dim = c_in * length
         self.out_dim = self.feature_dim + obs_dim - (hi - lo)
 
-    def forward(self, obs: Tensor) -> Tensor:
-        n, B = self.n, obs.shape[0]
-        x = obs[:, self.lo : self.hi].unsqueeze(1).expand(B, n, self.hi - self.lo)  # (B, n*1, L)
-        for conv in self.convs:
-            assert isinstance(conv, nn.Conv1d)
-            x = F.relu(F.conv1d(x, conv.weight, conv.bias, conv.stride, groups=n))
-        feats = x.reshape(B, n, -1).transpose(0, 1)  # (n, B, C*L')
+    def forward(self, obs: Tensor, members: int | None = None) -> Tensor:
+        n, B = members or self.n, obs.shape[0]
+        signal = obs[:, self.lo : self.hi].unsqueeze(1)  # (B, 1, L): the same input for every member
+        feats = []
+        for m in range(n):
+            x = signal
+            for conv in self.convs:
+                assert isinstance(conv, nn.Conv1d) and conv.bias is not None
+                rows = slice(m * conv.out_channels // self.n, (m + 1) * conv.out_channels // self.n)
+                x = F.relu(F.conv1d(x, conv.weight[rows], conv.bias[rows], conv.stride))
+            feats.append(x.flatten(1))  # (B, C*L'), channel-major as the grouped layout
         rest = torch.cat([obs[:, : self.lo], obs[:, self.hi :]], dim=1).unsqueeze(0).expand(n, B, -1)
-        return torch.cat([feats, rest], dim=-1)
+        return torch.cat([torch.stack(feats), rest], dim=-1)
 
 
 Encoder = IPAPRec | CLNEncoder
@@ -215,7 +226,11 @@ class EnsembleLinear(nn.Module):
         self.bias = nn.Parameter(torch.empty(n, 1, out_dim).uniform_(-bound, bound))
 
     def forward(self, x: Tensor) -> Tensor:
-        return torch.baddbmm(self.bias, x, self.weight)
+        """``x`` is (m, B, in) with m ≤ n: the first m members run."""
+        m = x.shape[0]
+        if m == self.weight.shape[0]:
+            return torch.baddbmm(self.bias, x, self.weight)
+        return torch.baddbmm(self.bias[:m], x, self.weight[:m])
 
 
 class EnsembleCritic(nn.Module):
@@ -231,12 +246,15 @@ class EnsembleCritic(nn.Module):
         widths = [in_dim, *hidden, 1]
         self.layers = nn.ModuleList(EnsembleLinear(n, a, b) for a, b in pairwise(widths))
 
-    def forward(self, obs: Tensor, act: Tensor) -> Tensor:
-        n, B = self.n, obs.shape[0]
+    def forward(self, obs: Tensor, act: Tensor, members: int | None = None) -> Tensor:
+        """Q_1..Q_m(s, a) for the first ``members`` critics (default: all n)."""
+        n, B = members or self.n, obs.shape[0]
+        if not 1 <= n <= self.n:
+            raise ValueError(f"members must be in [1, {self.n}], got {n}")
         if self.encoder is None:
             x = torch.cat([obs, act], dim=1).unsqueeze(0).expand(n, B, -1)
         else:
-            x = torch.cat([self.encoder(obs), act.unsqueeze(0).expand(n, B, -1)], dim=-1)
+            x = torch.cat([self.encoder(obs, n), act.unsqueeze(0).expand(n, B, -1)], dim=-1)
         last = len(self.layers) - 1
         for i, layer in enumerate(self.layers):
             x = layer(x)

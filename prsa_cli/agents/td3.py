@@ -122,9 +122,9 @@ class TD3:
 
         self.updates_done += 1
         if self.updates_done % c.policy_delay == 0:
-            with frozen(self.critic):  # the loss reaches the actor only: no critic weight gradients
-                q_pi = self.critic(batch.obs, self.actor(batch.obs))
-            loss_pi = -q_pi[0].mean()
+            with frozen(self.critic):  # Q_1 alone (TD3), and no critic weight gradients
+                q1_pi = self.critic(batch.obs, self.actor(batch.obs), members=1)
+            loss_pi = -q1_pi[0].mean()
             check_finite("losses/actor", loss_pi, update_index)
             self.actor_opt.zero_grad(set_to_none=True)
             loss_pi.backward()

@@ -10,7 +10,7 @@ import torch.nn.functional as F  # noqa: N812
 from pydantic import TypeAdapter, ValidationError
 
 from prsa_cli.agents.config import AgentConfig, IRSACConfig, SACConfig, TD3Config
-from prsa_cli.agents.networks import IPAPREC_ALPHA_MIN, CLNEncoder, IPAPRec
+from prsa_cli.agents.networks import IPAPREC_ALPHA_MIN, CLNEncoder, EnsembleCritic, IPAPRec
 
 ALPHA_MIN_F32 = float(torch.tensor(IPAPREC_ALPHA_MIN))  # the bound as float32 represents it
 
@@ -37,23 +37,36 @@ def test_ipaprec_alpha_is_learnable_and_bounded_below() -> None:
     assert math.isclose(float(layer.alpha().detach()[0]), 2.0, rel_tol=1e-6)
 
 
-def test_cln_grouped_convolution_equals_separate_networks() -> None:
+def test_cln_members_equal_the_grouped_convolution_they_are_stored_as() -> None:
+    """The encoder runs its members one by one; torch's grouped convolution over the stored
+    weights is the reference, forward and weight gradients (equal to float32 rounding: the
+    two paths may pick different oneDNN kernels)."""
     torch.manual_seed(0)
     enc = CLNEncoder(n_members=2, obs_dim=12, lidar_slice=(0, 10), channels=(3, 4), kernel=3, stride=2)
     obs = torch.randn(5, 12)
     out = enc(obs)
     assert out.shape == (2, 5, enc.out_dim) and enc.out_dim == 4 * 1 + 2  # L: 10 → 4 → 1
-    for k in range(2):
-        x = obs[:, None, :10]
-        for conv in enc.convs:
-            c_out = conv.out_channels // 2
-            c_in = conv.in_channels // 2
-            w = conv.weight[k * c_out : (k + 1) * c_out]
-            b = conv.bias[k * c_out : (k + 1) * c_out]
-            assert w.shape[1] == c_in
-            x = F.relu(F.conv1d(x, w, b, stride=2))
-        ref = torch.cat([x.flatten(1), obs[:, 10:]], dim=1)
-        torch.testing.assert_close(out[k], ref)
+    x = obs[:, None, :10].expand(5, 2, 10)
+    for conv in enc.convs:
+        x = F.relu(F.conv1d(x, conv.weight, conv.bias, stride=2, groups=2))
+    ref = torch.cat([x.reshape(5, 2, -1).transpose(0, 1), obs[:, 10:].expand(2, 5, 2)], dim=-1)
+    torch.testing.assert_close(out, ref)
+    grads = torch.autograd.grad(out.square().sum(), list(enc.parameters()))
+    ref_grads = torch.autograd.grad(ref.square().sum(), list(enc.parameters()))
+    for g, g_ref in zip(grads, ref_grads, strict=True):
+        torch.testing.assert_close(g, g_ref)
+    # the first member alone is the first slice of the full ensemble
+    torch.testing.assert_close(enc(obs, members=1), out[:1], rtol=0, atol=0)
+
+
+def test_critic_first_member_alone_equals_the_ensembles_first_row() -> None:
+    torch.manual_seed(1)
+    for encoder in (None, CLNEncoder(2, 12, (0, 10), (3, 4), 3, 2), IPAPRec(2, 12, (0, 10), 1.0)):
+        critic = EnsembleCritic(12, 2, (8, 8), encoder)
+        obs, act = torch.rand(6, 12), torch.rand(6, 2)
+        torch.testing.assert_close(critic(obs, act, members=1), critic(obs, act)[:1])
+    with pytest.raises(ValueError, match="members"):
+        critic(obs, act, members=3)
 
 
 def test_configs_forbid_extra_fields_and_check_ranges() -> None:
