@@ -29,8 +29,11 @@ is never traded: every candidate considered is admissible as above.
 command, on every step the shield stops it; when that command barely turns, the robot
 stands still until time runs out. So once ``unstick_after`` steps in a row ended in a
 replaced command with v = 0, the replacement turns in place at ``w_max``: towards the
-command's turn, or, when the command hardly turns, towards the side of the scan with more
-room, until the shield lets a command pass again (move_base's rotate recovery). A standing
+commands' mean turn over those steps, or, when they hardly turn, towards the side of the
+scan with more room, until the shield lets a command pass again (move_base's rotate
+recovery). The mean, not the last command: a policy wavering beside a corner may end its
+streak turning the other way, and a rotation against its intent is undone as soon as the
+policy turns in place itself (docs/safety.md, Deadlock). A standing
 rotation is admissible, so this trades nothing away.
 
 Assumptions (documented, not hidden): the scan is the robot's only knowledge, static
@@ -126,6 +129,7 @@ class SafetyShield:
         self._steps = 0
         self._evading: int | None = None  # the candidate chosen last step to get out of a conflict
         self._stopped = 0  # steps in a row the command was replaced by a stop
+        self._w_sum = 0.0  # [rad/s] the sum of the commands' ω over those steps
         self._turn = 0.0  # the direction of the recovery rotation, once it started (+1 left, -1 right)
 
     def reset(self) -> None:
@@ -134,7 +138,7 @@ class SafetyShield:
             self.tracker.reset()
         self._steps = 0
         self._evading = None
-        self._stopped, self._turn = 0, 0.0
+        self._stopped, self._w_sum, self._turn = 0, 0.0, 0.0
 
     def path(self, v: float, w: float) -> FloatArray:
         """(moving_samples, 2) [m] the centre at each instant of ``times`` when (v, w) is kept."""
@@ -221,7 +225,7 @@ class SafetyShield:
             self.time_to_conflict(v_cmd, w_cmd, moving) == math.inf
         ):
             self._evading = None
-            self._stopped, self._turn = 0, 0.0
+            self._stopped, self._w_sum, self._turn = 0, 0.0, 0.0
             return Decision(v_cmd, w_cmd, False, 0.0, n_moving)
         v, w = self._replacement(v_cmd, w_cmd, points, moving)
         v, w = self._unstick(v, w, w_cmd, scan)
@@ -232,14 +236,16 @@ class SafetyShield:
         still for ``unstick_after`` steps (see the module docstring)."""
         after = self.config.unstick_after
         if v > MIN_SPEED or after <= 0:
-            self._stopped, self._turn = 0, 0.0
+            self._stopped, self._w_sum, self._turn = 0, 0.0, 0.0
             return v, w
         self._stopped += 1
+        self._w_sum += w_cmd
         if self._stopped <= after:
             return v, w
         if self._turn == 0.0:
-            if abs(w_cmd) > 0.1 * self.w_max:
-                self._turn = math.copysign(1.0, w_cmd)
+            w_mean = self._w_sum / self._stopped
+            if abs(w_mean) > 0.1 * self.w_max:
+                self._turn = math.copysign(1.0, w_mean)
             else:  # beam 0 is the rightmost: the left half has the larger indices
                 half = len(scan) // 2
                 self._turn = 1.0 if float(scan[half:].sum()) >= float(scan[:half].sum()) else -1.0

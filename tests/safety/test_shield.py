@@ -82,6 +82,10 @@ def test_a_robot_held_against_a_wall_turns_after_unstick_after_steps() -> None:
     for _ in range(after):
         right.filter(ranges, 0.5, -0.3)
     assert right.filter(ranges, 0.5, -0.3).w == -LIMITS["w_max"]
+    wavering = _shield()  # the streak's mean turn decides, not its last command (maze, docs/safety.md)
+    commands = [0.3] * (after - 2) + [-0.1, -0.1]  # the last turn right, by more than 0.1 w_max
+    assert [wavering.filter(ranges, 0.5, w).v for w in commands] == [0.0] * after
+    assert wavering.filter(ranges, 0.5, -0.1).w == LIMITS["w_max"]  # left, as most of the streak
     off = SafetyShield(n_beams=190, fov_deg=190.0, dt=0.1, config=ShieldConfig(unstick_after=0), **LIMITS)
     assert all(abs(off.filter(ranges, 0.5, 0.02).w) < 0.1 for _ in range(3 * after))
 
