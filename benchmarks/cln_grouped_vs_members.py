@@ -16,7 +16,7 @@ import torch.nn.functional as F  # noqa: N812
 from torch import Tensor
 
 from prsa_cli.agents import networks
-from prsa_cli.agents.buffer import ReplayBatch
+from prsa_cli.agents.buffer import random_batch
 from prsa_cli.agents.config import TD3Config
 from prsa_cli.agents.td3 import TD3
 
@@ -43,17 +43,7 @@ def main() -> None:
     torch.set_num_threads(1)
     config = TD3Config(kind="td3", cln=True, lidar_slice=(0, 190), n_step=3, prioritized=True)
     agent = TD3(config, OBS_DIM, ACT_DIM, seed=0)
-    g = torch.Generator().manual_seed(0)
-    batch = ReplayBatch(
-        obs=torch.rand(BATCH, OBS_DIM, generator=g),
-        actions=torch.rand(BATCH, ACT_DIM, generator=g) * 2 - 1,
-        rewards=torch.randn(BATCH, generator=g),
-        next_obs=torch.rand(BATCH, OBS_DIM, generator=g),
-        terminated=torch.zeros(BATCH),
-        discounts=torch.full((BATCH,), 0.97),
-        weights=torch.ones(BATCH),
-        indices=torch.arange(BATCH),
-    )
+    batch = random_batch(BATCH, OBS_DIM, ACT_DIM, seed=0)
     forwards = {"grouped": grouped_forward, "members": networks.CLNEncoder.forward}
     rates: dict[str, list[float]] = {name: [] for name in forwards}
     for _ in range(args.rounds):

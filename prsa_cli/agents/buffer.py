@@ -41,6 +41,22 @@ class ReplayBatch(NamedTuple):
     indices: Tensor  # (B,) buffer rows, for priority updates
 
 
+def random_batch(batch_size: int, obs_dim: int, act_dim: int, seed: int = 0) -> ReplayBatch:
+    """A mini-batch of random transitions (uniform weights, no terminals, γ = 0.99): what
+    benchmarks and tests of an update need when the data's values do not matter."""
+    g = torch.Generator().manual_seed(seed)
+    return ReplayBatch(
+        obs=torch.randn(batch_size, obs_dim, generator=g),
+        actions=torch.rand(batch_size, act_dim, generator=g) * 2 - 1,
+        rewards=torch.randn(batch_size, generator=g),
+        next_obs=torch.randn(batch_size, obs_dim, generator=g),
+        terminated=torch.zeros(batch_size),
+        discounts=torch.full((batch_size,), 0.99),
+        weights=torch.ones(batch_size),
+        indices=torch.arange(batch_size),
+    )
+
+
 class _Pending(NamedTuple):
     obs: FloatArray
     action: FloatArray

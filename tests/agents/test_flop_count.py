@@ -7,26 +7,16 @@ weight-gradient matmuls (the critics are ``frozen`` there).
 
 from __future__ import annotations
 
-import torch
 from torch.utils.flop_counter import FlopCounterMode
 
-from prsa_cli.agents.buffer import ReplayBatch
-from prsa_cli.agents.config import SACConfig
+from prsa_cli.agents.buffer import ReplayBatch, random_batch
+from prsa_cli.agents.config import SACConfig, TD3Config
 from prsa_cli.agents.sac import SAC
+from prsa_cli.agents.td3 import TD3
 
 
 def _batch(B: int, obs_dim: int, act_dim: int) -> ReplayBatch:
-    g = torch.Generator().manual_seed(0)
-    return ReplayBatch(
-        obs=torch.randn(B, obs_dim, generator=g),
-        actions=torch.rand(B, act_dim, generator=g) * 2 - 1,
-        rewards=torch.randn(B, generator=g),
-        next_obs=torch.randn(B, obs_dim, generator=g),
-        terminated=torch.zeros(B),
-        discounts=torch.full((B,), 0.99),
-        weights=torch.ones(B),
-        indices=torch.arange(B),
-    )
+    return random_batch(B, obs_dim, act_dim, seed=0)
 
 
 def test_sac_update_flops_match_the_hand_count() -> None:
@@ -52,6 +42,37 @@ def test_sac_update_flops_match_the_hand_count() -> None:
             + 2 * critic  # ... backward into ã: input gradients of every layer, both members
             + actor  # ... actor backward: weight gradients
             + (h * h + h * 2 * a)  # ... actor backward: input gradients of layers 2 and 3
+        )
+    )
+    assert counter.get_total_flops() == expected
+
+
+def test_td3_actor_step_runs_q1_alone() -> None:
+    """TD3's actor loss is -Q_1(s, μ(s)): the actor step computes critic member 1 only."""
+    B, o, a, h = 16, 6, 2, 32
+    agent = TD3(TD3Config(actor_hidden=(h, h), critic_hidden=(h, h)), o, a, seed=0)
+    batch = _batch(B, o, a)
+    agent.update(batch, 0)  # policy_delay = 2: the second update has the actor step
+    counter = FlopCounterMode(display=False)
+    with counter:
+        agent.update(batch, 1)
+
+    actor = o * h + h * h + h * a  # MACs per sample of the deterministic actor
+    critic = (o + a) * h + h * h + h  # MACs per sample of one critic member
+    expected = (
+        2
+        * B
+        * (
+            actor  # target: μ̄(s')
+            + 2 * critic  # target: both target critics
+            + 2 * critic  # critic loss: forward, both members
+            + 2 * critic  # ... backward: weight gradients of both members
+            + 2 * (h * h + h)  # ... backward: input gradients of layers 2 and 3
+            + actor  # actor loss: μ(s)
+            + critic  # ... Q_1(s, μ(s)): one member forward, frozen weights
+            + critic  # ... backward into μ(s): input gradients of every layer of that member
+            + actor  # ... actor backward: weight gradients
+            + (h * h + h * a)  # ... actor backward: input gradients of layers 2 and 3
         )
     )
     assert counter.get_total_flops() == expected
