@@ -140,6 +140,16 @@ class SafetyShield:
         self._evading = None
         self._stopped, self._w_sum, self._turn = 0, 0.0, 0.0
 
+    @property
+    def stops_in_a_row(self) -> int:
+        """Steps in a row that ended in a command replaced by a stop (the deadlock count)."""
+        return self._stopped
+
+    @property
+    def rotation(self) -> float:
+        """The deadlock rotation's direction once it started: +1 left, -1 right, 0 none."""
+        return self._turn
+
     def path(self, v: float, w: float) -> FloatArray:
         """(moving_samples, 2) [m] the centre at each instant of ``times`` when (v, w) is kept."""
         t = self.times
