@@ -377,12 +377,23 @@ def plan_jobs(
     overrides: Sequence[str] = (),
     learning_starts: int | None = None,
 ) -> list[LearnJob]:
-    """One job per (seed, agent), seed-major, so agents and peers run side by side."""
-    exp, name = PEER_ENV
+    """One job per (seed, agent), seed-major, so agents and peers run side by side.
+
+    ``overrides`` apply to our agents only; each is resolved against every chosen agent's own
+    configuration first (an ``algorithm`` key of TD3 is no key of SAC's), so a bad one fails
+    here, before any training. The peers' update frequency is our first chosen agent's (with
+    the overrides), or the paper's configuration's when only peers run (then without any).
+    """
     from prsa_cli.experiments.spec import load_experiment
 
-    spec = load_experiment(spec_path, exp, overrides=list(overrides), seeds=[seeds[0]], configurations=[name])
-    train_every = int(spec.runs()[0].configuration.algorithm.train_every)  # type: ignore[union-attr]
+    ours = [a for a in agents if a in OURS]
+    train_every = 0
+    for agent in ours or ["irsac"]:
+        exp, name = OURS[agent]
+        spec = load_experiment(
+            spec_path, exp, overrides=list(overrides), seeds=[seeds[0]], configurations=[name]
+        )
+        train_every = train_every or int(spec.runs()[0].configuration.algorithm.train_every)  # type: ignore[union-attr]
     return [
         LearnJob(
             agent=agent,

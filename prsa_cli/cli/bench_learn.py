@@ -63,15 +63,22 @@ def bench_learn_command(
     as_json: Annotated[bool, typer.Option("--json", help="Print JSON instead of tables.")] = False,
 ) -> None:
     """Train each agent per seed, evaluate every N steps on `train`, report time to SR 0.8 / 0.9."""
-    from prsa_cli.bench.learn import SMOKE, bench_learn, plan_jobs
+    from prsa_cli.bench.learn import OURS, SMOKE, bench_learn, plan_jobs
 
     chosen = _agents(agents)
     seed_list = sorted(set(int_list(seeds, "--seeds", minimum=0, example="0,1,2")))
     extra = list(overrides or [])
+    if extra and not any(a in OURS for a in chosen):
+        raise input_error(
+            None,
+            "--set",
+            "--set changes our agents' configuration, and --agents names none of them",
+            "add irsac, sac or itd3 to --agents, or drop --set (the peers keep their own defaults)",
+        )
     if smoke:
         steps, peer_steps = SMOKE["steps"], SMOKE["steps"]
         eval_every, episodes = SMOKE["eval_every"], SMOKE["eval_episodes"]
-    steps = steps or _spec_budget(spec, extra, seed_list[0])
+    steps = steps or _spec_budget(spec, extra, seed_list[0], chosen)
     planned = plan_jobs(
         chosen,
         seed_list,
@@ -113,11 +120,15 @@ def _agents(text: str) -> list[str]:
     return chosen
 
 
-def _spec_budget(spec: Path, overrides: list[str], seed: int) -> int:
-    """The spec's own training budget (resolving it validates the file and the overrides, too)."""
+def _spec_budget(spec: Path, overrides: list[str], seed: int, agents: list[str]) -> int:
+    """The spec's own training budget: that of our first chosen agent's configuration (the
+    paper's, ``table4/prsa``, when only peers run). Resolving it validates the overrides too."""
+    from prsa_cli.bench.learn import OURS
     from prsa_cli.experiments.spec import load_experiment
 
-    resolved = load_experiment(spec, "table4", overrides=overrides, seeds=[seed], configurations=["prsa"])
+    ours = [a for a in agents if a in OURS]
+    exp, name = OURS[ours[0]] if ours else OURS["irsac"]
+    resolved = load_experiment(spec, exp, overrides=overrides, seeds=[seed], configurations=[name])
     return resolved.runs()[0].configuration.training.total_steps
 
 

@@ -8,8 +8,11 @@ from pathlib import Path
 import pytest
 from typer.testing import CliRunner
 
-from prsa_cli.bench.learn import EvalPoint, LearnRun, first_crossing, summarize
+from prsa_cli.bench.learn import EvalPoint, LearnRun, first_crossing, plan_jobs, summarize
 from prsa_cli.cli.app import app
+from prsa_cli.errors import InputError
+
+SPEC = Path(__file__).resolve().parents[2] / "experiments.toml"
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -106,6 +109,23 @@ def test_bench_learn_refuses_bad_agents_and_seeds() -> None:
     assert bad.exit_code == 2 and "ppo" in bad.output and "Traceback" not in bad.output
     bad = CliRunner().invoke(app, ["bench", "learn", "--seeds", "a,b", "--smoke"])
     assert bad.exit_code == 2 and "--seeds" in bad.output
+
+
+def test_set_is_checked_against_each_chosen_agents_own_configuration() -> None:
+    """A TD3 key is valid for itd3 alone; with only peers chosen, --set has nothing to change."""
+    ok = plan_jobs(["itd3"], [0], steps=100, peer_steps=100, eval_every=50, eval_episodes=1,
+                   spec_path=SPEC, overrides=["algorithm.exploration_noise=0.3"])  # fmt: skip
+    assert [j.agent for j in ok] == ["itd3"] and ok[0].overrides == ["algorithm.exploration_noise=0.3"]
+    with pytest.raises(InputError, match="exploration_noise"):
+        plan_jobs(["irsac", "itd3"], [0], steps=100, peer_steps=100, eval_every=50, eval_episodes=1,
+                  spec_path=SPEC, overrides=["algorithm.exploration_noise=0.3"])  # fmt: skip
+    bad = CliRunner().invoke(app, ["bench", "learn", "--agents", "itd3", "--seeds", "0", "--steps", "100",
+                                   "--set", "algorithm.not_a_key=1"])  # fmt: skip
+    assert bad.exit_code == 2 and "not_a_key" in bad.output and "Traceback" not in bad.output
+    peers_only = CliRunner().invoke(
+        app, ["bench", "learn", "--agents", "sb3_sac", "--set", "algorithm.cln=false"]
+    )
+    assert peers_only.exit_code == 2 and "--set" in peers_only.output and "Traceback" not in peers_only.output
 
 
 @pytest.mark.timeout(120)
