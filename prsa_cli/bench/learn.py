@@ -107,6 +107,7 @@ class PeerRatio(BaseModel):
 class LearnBenchResult(BaseModel):
     env: str
     spec: str
+    overrides: list[str] = Field(default_factory=list)  # --set KEY=VALUE our agents trained with
     steps: dict[str, int]
     eval_every: int
     eval_episodes: int
@@ -455,6 +456,7 @@ def bench_learn(
     return LearnBenchResult(
         env="prsa/MaplessNav-v0 (world train, prsa, r1, T_max 500; itd3: raw, r3)",
         spec=first.spec_path,
+        overrides=list(first.overrides),
         steps={j.agent: j.steps for j in jobs_to_run},
         eval_every=first.eval_every,
         eval_episodes=first.eval_episodes,

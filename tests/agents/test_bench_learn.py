@@ -81,14 +81,14 @@ def test_a_seed_that_falls_back_below_the_bar_fails_the_end_condition() -> None:
 def test_bench_learn_smoke_runs_every_default_agent_side_by_side(tmp_path: Path, monkeypatch) -> None:
     monkeypatch.chdir(REPO)  # the default --spec is ./experiments.toml
     out = tmp_path / "learn.json"
-    result = CliRunner().invoke(
-        app, ["bench", "learn", "--smoke", "--seeds", "0", "--jobs", "2", "--out", str(out), "--json"]
-    )
+    args = ["bench", "learn", "--smoke", "--seeds", "0", "--jobs", "2", "--out", str(out), "--json"]
+    result = CliRunner().invoke(app, [*args, "--set", "algorithm.log_every=50"])
     assert result.exit_code == 0, result.output
     doc = json.loads(result.stdout)
     assert doc == json.loads(out.read_text())
     assert doc["smoke"] is True and doc["jobs"] == 2 and doc["threads_per_job"] == 1
     assert doc["train_every"] == 2  # the peers are given our update frequency
+    assert doc["overrides"] == ["algorithm.log_every=50"]  # the result says what it measured
     runs = {r["agent"]: r for r in doc["runs"]}
     assert set(runs) == {"irsac", "sac", "sb3_sac", "sbx_sac"}
     for run in runs.values():
