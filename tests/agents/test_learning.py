@@ -1,4 +1,4 @@
-"""SAC learns a standard gymnasium continuous-control task (generic Box interface).
+"""SAC and TD3 learn a standard gymnasium continuous-control task (generic Box interface).
 
 Task and budget (documented in docs/agents.md): Pendulum-v1, SAC with two 64-unit
 layers, lr 1e-3, 1000 random warm-up steps, 7000 env steps in all (one update per step,
@@ -17,7 +17,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from prsa_cli.agents.config import SACConfig
+from prsa_cli.agents.config import SACConfig, TD3Config
 from prsa_cli.agents.trainer import AgentPolicy, Callback, Trainer
 
 
@@ -79,4 +79,43 @@ def test_sac_learns_pendulum() -> None:
         assert curve[1000] < -700, (seed, curve)  # the untrained policy is bad ...
         assert alpha < 1.0  # α was tuned down
         learnt.append(statistics.median([curve[5000], curve[6000], curve[7000]]) >= -300)  # ... and it learns
+    assert sum(learnt) >= 2, learnt
+
+
+def _td3_curve(seed: int) -> dict[int, float]:
+    """TD3 with ITD3-CLN's replay options (3-step returns, prioritized replay) and the SAC
+    test's budget: mean evaluation return every 1000 steps."""
+    cfg = TD3Config(
+        actor_hidden=(64, 64),
+        critic_hidden=(64, 64),
+        lr_actor=1e-3,
+        lr_critic=1e-3,
+        batch_size=256,
+        learning_starts=1000,
+        train_every=1,
+        threads=1,
+        log_every=500,
+        n_step=3,
+        prioritized=True,
+    )
+    trainer = Trainer(lambda: gym.make("Pendulum-v1"), cfg, seed=seed, total_steps=7000)
+    eval_env = gym.make("Pendulum-v1")
+    curve: dict[int, float] = {}
+    for step in range(1000, 7001, 1000):
+        trainer.run(until=step)
+        curve[step] = _mean_return(trainer, eval_env)
+    return curve
+
+
+@pytest.mark.slow
+def test_td3_learns_pendulum() -> None:
+    """The same rule as SAC's: 2 of 3 seeds at a median ≥ -300 over 5000-7000 steps. In
+    development plain TD3 (1-step, uniform replay) gave medians -160 / -210 / -609 for seeds
+    0 / 1 / 2, and this configuration -149 for seed 0. It backs docs/tuning/itd3-cln.md: TD3
+    learns a standard task, so ITD3-CLN's failure on the raw scan is not a broken TD3."""
+    learnt = []
+    for seed in (0, 1, 2):
+        curve = _td3_curve(seed)
+        assert curve[1000] < -700, (seed, curve)
+        learnt.append(statistics.median([curve[5000], curve[6000], curve[7000]]) >= -300)
     assert sum(learnt) >= 2, learnt
