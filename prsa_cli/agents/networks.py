@@ -103,8 +103,9 @@ class CLNEncoder(nn.Module):
 
     The ``n`` member networks' weights are stored as one grouped convolution
     (``groups=n``; the layout of every checkpoint), but each member runs its own
-    ``conv1d`` on slices of them: on a CPU, oneDNN's grouped convolution took 1.5× as
-    long, forward and backward, as the members one by one (``docs/agents.md``, ITD3-CLN).
+    ``conv1d`` on slices of them: on this project's 2-core AMD EPYC, the TD3 update ran
+    1.12× faster so (``benchmarks/cln_grouped_vs_members.py``; docs/agents.md, ITD3-CLN,
+    where another CPU measured the opposite).
     Both compute the same network; results agree to float32 rounding (tested).
     """
 
@@ -226,10 +227,8 @@ class EnsembleLinear(nn.Module):
         self.bias = nn.Parameter(torch.empty(n, 1, out_dim).uniform_(-bound, bound))
 
     def forward(self, x: Tensor) -> Tensor:
-        """``x`` is (m, B, in) with m ≤ n: the first m members run."""
+        """``x`` is (m, B, in) with m ≤ n: the first m members run (slices are views)."""
         m = x.shape[0]
-        if m == self.weight.shape[0]:
-            return torch.baddbmm(self.bias, x, self.weight)
         return torch.baddbmm(self.bias[:m], x, self.weight[:m])
 
 

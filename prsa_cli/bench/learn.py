@@ -388,13 +388,12 @@ def plan_jobs(
     from prsa_cli.experiments.spec import load_experiment
 
     ours = [a for a in agents if a in OURS]
-    train_every = 0
-    for agent in ours or ["irsac"]:
-        exp, name = OURS[agent]
-        spec = load_experiment(
-            spec_path, exp, overrides=list(overrides), seeds=[seeds[0]], configurations=[name]
-        )
-        train_every = train_every or int(spec.runs()[0].configuration.algorithm.train_every)  # type: ignore[union-attr]
+    resolved = [(OURS[agent], list(overrides)) for agent in ours] or [(OURS["irsac"], [])]
+    specs = [  # resolving each validates the overrides against that agent's own configuration
+        load_experiment(spec_path, exp, overrides=sets, seeds=[seeds[0]], configurations=[name])
+        for (exp, name), sets in resolved
+    ]
+    train_every = int(specs[0].runs()[0].configuration.algorithm.train_every)  # type: ignore[union-attr]
     return [
         LearnJob(
             agent=agent,

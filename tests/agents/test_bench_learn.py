@@ -12,9 +12,8 @@ from prsa_cli.bench.learn import EvalPoint, LearnRun, first_crossing, plan_jobs,
 from prsa_cli.cli.app import app
 from prsa_cli.errors import InputError
 
-SPEC = Path(__file__).resolve().parents[2] / "experiments.toml"
-
 REPO = Path(__file__).resolve().parents[2]
+SPEC = REPO / "experiments.toml"
 
 
 def _run(agent: str, seed: int, curve: list[tuple[int, float, float]]) -> LearnRun:

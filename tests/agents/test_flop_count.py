@@ -9,14 +9,10 @@ from __future__ import annotations
 
 from torch.utils.flop_counter import FlopCounterMode
 
-from prsa_cli.agents.buffer import ReplayBatch, random_batch
+from prsa_cli.agents.buffer import random_batch
 from prsa_cli.agents.config import SACConfig, TD3Config
 from prsa_cli.agents.sac import SAC
 from prsa_cli.agents.td3 import TD3
-
-
-def _batch(B: int, obs_dim: int, act_dim: int) -> ReplayBatch:
-    return random_batch(B, obs_dim, act_dim, seed=0)
 
 
 def test_sac_update_flops_match_the_hand_count() -> None:
@@ -24,7 +20,7 @@ def test_sac_update_flops_match_the_hand_count() -> None:
     agent = SAC(SACConfig(actor_hidden=(h, h), critic_hidden=(h, h)), o, a, seed=0)
     counter = FlopCounterMode(display=False)
     with counter:
-        agent.update(_batch(B, o, a), 0)
+        agent.update(random_batch(B, o, a), 0)
 
     actor = o * h + h * h + h * 2 * a  # MACs per sample of one actor pass (μ and log σ head)
     critic = (o + a) * h + h * h + h  # MACs per sample of one critic member
@@ -51,7 +47,7 @@ def test_td3_actor_step_runs_q1_alone() -> None:
     """TD3's actor loss is -Q_1(s, μ(s)): the actor step computes critic member 1 only."""
     B, o, a, h = 16, 6, 2, 32
     agent = TD3(TD3Config(actor_hidden=(h, h), critic_hidden=(h, h)), o, a, seed=0)
-    batch = _batch(B, o, a)
+    batch = random_batch(B, o, a)
     agent.update(batch, 0)  # policy_delay = 2: the second update has the actor step
     counter = FlopCounterMode(display=False)
     with counter:

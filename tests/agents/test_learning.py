@@ -59,13 +59,19 @@ def _learning_curve(seed: int) -> tuple[dict[int, float], float, int]:
     )
     log = _Metrics()
     trainer = Trainer(lambda: gym.make("Pendulum-v1"), cfg, seed=seed, total_steps=7000, callbacks=[log])
+    curve, n_updates = _evaluated_every_1000_steps(trainer)
+    return curve, log.metrics[-1]["charts/alpha"], n_updates
+
+
+def _evaluated_every_1000_steps(trainer: Trainer) -> tuple[dict[int, float], int]:
+    """Train to 7000 steps, with the mean evaluation return every 1000; and the updates done."""
     eval_env = gym.make("Pendulum-v1")
     curve: dict[int, float] = {}
     for step in range(1000, 7001, 1000):
         result = trainer.run(until=step)
         curve[step] = _mean_return(trainer, eval_env)
     assert result.status == "completed"
-    return curve, log.metrics[-1]["charts/alpha"], result.n_updates
+    return curve, result.n_updates
 
 
 @pytest.mark.slow
@@ -99,12 +105,7 @@ def _td3_curve(seed: int) -> dict[int, float]:
         prioritized=True,
     )
     trainer = Trainer(lambda: gym.make("Pendulum-v1"), cfg, seed=seed, total_steps=7000)
-    eval_env = gym.make("Pendulum-v1")
-    curve: dict[int, float] = {}
-    for step in range(1000, 7001, 1000):
-        trainer.run(until=step)
-        curve[step] = _mean_return(trainer, eval_env)
-    return curve
+    return _evaluated_every_1000_steps(trainer)[0]
 
 
 @pytest.mark.slow
