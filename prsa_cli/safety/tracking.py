@@ -13,7 +13,11 @@ coming from the side is cut by the field's edge just before it arrives). A clust
 speed is at least ``min_speed`` and whose velocity has a component towards the robot of at
 least ``min_closing_speed`` (0: it is not moving away) is **closing in**; its points are
 handed to the shield with that velocity, to be extrapolated at it. A moving cluster that
-leaves the field of view is remembered, and extrapolated, for ``memory`` seconds.
+leaves the field of view is remembered, and extrapolated, for ``memory`` seconds. A closing
+cluster cut by the edge of the field is continued beyond the edge by phantom points over
+``edge_extent`` metres of arc, at the edge beam's range: the part of an object outside the
+field is what reaches a robot standing beside its path. The ghost of such a cluster keeps
+its phantoms.
 
 Assumptions (docs/safety.md): obstacles keep their velocity over the shield's horizon;
 the pose comes from odometry and is exact between two scans (a drift of d metres per
@@ -44,11 +48,16 @@ class TrackerConfig:
     max_speed: float = (
         1.0  # [m/s] a centroid that seems faster jumped (the cluster split or merged): a new track
     )
-    min_speed: float = 0.1  # [m/s] slower clusters are read as static (centroid noise)
+    min_speed: float = 0.15  # [m/s] slower clusters are read as static (centroid noise: the visible
+    # part of a box changes as the robot passes it; at 0.1 one read at 0.11 m/s stopped a robot that
+    # an obstacle then hit from behind, docs/safety.md)
     min_closing_speed: float = 0.0  # [m/s] clusters moving away faster than this are not extrapolated
     # (0.1 missed obstacles passing at an angle, which still clip the robot: docs/safety.md)
     smoothing: float = 0.5  # weight of the newest velocity measurement (exponential average)
-    memory: float = 2.0  # [s] a moving object that left the field of view is extrapolated this long
+    memory: float = 4.0  # [s] a moving object that left the field of view is extrapolated this long
+    edge_extent: float = 0.6  # [m] a closing cluster cut by the field's edge is continued beyond the
+    # edge by phantom points over this arc length (denv0's widest moving obstacle); 0: no phantoms
+    edge_spacing: float = 0.05  # [m] between phantom points along that arc
 
 
 @dataclass(frozen=True)
@@ -128,6 +137,7 @@ class MovingObstacleTracker:
         self._measured = measured_now
         self._ranges, self._pose, self._clusters = ranges, (x, y, yaw), clusters
         closing = self._closing(clusters, ranges, centroids, velocities, (x, y), (c, s))
+        closing = _join(closing, self._edge_phantoms())
         return _join(closing, self._ghost_points(time, (x, y), (c, s)))
 
     def _update_compiled(
@@ -155,7 +165,55 @@ class MovingObstacleTracker:
             if n_p
             else MovingPoints.none()
         )
+        closing = _join(closing, self._edge_phantoms())
         return _join(closing, self._ghost_points(time, (x, y), (math.cos(yaw), math.sin(yaw))))
+
+    def _edge_phantoms(self) -> MovingPoints:
+        """Phantom points for the unseen part of each closing cluster cut by the field's edge.
+
+        An object at the edge of the field shows only the part inside it; the rest, which is
+        what reaches a robot standing beside its path, is outside (docs/safety.md, D2). So the
+        cluster is continued beyond the edge at the edge beam's range, over ``edge_extent``
+        metres of arc, and the phantoms move with the cluster's velocity.
+        """
+        cfg = self.config
+        n = len(self._ranges)
+        if cfg.edge_extent <= 0.0 or not len(self._velocities) or n == 0:
+            return MovingPoints.none()
+        x, y, yaw = self._pose
+        c, s = math.cos(yaw), math.sin(yaw)
+        closing = _closing_mask(self._centroids, self._velocities, (x, y), cfg)
+        points, vels = [], []
+        for k in np.flatnonzero(closing):
+            a, b = (int(v) for v in self._clusters[k])
+            local = self._phantoms_of(a, b, self._ranges)
+            if not len(local):
+                continue
+            vel = self._velocities[k]
+            v_robot = np.array([c * vel[0] + s * vel[1], -s * vel[0] + c * vel[1]])
+            points.append(local)
+            vels.append(np.broadcast_to(v_robot, local.shape))
+        if not points:
+            return MovingPoints.none()
+        return MovingPoints(np.concatenate(points), np.ascontiguousarray(np.concatenate(vels)))
+
+    def _phantoms_of(self, a: int, b: int, ranges: FloatArray) -> FloatArray:
+        """(k, 2) [m] robot frame: the continuation of cluster [a, b) beyond the field's edge."""
+        cfg, n = self.config, len(ranges)
+        if cfg.edge_extent <= 0.0 or not (a == 0 or b == n):
+            return np.zeros((0, 2))
+        half_fov = math.atan2(float(self.sin[-1]), float(self.cos[-1]))  # the last beam's bearing
+        step = half_fov - math.atan2(float(self.sin[-2]), float(self.cos[-2]))  # between beams
+        out = []
+        for edge, beam, sign in ((a == 0, 0, -1.0), (b == n, n - 1, 1.0)):
+            if not edge:
+                continue
+            r = float(ranges[beam])
+            count = max(1, math.ceil(cfg.edge_extent / cfg.edge_spacing))
+            arc = min(cfg.edge_extent / max(r, 1e-6), math.pi - half_fov)  # not round the back
+            bearings = sign * (half_fov + step + np.linspace(0.0, arc, count))
+            out.append(np.stack([r * np.cos(bearings), r * np.sin(bearings)], axis=1))
+        return np.concatenate(out)
 
     def _remember_the_unseen(
         self, seen_again: NDArray[np.bool_], time: float, pose: tuple[float, float, float]
@@ -183,7 +241,9 @@ class MovingObstacleTracker:
         x, y, yaw = self._pose
         c, s = math.cos(yaw), math.sin(yaw)
         r = self._ranges[a:b]
-        lx, ly = r * self.cos[a:b], r * self.sin[a:b]
+        local = np.stack([r * self.cos[a:b], r * self.sin[a:b]], axis=1)
+        local = np.concatenate([local, self._phantoms_of(int(a), int(b), self._ranges)])
+        lx, ly = local[:, 0], local[:, 1]
         return np.stack([x + c * lx - s * ly, y + s * lx + c * ly], axis=1)
 
     def _ghost_points(
@@ -213,13 +273,7 @@ class MovingObstacleTracker:
         c, s = rotation
         if not velocities.any():
             return MovingPoints.none()
-        towards = np.asarray(robot) - centroids
-        distance = np.maximum(np.hypot(towards[:, 0], towards[:, 1]), 1e-9)
-        cfg = self.config
-        speed = np.hypot(velocities[:, 0], velocities[:, 1])
-        closing = (speed >= cfg.min_speed) & (
-            (velocities * towards).sum(axis=1) / distance >= cfg.min_closing_speed
-        )
+        closing = _closing_mask(centroids, velocities, robot, self.config)
         points, vels = [], []
         for k in np.flatnonzero(closing):
             (a, b), vel = clusters[k], velocities[k]
@@ -259,6 +313,19 @@ class _Ghost:
     points: FloatArray  # (n, 2) odometry frame when last seen [m]
     velocity: FloatArray  # (2,) [m/s]
     seen: float  # [s]
+
+
+def _closing_mask(
+    centroids: FloatArray, velocities: FloatArray, robot: tuple[float, float], cfg: TrackerConfig
+) -> NDArray[np.bool_]:
+    """Which clusters are closing in: fast enough, and not moving away from the robot faster than
+    ``min_closing_speed`` (the numpy reference of the test in ``closing_points_kernel``)."""
+    towards = np.asarray(robot) - centroids
+    distance = np.maximum(np.hypot(towards[:, 0], towards[:, 1]), 1e-9)
+    speed = np.hypot(velocities[:, 0], velocities[:, 1])
+    return np.asarray(
+        (speed >= cfg.min_speed) & ((velocities * towards).sum(axis=1) / distance >= cfg.min_closing_speed)
+    )
 
 
 def _join(a: MovingPoints, b: MovingPoints) -> MovingPoints:

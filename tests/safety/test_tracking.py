@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 
 from prsa_cli.env.nav_env import MaplessNavEnv
 from prsa_cli.safety import SafetyShield, shield_for
-from prsa_cli.safety.tracking import MovingObstacleTracker, MovingPoints
+from prsa_cli.safety.tracking import MovingObstacleTracker, MovingPoints, TrackerConfig
 
 FOV = math.radians(190.0)
 ANGLES = np.linspace(-FOV / 2, FOV / 2, 190)
@@ -73,8 +73,60 @@ def test_an_object_that_leaves_the_field_of_view_is_remembered() -> None:
     # the robot turns 150 degrees to the right: the object is now behind it, out of sight
     seen = tracker.update(np.full(len(ANGLES), 8.0), (0.0, 0.0, -math.radians(150.0)), 0.6)
     assert len(seen.points) > 0
-    later = tracker.update(np.full(len(ANGLES), 8.0), (0.0, 0.0, -math.radians(150.0)), 3.0)
-    assert len(later.points) == 0  # forgotten after the memory (2 s)
+    memory = TrackerConfig().memory
+    later = tracker.update(np.full(len(ANGLES), 8.0), (0.0, 0.0, -math.radians(150.0)), 0.6 + memory)
+    assert len(later.points) == 0  # forgotten after the memory (seen last at 0.5 s)
+
+
+def _cut_by_the_edge(config: TrackerConfig) -> tuple[MovingObstacleTracker, MovingPoints, np.ndarray]:
+    """A disc (0.3 m) closing in at 0.4 m/s on a bearing of -75°: wholly in view at 1.5 m, cut
+    by the field's right edge (-95°) from about 0.8 m on. Returns the tracker, its last output
+    and the last scan."""
+    tracker = MovingObstacleTracker(np.cos(ANGLES), np.sin(ANGLES), config)
+    unit = np.array([math.cos(math.radians(-75.0)), math.sin(math.radians(-75.0))])
+    seen, ranges = MovingPoints.none(), np.zeros(0)
+    for k in range(20):
+        ranges = _disc_scan(tuple((1.5 - 0.04 * k) * unit), 0.3)
+        seen = tracker.update(ranges, (0.0, 0.0, 0.0), 0.1 * k)
+    assert ranges[0] < 8.0  # the disc reaches the edge beam: seen only in part
+    return tracker, seen, ranges
+
+
+def test_an_object_cut_by_the_edge_of_the_field_is_continued_beyond_it() -> None:
+    extent, spacing = 0.6, 0.05
+    _, seen, ranges = _cut_by_the_edge(TrackerConfig(edge_extent=extent, edge_spacing=spacing))
+    bearings = np.arctan2(seen.points[:, 1], seen.points[:, 0])
+    beyond = bearings < ANGLES[0]  # outside the field, on the right
+    phantoms = seen.points[beyond]
+    assert len(phantoms) == math.ceil(extent / spacing)  # 12 points over 0.6 m of arc
+    r = np.hypot(phantoms[:, 0], phantoms[:, 1])
+    np.testing.assert_allclose(r, ranges[0])  # at the edge beam's range
+    arc = r[0] * (bearings[beyond].max() - bearings[beyond].min())
+    assert arc == pytest.approx(extent, rel=1e-9)
+    # they move with the object (≈ 0.4 m/s towards the robot, along the -75° bearing)
+    visible_velocity = seen.velocities[~beyond][0]
+    np.testing.assert_allclose(seen.velocities[beyond], np.broadcast_to(visible_velocity, phantoms.shape))
+    towards_robot = -0.4 * np.array([math.cos(math.radians(-75.0)), math.sin(math.radians(-75.0))])
+    assert math.dist(visible_velocity, towards_robot) < 0.1
+    _, without, _ = _cut_by_the_edge(TrackerConfig(edge_extent=0.0))
+    assert not (np.arctan2(without.points[:, 1], without.points[:, 0]) < ANGLES[0]).any()
+    assert len(without.points) == int((~beyond).sum())  # the visible points are the same either way
+
+
+def test_a_standing_object_at_the_edge_gets_no_phantoms() -> None:
+    tracker = _tracker()
+    centre = (0.9 * math.cos(math.radians(-85.0)), 0.9 * math.sin(math.radians(-85.0)))
+    for k in range(6):  # a pillar cut by the field's edge, the robot standing
+        seen = tracker.update(_disc_scan(centre, 0.3), (0.0, 0.0, 0.0), 0.1 * k)
+        assert len(seen.points) == 0
+
+
+def test_the_ghost_of_an_object_cut_by_the_edge_keeps_its_phantoms() -> None:
+    config = TrackerConfig(edge_extent=0.6, edge_spacing=0.05)
+    tracker, seen, _ = _cut_by_the_edge(config)
+    # the robot turns 120 degrees to the left: the object is now behind it, out of sight
+    ghost = tracker.update(np.full(len(ANGLES), 8.0), (0.0, 0.0, math.radians(120.0)), 2.0)
+    assert len(ghost.points) == len(seen.points)  # its last view and the 12 phantoms
 
 
 def test_tracked_velocities_match_the_simulators() -> None:
