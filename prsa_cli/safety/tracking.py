@@ -177,14 +177,18 @@ class MovingObstacleTracker:
         metres of arc, and the phantoms move with the cluster's velocity.
         """
         cfg = self.config
-        n = len(self._ranges)
-        if cfg.edge_extent <= 0.0 or not len(self._velocities) or n == 0:
+        n, m = len(self._ranges), len(self._velocities)
+        if cfg.edge_extent <= 0.0 or m == 0 or n == 0:
+            return MovingPoints.none()
+        # clusters are in beam order: only the first can start at beam 0, only the last end at n
+        at_edge = sorted({k for k in (0, m - 1) if self._clusters[k][0] == 0 or self._clusters[k][1] == n})
+        if not at_edge:
             return MovingPoints.none()
         x, y, yaw = self._pose
         c, s = math.cos(yaw), math.sin(yaw)
-        closing = _closing_mask(self._centroids, self._velocities, (x, y), cfg)
+        closing = _closing_mask(self._centroids[at_edge], self._velocities[at_edge], (x, y), cfg)
         points, vels = [], []
-        for k in np.flatnonzero(closing):
+        for k in np.asarray(at_edge)[closing]:
             a, b = (int(v) for v in self._clusters[k])
             local = self._phantoms_of(a, b, self._ranges)
             if not len(local):
