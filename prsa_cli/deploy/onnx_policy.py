@@ -162,12 +162,14 @@ def describe(policy: PolicyFile) -> dict[str, Any]:
 
 
 def _shield_doc() -> dict[str, Any]:
-    """The safety shield's settings (docs/safety.md); the runtime applies it when asked to."""
+    """The safety shield's settings (docs/safety.md), its moving-obstacle tracker's under
+    ``tracker``: the runtime applies them when asked to, so a deployed shield decides as the
+    evaluated one did, whatever prsa version runs it."""
     from dataclasses import asdict
 
-    from prsa_cli.safety import ShieldConfig
+    from prsa_cli.safety import ShieldConfig, TrackerConfig
 
-    return {"default": "off", **asdict(ShieldConfig())}
+    return {"default": "off", **asdict(ShieldConfig()), "tracker": asdict(TrackerConfig())}
 
 
 def _windows(obs: Any) -> list[tuple[int, int]]:

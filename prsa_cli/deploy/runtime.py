@@ -160,11 +160,47 @@ class PolicyRuntime:
 
 def _shield(doc: dict[str, Any], n_beams: int) -> Any:
     """The safety shield of ``policy.json``'s robot, for a scan of ``n_beams`` beams."""
-    from prsa_cli.safety import SafetyShield, ShieldConfig
+    from prsa_cli.safety import SafetyShield, ShieldConfig, TrackerConfig
 
-    settings = {k: v for k, v in doc.get("shield", {}).items() if k != "default"}
+    block = doc.get("shield", {})
+    if not isinstance(block, dict):
+        raise InputError(
+            "policy.json: 'shield' must be an object of settings. Fix: write it with prsa export-policy."
+        )
+    settings = {k: v for k, v in block.items() if k not in ("default", "tracker")}
+    config = _settings(ShieldConfig, settings, "shield")
+    # a policy.json written before the tracker's settings were exported: today's tracker defaults
+    tracker = _settings(TrackerConfig, block.get("tracker", {}), "shield.tracker")
     robot = doc["robot"]
     return SafetyShield(
         n_beams=n_beams, fov_deg=float(doc["sensor"]["fov_deg"]), v_min=robot["v_min"], v_max=robot["v_max"],
-        w_max=robot["w_max"], dt=float(doc.get("control_period_s") or 0.1), config=ShieldConfig(**settings),
+        w_max=robot["w_max"], dt=float(doc.get("control_period_s") or 0.1), config=config, tracker=tracker,
     )  # fmt: skip
+
+
+def _settings(kind: Any, values: Any, where: str) -> Any:
+    """``kind(**values)`` for a dataclass of numbers, or an :class:`InputError` naming the field."""
+    from dataclasses import fields
+
+    known = {f.name: f for f in fields(kind)}
+    if not isinstance(values, dict):
+        raise InputError(
+            f"policy.json: '{where}' must be an object of settings. Fix: write it with prsa export-policy."
+        )
+    for key, value in values.items():
+        if key not in known:
+            raise InputError(
+                f"policy.json: '{where}.{key}' is not a setting (known: {', '.join(sorted(known))}). "
+                "Fix: remove it, or write the file again with prsa export-policy."
+            )
+        if isinstance(known[key].default, int) and (isinstance(value, bool) or not isinstance(value, int)):
+            raise InputError(
+                f"policy.json: '{where}.{key}' = {value!r} is not a whole number. "
+                "Fix: give an integer, or write the file again with prsa export-policy."
+            )
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise InputError(
+                f"policy.json: '{where}.{key}' = {value!r} is not a finite number. "
+                "Fix: give a number, or write the file again with prsa export-policy."
+            )
+    return kind(**values)

@@ -9,24 +9,28 @@ import numpy as np
 
 from prsa_cli.env.kinematics import action_to_velocity, velocity_to_action
 from prsa_cli.safety.shield import Decision, SafetyShield, ShieldConfig
+from prsa_cli.safety.tracking import TrackerConfig
 
 __all__ = [
     "Decision",
     "SafetyShield",
     "ShieldConfig",
     "ShieldedPolicy",
+    "TrackerConfig",
     "shield_episode_stats",
     "shield_for",
     "summarize_shield_stats",
 ]
 
 
-def shield_for(env: Any, config: ShieldConfig | None = None) -> SafetyShield:
+def shield_for(
+    env: Any, config: ShieldConfig | None = None, tracker: TrackerConfig | None = None
+) -> SafetyShield:
     """The shield of a :class:`~prsa_cli.env.nav_env.MaplessNavEnv`'s robot and LiDAR."""
     robot, lidar = env.robot, env.lidar
     return SafetyShield(
         n_beams=lidar.n_beams, fov_deg=lidar.fov_deg, v_min=robot.v_min, v_max=robot.v_max,
-        w_max=robot.w_max, dt=env.dt, decel=robot.accel_lin, config=config,
+        w_max=robot.w_max, dt=env.dt, decel=robot.accel_lin, config=config, tracker=tracker,
     )  # fmt: skip
 
 

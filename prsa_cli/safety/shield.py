@@ -52,7 +52,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from prsa_cli.safety.tracking import MovingObstacleTracker, MovingPoints
+from prsa_cli.safety.tracking import MovingObstacleTracker, MovingPoints, TrackerConfig
 from prsa_cli.simulator.simulator import D_COLL
 
 FloatArray = NDArray[np.float64]
@@ -98,6 +98,7 @@ class SafetyShield:
         dt: float,
         decel: float | None = None,
         config: ShieldConfig | None = None,
+        tracker: TrackerConfig | None = None,
         compiled: bool = True,
     ) -> None:
         self.config = config or ShieldConfig()
@@ -124,7 +125,9 @@ class SafetyShield:
         self.times = np.linspace(0.0, cfg.moving_horizon, cfg.moving_samples + 1)[1:]
         self._candidate_paths = np.stack([self.path(float(v), float(w)) for v, w in self.candidates])
         self.tracker = (
-            MovingObstacleTracker(self.cos, self.sin, compiled=compiled) if cfg.moving_horizon > 0 else None
+            MovingObstacleTracker(self.cos, self.sin, tracker, compiled=compiled)
+            if cfg.moving_horizon > 0
+            else None
         )
         self._steps = 0
         self._evading: int | None = None  # the candidate chosen last step to get out of a conflict

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import importlib.util
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -78,3 +79,50 @@ def test_the_runtime_applies_the_shield_of_policy_json(tmp_path: Path) -> None:
     assert v * 0.1 <= 0.02 + 1e-9 and shielded.shield_interventions in (0, 1)
     v_free, w_free = shielded.act(np.full(190, 8.0), 0.0, 0.0, 0.0, 5.0, 0.0, 0.0, 0.0)
     assert (v_free, w_free) == plain.act(np.full(190, 8.0), 0.0, 0.0, 0.0, 5.0, 0.0, 0.0, 0.0)
+
+
+def test_policy_json_carries_the_trackers_settings_and_the_runtime_uses_them(tmp_path: Path) -> None:
+    import json
+    from dataclasses import asdict
+
+    from prsa_cli.agents.policy_file import read_policy_file
+    from prsa_cli.deploy.onnx_policy import export_onnx
+    from prsa_cli.deploy.runtime import PolicyRuntime
+    from prsa_cli.errors import InputError
+    from prsa_cli.safety import TrackerConfig
+    from tests.deploy.test_onnx_policy import _policy_file
+
+    folder = tmp_path / "exported"
+    export_onnx(read_policy_file(_policy_file(tmp_path)), folder)
+    path = folder / "policy.json"
+    doc = json.loads(path.read_text())
+    assert doc["shield"]["tracker"] == asdict(TrackerConfig())  # what the evaluations ran with
+
+    def runtime_with(tracker: object) -> PolicyRuntime:
+        changed = json.loads(json.dumps(doc))
+        if tracker is None:
+            del changed["shield"]["tracker"]
+        else:
+            changed["shield"]["tracker"] = tracker
+        path.write_text(json.dumps(changed))
+        return PolicyRuntime.load(folder, shield=True)
+
+    tuned = runtime_with({**doc["shield"]["tracker"], "memory": 7.0, "edge_extent": 0.0})
+    assert tuned.shield is not None and tuned.shield.tracker is not None
+    assert tuned.shield.tracker.config.memory == 7.0 and tuned.shield.tracker.config.edge_extent == 0.0
+    older = runtime_with(None)  # written before the tracker's settings were exported
+    assert older.shield is not None and older.shield.tracker is not None
+    assert older.shield.tracker.config == TrackerConfig()
+    bad_blocks = [
+        ({"bogus": 1.0}, "shield.tracker.bogus"),
+        ({"memory": "long"}, "shield.tracker.memory"),
+        ([1, 2], "shield.tracker"),
+    ]
+    for bad, named in bad_blocks:
+        with pytest.raises(InputError, match=re.escape(f"'{named}'")):
+            runtime_with(bad)
+    changed = json.loads(json.dumps(doc))
+    changed["shield"]["v_samples"] = 6.5
+    path.write_text(json.dumps(changed))
+    with pytest.raises(InputError, match=re.escape("'shield.v_samples' = 6.5 is not a whole number")):
+        PolicyRuntime.load(folder, shield=True)
