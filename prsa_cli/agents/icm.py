@@ -60,10 +60,17 @@ class ICM(nn.Module):
         """Per-sample forward and inverse errors; one feature pass for both states."""
         phi_t, phi_next = self.feature(torch.cat([obs, next_obs], dim=0)).chunk(2, dim=0)
         act_hat = torch.tanh(self.inverse(torch.cat([phi_t, phi_next], dim=1)))
-        phi_next_hat = self.forward_model(torch.cat([phi_t.detach(), act], dim=1))
-        forward_error = 0.5 * (phi_next.detach() - phi_next_hat).pow(2).sum(dim=1)  # eq. (21)
         inverse_error = 0.5 * (act - act_hat).pow(2).sum(dim=1)  # eq. (20)
-        return ICMTerms(forward_error, inverse_error)
+        return ICMTerms(self._forward_error(phi_t, act, phi_next), inverse_error)
+
+    def forward_error(self, obs: Tensor, act: Tensor, next_obs: Tensor) -> Tensor:
+        """Per-sample forward error alone (what r_in needs): the inverse model is not run."""
+        phi_t, phi_next = self.feature(torch.cat([obs, next_obs], dim=0)).chunk(2, dim=0)
+        return self._forward_error(phi_t, act, phi_next)
+
+    def _forward_error(self, phi_t: Tensor, act: Tensor, phi_next: Tensor) -> Tensor:
+        phi_next_hat: Tensor = self.forward_model(torch.cat([phi_t.detach(), act], dim=1))
+        return 0.5 * (phi_next.detach() - phi_next_hat).pow(2).sum(dim=1)  # eq. (21)
 
     def split_terms(self, obs: Tensor, act: Tensor, next_obs: Tensor, k: int) -> tuple[ICMTerms, Tensor]:
         """The errors of the first ``k`` rows (with grad, for the losses) and the detached
@@ -74,7 +81,7 @@ class ICM(nn.Module):
         """
         head = self.terms(obs[:k], act[:k], next_obs[:k])
         with torch.no_grad():
-            rest = self.terms(obs[k:], act[k:], next_obs[k:]).forward_error
+            rest = self.forward_error(obs[k:], act[k:], next_obs[k:])
         return head, torch.cat([head.forward_error.detach(), rest])
 
 
