@@ -2,9 +2,10 @@
 the hitting obstacle's bearing in the robot frame, its closing speed, and how many steps ago
 it was last inside the LiDAR's field (190°). docs/safety.md quotes it for denv0 D2.
 
-    python docs/safety/collisions.py prsa-s2 denv0@0.4 20 [--no-shield]
+    python docs/safety/collisions.py prsa-s2 denv0@0.4 20 [--no-shield] [--task-seed 4242]
 
-Episodes are the scenario's fixed tasks (task seed 0), reset as ``prsa eval`` resets them.
+Episodes are the scenario's fixed tasks (task seed 0, or ``--task-seed``), reset as ``prsa eval``
+resets them.
 """
 
 from __future__ import annotations
@@ -30,6 +31,7 @@ def main() -> None:
     parser.add_argument("env", help="one scenario, as prsa eval --envs (a dynamic world)")
     parser.add_argument("episodes", type=int)
     parser.add_argument("--no-shield", action="store_true")
+    parser.add_argument("--task-seed", type=int, default=0, help="seed of the task list (0: the table's)")
     args = parser.parse_args()
     policy = resolve(args.policy)
     spec = RunSpec.model_validate(policy.run_spec)
@@ -41,8 +43,8 @@ def main() -> None:
         agent = ShieldedPolicy(agent, shield_for(env))
     half_fov = math.radians(env.lidar.fov_deg / 2.0)
     outcomes: Counter[str] = Counter()
-    for k, task in enumerate(fixed_tasks(world, args.episodes, 0)):
-        obs, _ = env.reset(seed=k, options={"task": task, "task_id": k})
+    for k, task in enumerate(fixed_tasks(world, args.episodes, args.task_seed)):
+        obs, _ = env.reset(seed=args.task_seed + k, options={"task": task, "task_id": k})
         agent.reset(env)
         bearings: list[np.ndarray] = []  # per step: each moving obstacle's bearing [rad], robot frame
         while True:

@@ -71,6 +71,110 @@ def conflict_kernel(
 
 
 @_jit
+def circle_fit(
+    ranges: NDArray[np.float64],  # (N,) [m]
+    cos: NDArray[np.float64],
+    sin: NDArray[np.float64],
+    pose: NDArray[np.float64],  # (3,) x [m], y [m], yaw [rad]
+    c: float,  # cos(yaw), sin(yaw): computed once per scan, by the caller
+    s: float,
+    a: int,  # the cluster's beams [a, b)
+    b: int,
+    cx: float,  # [m] its centroid, odometry frame
+    cy: float,
+    max_radius: float,  # [m] a larger circle is no object's outline (a flat face: no circle)
+    max_residual: float,  # [m] RMS distance of the points from the circle; 0: no fit
+) -> tuple[float, float, bool]:
+    """The centre (odometry frame) of the circle through a cluster's points, by Kåsa's algebraic
+    least-squares fit, and whether it is a valid outline: at least 5 points, radius and RMS
+    residual within bounds, the centre behind the visible points (farther than their centroid).
+    Unlike the centroid of the visible arc, it stays put when the robot moves round a round object."""
+    n = b - a
+    if max_residual <= 0.0 or n < 5:
+        return cx, cy, False
+    sxx, sxy, syy, sxz, syz, sz = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    for i in range(a, b):  # about the centroid, for a well-conditioned system
+        lx, ly = ranges[i] * cos[i], ranges[i] * sin[i]
+        x = pose[0] + c * lx - s * ly - cx
+        y = pose[1] + s * lx + c * ly - cy
+        z = x * x + y * y
+        sxx += x * x
+        sxy += x * y
+        syy += y * y
+        sxz += x * z
+        syz += y * z
+        sz += z
+    det = sxx * syy - sxy * sxy
+    if not det > 1e-9 * (sxx + syy) * (sxx + syy):  # collinear: a straight face
+        return cx, cy, False
+    ux = 0.5 * (sxz * syy - syz * sxy) / det
+    uy = 0.5 * (syz * sxx - sxz * sxy) / det
+    r2 = sz / n + ux * ux + uy * uy
+    if r2 > max_radius * max_radius:
+        return cx, cy, False
+    r = np.sqrt(r2)
+    squares = 0.0
+    for i in range(a, b):
+        lx, ly = ranges[i] * cos[i], ranges[i] * sin[i]
+        dx = pose[0] + c * lx - s * ly - cx - ux
+        dy = pose[1] + s * lx + c * ly - cy - uy
+        d = np.sqrt(dx * dx + dy * dy) - r
+        squares += d * d
+    if squares > max_residual * max_residual * n:
+        return cx, cy, False
+    fx, fy = cx + ux, cy + uy
+    behind = (fx - pose[0]) ** 2 + (fy - pose[1]) ** 2 > (cx - pose[0]) ** 2 + (cy - pose[1]) ** 2
+    return fx, fy, behind
+
+
+@_jit
+def line_fit(
+    ranges: NDArray[np.float64],  # (N,) [m]
+    cos: NDArray[np.float64],
+    sin: NDArray[np.float64],
+    pose: NDArray[np.float64],  # (3,) x [m], y [m], yaw [rad]
+    c: float,  # cos(yaw), sin(yaw): computed once per scan, by the caller
+    s: float,
+    a: int,  # the cluster's beams [a, b)
+    b: int,
+    cx: float,  # [m] its centroid, odometry frame
+    cy: float,
+    max_width: float,  # [m] RMS distance of the points from their line; 0: no line
+) -> tuple[float, float, bool]:
+    """The unit normal (odometry frame) of the straight line through a cluster's points (their
+    principal axis), and whether they lie on it: at least 3 points within ``max_width`` RMS. A
+    straight piece moving along itself looks the same (the aperture problem): a wall seen at a
+    grazing angle breaks into such pieces, and their centroids slide along it as the robot moves."""
+    n = b - a
+    if max_width <= 0.0 or n < 3:
+        return 0.0, 0.0, False
+    sxx, sxy, syy = 0.0, 0.0, 0.0
+    for i in range(a, b):
+        lx, ly = ranges[i] * cos[i], ranges[i] * sin[i]
+        x = pose[0] + c * lx - s * ly - cx
+        y = pose[1] + s * lx + c * ly - cy
+        sxx += x * x
+        sxy += x * y
+        syy += y * y
+    half = 0.5 * (sxx - syy)
+    smallest = 0.5 * (sxx + syy) - np.sqrt(half * half + sxy * sxy)  # the least eigenvalue
+    if smallest > max_width * max_width * n:
+        return 0.0, 0.0, False
+    # the eigenvector of the least eigenvalue, from whichever row of (M - smallest I) is larger
+    # (no trigonometry: square roots round alike in compiled and plain Python)
+    ax, ay = sxy, smallest - sxx
+    bx, by = smallest - syy, sxy
+    if ax * ax + ay * ay >= bx * bx + by * by:
+        nx, ny = ax, ay
+    else:
+        nx, ny = bx, by
+    norm = np.sqrt(nx * nx + ny * ny)
+    if not norm > 0.0:  # the points are one point
+        return 0.0, 0.0, False
+    return nx / norm, ny / norm, True
+
+
+@_jit
 def cluster_kernel(
     ranges: NDArray[np.float64],  # (N,) [m]
     cos: NDArray[np.float64],  # (N,) beam directions in the robot frame
@@ -83,6 +187,13 @@ def cluster_kernel(
     ends: NDArray[np.int64],
     centroids: NDArray[np.float64],  # (N, 2) out: odometry frame [m]
     partial: NDArray[np.bool_],  # (N,) out: cut by the field's edge or by a nearer neighbour
+    fit_radius: float,  # [m] as circle_fit's max_radius
+    fit_residual: float,  # [m] as circle_fit's max_residual (0: no fit)
+    fits: NDArray[np.float64],  # (N, 2) out: circle_fit's centre, odometry frame [m]
+    fit_ok: NDArray[np.bool_],  # (N,) out: whether it is valid
+    line_width: float,  # [m] as line_fit's max_width (0: no line)
+    normals: NDArray[np.float64],  # (N, 2) out: line_fit's normal
+    straight: NDArray[np.bool_],  # (N,) out: whether the points lie on a line
 ) -> int:
     """The trackable clusters of one scan (:func:`prsa_cli.safety.tracking._clusters` and what
     :meth:`~prsa_cli.safety.tracking.MovingObstacleTracker.update` derives from them, in one pass)."""
@@ -115,6 +226,15 @@ def cluster_kernel(
             left = a == 0 or ranges[a - 1] < ranges[a]
             right = b == n or ranges[b] < ranges[b - 1]
             partial[count] = left or right
+            fx, fy, ok = circle_fit(
+                ranges, cos, sin, pose, c, s, a, b, centroids[count, 0], centroids[count, 1], fit_radius,
+                fit_residual,
+            )  # fmt: skip
+            fits[count, 0], fits[count, 1], fit_ok[count] = fx, fy, ok
+            nx, ny, line = line_fit(
+                ranges, cos, sin, pose, c, s, a, b, centroids[count, 0], centroids[count, 1], line_width
+            )
+            normals[count, 0], normals[count, 1], straight[count] = nx, ny, line
             count += 1
     return count
 
@@ -184,6 +304,13 @@ def match_kernel(
     velocities: NDArray[np.float64],  # (M, 2) out [m/s] (zero where not measured)
     measured: NDArray[np.bool_],  # (M,) out
     seen_again: NDArray[np.bool_],  # (L,) out: matched by some cluster of this scan
+    fits: NDArray[np.float64],  # (M, 2) circle_fit's centres [m]
+    fit_ok: NDArray[np.bool_],  # (M,)
+    previous_fits: NDArray[np.float64],  # (L, 2) the last scan's [m]
+    previous_fit_ok: NDArray[np.bool_],  # (L,)
+    normals: NDArray[np.float64],  # (M, 2) line_fit's normals
+    straight: NDArray[np.bool_],  # (M,)
+    previous_straight: NDArray[np.bool_],  # (L,)
 ) -> None:
     """The matching of :meth:`~prsa_cli.safety.tracking.MovingObstacleTracker.update`: each
     centroid to the nearest previous one (first of equals, as ``argmin``), if within
@@ -210,11 +337,21 @@ def match_kernel(
                 velocities[i, 1] = previous_velocities[nearest, 1]
                 measured[i] = True
             continue
-        for a in range(2):
-            now = (centroids[i, a] - previous[nearest, a]) / dt
-            if previous_measured[nearest]:
-                now = smoothing * now + (1.0 - smoothing) * previous_velocities[nearest, a]
-            velocities[i, a] = now
+        fitted = fit_ok[i] and previous_fit_ok[nearest]  # both views round: their centres moved so
+        if fitted:
+            mx = (fits[i, 0] - previous_fits[nearest, 0]) / dt
+            my = (fits[i, 1] - previous_fits[nearest, 1]) / dt
+        else:
+            mx = (centroids[i, 0] - previous[nearest, 0]) / dt
+            my = (centroids[i, 1] - previous[nearest, 1]) / dt
+        if straight[i] and previous_straight[nearest]:  # only the motion across the line is seen
+            across = mx * normals[i, 0] + my * normals[i, 1]
+            mx, my = across * normals[i, 0], across * normals[i, 1]
+        if previous_measured[nearest]:
+            mx = smoothing * mx + (1.0 - smoothing) * previous_velocities[nearest, 0]
+            my = smoothing * my + (1.0 - smoothing) * previous_velocities[nearest, 1]
+        velocities[i, 0] = mx
+        velocities[i, 1] = my
         measured[i] = True
 
 
@@ -260,15 +397,23 @@ def track_kernel(
     cos: NDArray[np.float64],
     sin: NDArray[np.float64],
     pose: NDArray[np.float64],  # (3,) x [m], y [m], yaw [rad], odometry frame
-    params: NDArray[np.float64],  # reach, gap, max_extent, max_speed, smoothing, min_speed, min_closing_speed
+    params: NDArray[np.float64],  # reach, gap, max_extent, max_speed, smoothing, min_speed,
+    # min_closing_speed, fit_radius, fit_residual, line_width
     previous: NDArray[np.float64],  # (L, 2) the last scan's centroids [m]
     previous_velocities: NDArray[np.float64],  # (L, 2) [m/s]
     previous_measured: NDArray[np.bool_],  # (L,)
+    previous_fits: NDArray[np.float64],  # (L, 2) the last scan's circle centres [m]
+    previous_fit_ok: NDArray[np.bool_],  # (L,)
+    previous_straight: NDArray[np.bool_],  # (L,) the last scan's straight clusters
     dt: float,  # [s] since the last scan; <= 0: no last scan (nothing is matched)
     starts: NDArray[np.int64],  # (N,) out, as cluster_kernel
     ends: NDArray[np.int64],
     centroids: NDArray[np.float64],  # (N, 2) out
     partial: NDArray[np.bool_],  # (N,) out
+    fits: NDArray[np.float64],  # (N, 2) out, as cluster_kernel's
+    fit_ok: NDArray[np.bool_],  # (N,) out
+    normals: NDArray[np.float64],  # (N, 2) out, as cluster_kernel's
+    straight: NDArray[np.bool_],  # (N,) out
     velocities: NDArray[np.float64],  # (N, 2) out, as match_kernel
     measured: NDArray[np.bool_],  # (N,) out
     seen_again: NDArray[np.bool_],  # (L,) out
@@ -279,8 +424,9 @@ def track_kernel(
     clusters and of closing points. Each part is the kernel above it, so the reference for
     each stays :mod:`prsa_cli.safety.tracking`'s numpy code."""
     n_c = cluster_kernel(
-        ranges, cos, sin, pose, params[0], params[1], params[2], starts, ends, centroids, partial
-    )
+        ranges, cos, sin, pose, params[0], params[1], params[2], starts, ends, centroids, partial,
+        params[7], params[8], fits, fit_ok, params[9], normals, straight,
+    )  # fmt: skip
     for i in range(n_c):
         velocities[i, 0] = 0.0
         velocities[i, 1] = 0.0
@@ -290,7 +436,8 @@ def track_kernel(
     if dt > 0.0 and previous.shape[0] > 0 and n_c > 0:
         match_kernel(
             centroids[:n_c], partial[:n_c], previous, previous_velocities, previous_measured, dt,
-            params[3], params[4], velocities[:n_c], measured[:n_c], seen_again,
+            params[3], params[4], velocities[:n_c], measured[:n_c], seen_again, fits[:n_c], fit_ok[:n_c],
+            previous_fits, previous_fit_ok, normals[:n_c], straight[:n_c], previous_straight,
         )  # fmt: skip
     moving = False
     for i in range(n_c):

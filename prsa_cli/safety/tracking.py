@@ -58,6 +58,13 @@ class TrackerConfig:
     edge_extent: float = 0.6  # [m] a closing cluster cut by the field's edge is continued beyond the
     # edge by phantom points over this arc length (denv0's widest moving obstacle); 0: no phantoms
     edge_spacing: float = 0.05  # [m] between phantom points along that arc
+    fit_residual: float = 0.02  # [m] a cluster whose points lie this close (RMS) to a circle is
+    # measured by the circle's centre, not its centroid (the centroid of the visible arc moves as
+    # the robot passes; 0: centroids only; docs/safety.md)
+    fit_radius: float = 0.6  # [m] larger circles are no object's outline (half of max_extent)
+    line_width: float = 0.02  # [m] a cluster whose points lie this close (RMS) to a line is measured
+    # across the line only: a straight piece moving along itself looks the same, and pieces of a
+    # wall seen at a grazing angle slide along it as the robot moves (0: off; docs/safety.md)
 
 
 @dataclass(frozen=True)
@@ -85,6 +92,7 @@ class MovingObstacleTracker:
         self._params = np.array([
             self.config.reach, self.config.cluster_gap, self.config.max_extent, self.config.max_speed,
             self.config.smoothing, self.config.min_speed, self.config.min_closing_speed,
+            self.config.fit_radius, self.config.fit_residual, self.config.line_width,
         ])  # fmt: skip
         self.reset()
 
@@ -92,6 +100,9 @@ class MovingObstacleTracker:
         self._centroids = np.zeros((0, 2))  # odometry frame [m]
         self._velocities = np.zeros((0, 2))  # [m/s]
         self._measured = np.zeros(0, dtype=np.bool_)  # whether each velocity was measured yet
+        self._fits = np.zeros((0, 2))  # each cluster's circle centre (odometry frame) [m] ...
+        self._fit_ok = np.zeros(0, dtype=np.bool_)  # ... where its points lie on a circle
+        self._straight = np.zeros(0, dtype=np.bool_)  # whether each cluster's points lie on a line
         self._ranges = np.zeros(0)  # the last scan [m] and the pose it was taken from
         self._pose = (0.0, 0.0, 0.0)
         self._clusters: list[tuple[int, int]] | NDArray[np.int64] = []  # [start, end) beam indices
@@ -108,6 +119,9 @@ class MovingObstacleTracker:
         x, y, yaw = pose
         c, s = math.cos(yaw), math.sin(yaw)
         clusters, centroids, partial = _scan_clusters(ranges, pose, cfg, self.cos, self.sin)
+        fits, fit_ok, normals, straight = _shape_fits(
+            ranges, pose, cfg, self.cos, self.sin, clusters, centroids
+        )
         velocities = np.zeros_like(centroids)
         measured_now = np.zeros(len(centroids), dtype=np.bool_)
         dt = None if self._time is None else time - self._time
@@ -118,6 +132,11 @@ class MovingObstacleTracker:
             nearest = d.argmin(axis=1)
             matched = d[np.arange(len(centroids)), nearest] <= cfg.max_speed * dt
             measured = (centroids - self._centroids[nearest]) / dt
+            fitted = fit_ok & self._fit_ok[nearest]  # both views round: their centres moved so
+            measured[fitted] = (fits[fitted] - self._fits[nearest[fitted]]) / dt
+            line = straight & self._straight[nearest]  # only the motion across the line is seen
+            across = measured[line, 0] * normals[line, 0] + measured[line, 1] * normals[line, 1]
+            measured[line] = across[:, None] * normals[line]
             previous = self._velocities[nearest]
             measured_before = self._measured[nearest]
             smoothed = np.where(
@@ -135,6 +154,7 @@ class MovingObstacleTracker:
         self._remember_the_unseen(seen_again, time, (x, y, yaw))
         self._centroids, self._velocities, self._time = centroids, velocities, time
         self._measured = measured_now
+        self._fits, self._fit_ok, self._straight = fits, fit_ok, straight
         self._ranges, self._pose, self._clusters = ranges, (x, y, yaw), clusters
         closing = self._closing(clusters, ranges, centroids, velocities, (x, y), (c, s))
         closing = _join(closing, self._edge_phantoms())
@@ -152,12 +172,15 @@ class MovingObstacleTracker:
         seen_again = o.seen_again[: len(self._centroids)]
         n_c, n_p = track_kernel(
             ranges, self.cos, self.sin, np.array(pose), self._params, self._centroids, self._velocities,
-            self._measured, dt, o.starts, o.ends, o.centroids, o.partial, o.velocities, o.measured,
-            seen_again, o.points, o.point_velocities,
+            self._measured, self._fits, self._fit_ok, self._straight, dt, o.starts, o.ends, o.centroids,
+            o.partial, o.fits, o.fit_ok, o.normals, o.straight, o.velocities, o.measured, seen_again,
+            o.points, o.point_velocities,
         )  # fmt: skip
         self._remember_the_unseen(seen_again, time, pose)
         self._centroids, self._velocities = o.centroids[:n_c].copy(), o.velocities[:n_c].copy()
         self._measured, self._time = o.measured[:n_c].copy(), time
+        self._fits, self._fit_ok = o.fits[:n_c].copy(), o.fit_ok[:n_c].copy()
+        self._straight = o.straight[:n_c].copy()
         self._ranges, self._pose = ranges, pose
         self._clusters = np.stack([o.starts[:n_c], o.ends[:n_c]], axis=1)
         closing = (
@@ -297,6 +320,10 @@ class _TrackBuffers:
     ends: NDArray[np.int64]
     centroids: FloatArray
     partial: NDArray[np.bool_]
+    fits: FloatArray
+    fit_ok: NDArray[np.bool_]
+    normals: FloatArray
+    straight: NDArray[np.bool_]
     velocities: FloatArray
     measured: NDArray[np.bool_]
     seen_again: NDArray[np.bool_]
@@ -305,10 +332,17 @@ class _TrackBuffers:
 
     @staticmethod
     def of(n: int) -> _TrackBuffers:
+        def xy() -> FloatArray:
+            return np.empty((n, 2))
+
+        def flags() -> NDArray[np.bool_]:
+            return np.empty(n, dtype=np.bool_)
+
         return _TrackBuffers(
-            np.empty(n, dtype=np.int64), np.empty(n, dtype=np.int64), np.empty((n, 2)),
-            np.empty(n, dtype=np.bool_), np.empty((n, 2)), np.empty(n, dtype=np.bool_),
-            np.empty(n, dtype=np.bool_), np.empty((n, 2)), np.empty((n, 2)),
+            starts=np.empty(n, dtype=np.int64), ends=np.empty(n, dtype=np.int64), centroids=xy(),
+            partial=flags(), fits=xy(), fit_ok=flags(), normals=xy(),
+            straight=flags(), velocities=xy(), measured=flags(), seen_again=flags(), points=xy(),
+            point_velocities=xy(),
         )  # fmt: skip
 
 
@@ -348,13 +382,50 @@ def _scan_clusters(
     x, y, yaw = pose
     c, s = math.cos(yaw), math.sin(yaw)
     local = np.stack([ranges * cos, ranges * sin], axis=1)
-    world = local @ np.array([[c, s], [-s, c]]) + (x, y)
+    # each point into the odometry frame, and summed, beam by beam in the compiled kernel's order:
+    # the same float operations, so the two trackers' velocities agree to the bit and a speed
+    # that lands on a threshold falls the same way in both
+    world = np.array([(x + c * lx - s * ly, y + s * lx + c * ly) for lx, ly in local.tolist()]).reshape(-1, 2)
     clusters = _clusters(ranges, local, cfg)
-    starts = np.array([a for a, _ in clusters], dtype=np.int64)
-    ends = np.array([b for _, b in clusters], dtype=np.int64)
-    summed = np.concatenate([np.zeros((1, 2)), np.cumsum(world, axis=0)])
-    centroids = (summed[ends] - summed[starts]) / np.maximum(ends - starts, 1)[:, None]
+    centroids = np.zeros((len(clusters), 2))
+    for k, (a, b) in enumerate(clusters):
+        sx = sy = 0.0
+        for wx, wy in world[a:b].tolist():
+            sx += wx
+            sy += wy
+        centroids[k] = sx / (b - a), sy / (b - a)
     return clusters, centroids, _partial(ranges, clusters)
+
+
+def _shape_fits(
+    ranges: FloatArray,
+    pose: tuple[float, float, float],
+    cfg: TrackerConfig,
+    cos: FloatArray,
+    sin: FloatArray,
+    clusters: list[tuple[int, int]],
+    centroids: FloatArray,
+) -> tuple[FloatArray, NDArray[np.bool_], FloatArray, NDArray[np.bool_]]:
+    """Each cluster's circle centre (odometry frame) and whether its points lie on a circle, and
+    its line's normal and whether they lie on a line: :func:`~prsa_cli.safety._kernels.circle_fit`
+    and ``line_fit``, run as plain Python (their float operations, in order, so the compiled
+    tracker and this reference decide alike; tests check both against shapes worked by hand)."""
+    from prsa_cli.safety._kernels import circle_fit, line_fit
+
+    fit_circle = getattr(circle_fit, "py_func", circle_fit)
+    fit_line = getattr(line_fit, "py_func", line_fit)
+    at = np.array(pose, dtype=np.float64)
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    m = len(clusters)
+    fits, ok = np.zeros((m, 2)), np.zeros(m, dtype=np.bool_)
+    normals, straight = np.zeros((m, 2)), np.zeros(m, dtype=np.bool_)
+    for k, (a, b) in enumerate(clusters):
+        cx, cy = float(centroids[k, 0]), float(centroids[k, 1])
+        fx, fy, valid = fit_circle(ranges, cos, sin, at, c, s, a, b, cx, cy, cfg.fit_radius, cfg.fit_residual)
+        fits[k], ok[k] = (fx, fy), valid
+        nx, ny, line = fit_line(ranges, cos, sin, at, c, s, a, b, cx, cy, cfg.line_width)
+        normals[k], straight[k] = (nx, ny), line
+    return fits, ok, normals, straight
 
 
 def _partial(ranges: FloatArray, clusters: list[tuple[int, int]]) -> NDArray[np.bool_]:

@@ -157,9 +157,11 @@ def test_tracked_velocities_match_the_simulators() -> None:
             history.clear()
     # a cluster that splits or merges with the background misleads the centroid for a few steps
     assert len(errors) > 30
-    # measured: median 0.10, 90th percentile 0.13 m/s per point, for obstacles moving at 0.4 m/s (the
-    # centroid of a visible arc turns with the bearing); bounds a little above that
-    assert float(np.median(errors)) < 0.12 and float(np.quantile(errors, 0.9)) < 0.2
+    # measured: median 3e-6, 90th percentile 0.006 m/s per point, for obstacles moving at 0.4 m/s
+    # (denv0's four discs are measured by their circles' centres, exact in a noise-free scan; with
+    # centroids only, fit_residual = 0, it was 0.10 and 0.13: the centroid of a visible arc turns with
+    # the bearing); bounds well above that
+    assert float(np.median(errors)) < 0.01 and float(np.quantile(errors, 0.9)) < 0.05
 
 
 @settings(max_examples=60, deadline=None)
@@ -200,7 +202,8 @@ def test_a_command_into_an_oncoming_object_is_replaced() -> None:
 @settings(max_examples=100, deadline=None)
 @given(seed=st.integers(0, 10_000), x=st.floats(-5, 5), y=st.floats(-5, 5), yaw=st.floats(-3.2, 3.2))
 def test_the_compiled_clustering_agrees_with_numpy(seed: int, x: float, y: float, yaw: float) -> None:
-    from prsa_cli.safety.tracking import TrackerConfig, _clusters, _partial, _scan_clusters
+    from prsa_cli.safety._kernels import cluster_kernel
+    from prsa_cli.safety.tracking import TrackerConfig, _clusters, _partial, _scan_clusters, _shape_fits
 
     rng = np.random.default_rng(seed)
     ranges = np.repeat(rng.uniform(0.2, 6.0, size=19), 10) + rng.normal(0, 0.03, size=190)  # steps: clusters
@@ -216,6 +219,24 @@ def test_the_compiled_clustering_agrees_with_numpy(seed: int, x: float, y: float
         centroids, np.array([world[a:b].mean(axis=0) for a, b in expected]).reshape(-1, 2)
     )
     np.testing.assert_array_equal(partial, _partial(ranges, expected))
+    n = len(ranges)
+    starts, ends = np.empty(n, dtype=np.int64), np.empty(n, dtype=np.int64)
+    out_c, out_p = np.empty((n, 2)), np.empty(n, dtype=np.bool_)
+    out_f, out_ok = np.empty((n, 2)), np.empty(n, dtype=np.bool_)
+    out_l, out_s = np.empty((n, 2)), np.empty(n, dtype=np.bool_)
+    count = cluster_kernel(
+        ranges, cos, sin, np.array([x, y, yaw]), cfg.reach, cfg.cluster_gap, cfg.max_extent,
+        starts, ends, out_c, out_p, cfg.fit_radius, cfg.fit_residual, out_f, out_ok,
+        cfg.line_width, out_l, out_s,
+    )  # fmt: skip
+    assert [(int(a), int(b)) for a, b in zip(starts[:count], ends[:count], strict=True)] == expected
+    np.testing.assert_allclose(out_c[:count], centroids, atol=1e-12)
+    np.testing.assert_array_equal(out_p[:count], partial)
+    fits, fit_ok, normals, straight = _shape_fits(ranges, (x, y, yaw), cfg, cos, sin, clusters, centroids)
+    np.testing.assert_array_equal(out_ok[:count], fit_ok)
+    np.testing.assert_allclose(out_f[:count], fits, atol=1e-12)
+    np.testing.assert_array_equal(out_s[:count], straight)
+    np.testing.assert_allclose(out_l[:count], normals, atol=1e-12)
 
 
 @pytest.mark.parametrize("speed", [0.2, 0.4])
@@ -265,3 +286,86 @@ def test_an_object_cut_by_the_edge_of_the_field_keeps_its_velocity(compiled: boo
     assert last[-1] < 8.0  # the disc reaches the last beam: the view is cut
     assert len(seen.points) > 0
     assert np.allclose(seen.velocities.mean(axis=0), -0.4 * unit, atol=0.08)
+
+
+def test_the_circle_fit_finds_a_discs_centre_and_refuses_what_is_no_circle() -> None:
+    from prsa_cli.safety._kernels import circle_fit
+
+    cos, sin = np.cos(ANGLES), np.sin(ANGLES)
+    pose = np.array([1.0, -2.0, 0.3])  # the robot away from the origin, turned: the fit is in odometry
+    c, s = math.cos(0.3), math.sin(0.3)
+
+    def fit(ranges: np.ndarray, residual: float = 0.02) -> tuple[float, float, bool]:
+        (a,) = np.flatnonzero(np.diff(np.concatenate([[False], ranges < 8.0])) > 0)[:1]
+        b = a + int((ranges[a:] < 8.0).argmin()) if (ranges[a:] >= 8.0).any() else len(ranges)
+        lx, ly = ranges[a:b] * cos[a:b], ranges[a:b] * sin[a:b]
+        cx = float(np.mean(pose[0] + c * lx - s * ly))
+        cy = float(np.mean(pose[1] + s * lx + c * ly))
+        return circle_fit(ranges, cos, sin, pose, c, s, int(a), int(b), cx, cy, 0.6, residual)
+
+    local = (1.2, 0.4)  # a 0.3 m disc, robot frame
+    fx, fy, ok = fit(_disc_scan(local, 0.3))
+    expected = (pose[0] + c * local[0] - s * local[1], pose[1] + s * local[0] + c * local[1])
+    assert ok and math.dist((fx, fy), expected) < 1e-9
+    assert not fit(_disc_scan((2.0, 0.0), 0.7))[2]  # a circle larger than fit_radius
+    assert not fit(_disc_scan(local, 0.3), residual=0.0)[2]  # 0: no fit
+    face = np.full(len(ANGLES), 8.0)  # a straight face 1.5 m ahead, 0.8 m wide: collinear points
+    across = np.abs(1.5 * np.tan(ANGLES)) <= 0.4
+    face[across] = 1.5 / np.cos(ANGLES[across])
+    assert not fit(face)[2]
+    rng = np.random.default_rng(3)
+    rough = _disc_scan(local, 0.3)
+    rough[rough < 8.0] += rng.normal(0.0, 0.05, size=int((rough < 8.0).sum()))  # 5 cm noise > 2 cm
+    assert not fit(rough)[2]
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+def test_a_pillar_the_robot_drives_past_reads_as_standing(compiled: bool) -> None:
+    """The robot passes a 0.3 m pillar 0.9 m to its left at 0.5 m/s. The centroid of the visible
+    arc turns with the bearing and reads as a speed; the circle's centre does not move."""
+
+    def speed(config: TrackerConfig) -> float:
+        tracker = MovingObstacleTracker(np.cos(ANGLES), np.sin(ANGLES), config, compiled=compiled)
+        for k in range(12):
+            x = -1.0 + 0.05 * k
+            tracker.update(_disc_scan((0.5 - x, 0.9), 0.3), (x, 0.0, 0.0), 0.1 * k)
+        return float(np.hypot(*tracker._velocities.T).max())
+
+    assert speed(TrackerConfig()) < 0.01
+    assert speed(TrackerConfig(fit_residual=0.0)) > 0.05  # the centroid's bias, as before the fit
+
+
+def _segment_scan(p: tuple[float, float], q: tuple[float, float], far: float = 8.0) -> np.ndarray:
+    """Ranges of a straight segment p-q (robot frame) seen from the origin, worked out per beam."""
+    ranges = np.full(len(ANGLES), far)
+    (px, py), (qx, qy) = p, q
+    for i, a in enumerate(ANGLES):
+        ux, uy = math.cos(a), math.sin(a)
+        ex, ey = qx - px, qy - py
+        det = ux * (-ey) - uy * (-ex)  # solve t u = p + s e for (t, s)
+        if abs(det) < 1e-12:
+            continue
+        t = (px * (-ey) - py * (-ex)) / det
+        s = (ux * py - uy * px) / det
+        if t > 0 and 0.0 <= s <= 1.0:
+            ranges[i] = t
+    return ranges
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+def test_a_straight_piece_is_measured_across_itself_only(compiled: bool) -> None:
+    """A straight piece 0.6 m long, 1.5 m ahead and across the robot's path. Sliding along itself
+    at 0.3 m/s, as the visible piece of a wall does when the robot drives past it, it reads as
+    standing; coming at the robot at 0.3 m/s, it is still tracked at that speed."""
+
+    def velocity(config: TrackerConfig, along: float, towards: float) -> np.ndarray:
+        tracker = MovingObstacleTracker(np.cos(ANGLES), np.sin(ANGLES), config, compiled=compiled)
+        for k in range(8):
+            x, y = 1.5 - towards * 0.1 * k, along * 0.1 * k
+            tracker.update(_segment_scan((x, y - 0.3), (x, y + 0.3)), (0.0, 0.0, 0.0), 0.1 * k)
+        assert len(tracker._velocities) == 1
+        return tracker._velocities[0]
+
+    assert np.hypot(*velocity(TrackerConfig(), 0.3, 0.0)) < 1e-9
+    assert np.hypot(*velocity(TrackerConfig(line_width=0.0), 0.3, 0.0)) > 0.25  # as before: a speed
+    np.testing.assert_allclose(velocity(TrackerConfig(), 0.0, 0.3), (-0.3, 0.0), atol=1e-9)
