@@ -3,6 +3,7 @@ what the shield sent, and the deadlock rotation's state. docs/safety.md quotes i
 stall of guided + shield (s1) on mrpb_maze's task 13.
 
     python docs/safety/trace.py prsa-s1 maze 13 --envs-of safety --guide --steps 500:580
+    python docs/safety/trace.py prsa-s1 denv0@0.4 13 --task-seed 4242 --steps 76:84 --tracks
 
 The task is the scenario's fixed task ``TASK`` (task seed 0), reset as ``prsa eval`` resets it.
 """
@@ -37,6 +38,12 @@ def main() -> None:
     parser.add_argument("--envs-of", metavar="EXP", help="env labels as experiments.toml's EXP has them")
     parser.add_argument("--guide", action="store_true", help="drive to sub-goals on the map's plan")
     parser.add_argument("--steps", default="0:100000", metavar="FROM:TO", help="the steps to print")
+    parser.add_argument("--task-seed", type=int, default=0, help="seed of the task list (0: the table's)")
+    parser.add_argument(
+        "--tracks",
+        action="store_true",
+        help="also the tracked clusters moving at min_speed or more within 2 m",
+    )
     args = parser.parse_args()
     first, _, last = args.steps.partition(":")
     shown = range(int(first), int(last or 100000))
@@ -59,8 +66,8 @@ def main() -> None:
 
     inner.act = recorded
 
-    task = fixed_tasks(world, args.task + 1, 0)[args.task]
-    obs, _ = env.reset(seed=args.task, options={"task": task, "task_id": args.task})
+    task = fixed_tasks(world, args.task + 1, args.task_seed)[args.task]
+    obs, _ = env.reset(seed=args.task_seed + args.task, options={"task": task, "task_id": args.task})
     driver.reset(env)
     shield = driver.shield
     print("step  x [m]  y [m]  yaw [rad]  commanded (a_v, a_w)  sent (a_v, a_w)  stops in a row  rotation")
@@ -73,11 +80,28 @@ def main() -> None:
                 f"{step:5d} {x:6.2f} {y:6.2f} {yaw:9.2f}   ({a_v:5.2f}, {a_w:5.2f})"
                 f"        ({sent[0]:5.2f}, {sent[1]:5.2f})"
                 f"   {shield.stops_in_a_row:6d}        {shield.rotation:+.0f}"
+                + (f"   {_moving_tracks(shield.tracker, (x, y, yaw))}" if args.tracks else "")
             )
         obs, _, terminated, truncated, info = env.step(sent)
         if terminated or truncated:
             print(f"episode ends at step {step}: {info['outcome']}")
             break
+
+
+def _moving_tracks(tracker: Any, pose: tuple[float, float, float]) -> str:
+    """The tracker's clusters within 2 m moving at ``min_speed`` or more: bearing [°], distance
+    [m] and speed [m/s] of each, and its shape (o: a circle, |: a line, ?: neither)."""
+    x, y, yaw = pose
+    out = []
+    for k, (centre, velocity) in enumerate(zip(tracker._centroids, tracker._velocities, strict=True)):
+        dx, dy = centre[0] - x, centre[1] - y
+        speed = float(np.hypot(*velocity))
+        if np.hypot(dx, dy) > 2.0 or speed < tracker.config.min_speed:
+            continue
+        bearing = (np.degrees(np.arctan2(dy, dx) - yaw) + 180.0) % 360.0 - 180.0
+        shape = "o" if tracker._fit_ok[k] else "|" if tracker._straight[k] else "?"
+        out.append(f"{bearing:+.0f}° {np.hypot(dx, dy):.2f} m {speed:.2f} m/s {shape}")
+    return "; ".join(out)
 
 
 if __name__ == "__main__":

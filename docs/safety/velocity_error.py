@@ -1,0 +1,63 @@
+"""How far the shield tracker's velocities are from the simulator's, in a drive: denv0 with
+obstacles at 0.4 m/s, the robot driving at 0.25 m/s with random turns (shielded), 4 episodes
+of 400 steps. Per point handed to the shield, the distance between its tracked velocity and
+its obstacle's true one, left out for 0.5 s after the obstacle turned (the smoothed estimate
+lags, as designed). docs/safety.md quotes it.
+
+    python docs/safety/velocity_error.py                                  # the tracker's defaults
+    python docs/safety/velocity_error.py fit_residual=0 line_width=0      # centroids only
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from dataclasses import replace
+
+import numpy as np
+
+
+def main() -> None:
+    from prsa_cli.env.nav_env import MaplessNavEnv
+    from prsa_cli.safety import shield_for
+    from prsa_cli.safety.tracking import TrackerConfig
+
+    pairs = [a.split("=", 1) for a in sys.argv[1:]]
+    config = replace(TrackerConfig(), **{k: float(v) for k, v in pairs})
+    errors: list[float] = []
+    for episode in range(4):
+        env = MaplessNavEnv("denv0", dynamic_speed=0.4, seed=0)
+        env.reset(seed=3 + episode)
+        shield = shield_for(env, None, config)
+        assert shield.tracker is not None
+        rng = np.random.default_rng(episode)
+        history: list[np.ndarray] = []  # the obstacles' true velocities, step by step
+        for _ in range(400):
+            sim = env.sim
+            history.append(sim.dynamic_velocities.copy())
+            seen = shield.tracker.update(sim.ranges, tuple(sim.pose), sim.time)
+            x, y, yaw = sim.pose
+            c, s = math.cos(yaw), math.sin(yaw)
+            for p, v in zip(seen.points, seen.velocities, strict=True):
+                world = (x + c * p[0] - s * p[1], y + s * p[0] + c * p[1])
+                j = int(np.argmin(np.hypot(*(sim.dynamic_positions - world).T)))
+                truth = sim.dynamic_velocities[j]
+                if len(history) < 6 or any(not np.allclose(h[j], truth) for h in history[-6:]):
+                    continue
+                errors.append(math.dist(v, (c * truth[0] + s * truth[1], -s * truth[0] + c * truth[1])))
+            decision = shield.filter(sim.ranges, 0.25, float(rng.uniform(-0.5, 0.5)))
+            action = np.array([2.0 * decision.v / 0.5 - 1.0, decision.w / 0.8], dtype=np.float32)
+            _, _, terminated, truncated, _ = env.step(action)
+            if terminated or truncated:
+                env.reset(seed=len(history) + 100 * episode)
+                shield.reset()
+                history.clear()
+    e = np.asarray(errors)
+    print(
+        f"{dict(pairs) or 'defaults'}: {len(e)} points, error median {np.median(e):.3f}, "
+        f"90th percentile {np.quantile(e, 0.9):.3f}, mean {e.mean():.3f} m/s"
+    )
+
+
+if __name__ == "__main__":
+    main()
