@@ -258,6 +258,9 @@ def test_the_compiled_shield_decides_as_its_numpy_reference(speed: float) -> Non
         a = fast.filter(sim.ranges, v, w, pose=pose, time=sim.time)
         b = slow.filter(sim.ranges, v, w, pose=pose, time=sim.time)
         assert (a.v, a.w, a.intervened, a.moving_points) == (b.v, b.w, b.intervened, b.moving_points)
+        assert fast.tracker is not None
+        # to the bit: a circle's centre is exact in a noise-free scan, so a speed can land on min_speed
+        np.testing.assert_array_equal(fast.tracker._velocities, slow.tracker._velocities)
         moving_steps += a.moving_points > 0
         interventions += a.intervened
         action = np.array([2.0 * a.v / 0.5 - 1.0, a.w / 0.8], dtype=np.float32)
