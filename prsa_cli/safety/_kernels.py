@@ -71,6 +71,36 @@ def conflict_kernel(
 
 
 @_jit
+def _moments(
+    ranges: NDArray[np.float64],
+    cos: NDArray[np.float64],
+    sin: NDArray[np.float64],
+    pose: NDArray[np.float64],
+    c: float,
+    s: float,
+    a: int,
+    b: int,
+    cx: float,
+    cy: float,
+) -> tuple[float, float, float, float, float, float]:
+    """Sums over a cluster's points (odometry frame, about the centroid, for well-conditioned
+    fits) of x², xy, y², xz, yz and z, where z = x² + y²: what circle_fit and line_fit solve."""
+    sxx, sxy, syy, sxz, syz, sz = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    for i in range(a, b):
+        lx, ly = ranges[i] * cos[i], ranges[i] * sin[i]
+        x = pose[0] + c * lx - s * ly - cx
+        y = pose[1] + s * lx + c * ly - cy
+        z = x * x + y * y
+        sxx += x * x
+        sxy += x * y
+        syy += y * y
+        sxz += x * z
+        syz += y * z
+        sz += z
+    return sxx, sxy, syy, sxz, syz, sz
+
+
+@_jit
 def circle_fit(
     ranges: NDArray[np.float64],  # (N,) [m]
     cos: NDArray[np.float64],
@@ -92,18 +122,7 @@ def circle_fit(
     n = b - a
     if max_residual <= 0.0 or n < 5:
         return cx, cy, False
-    sxx, sxy, syy, sxz, syz, sz = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
-    for i in range(a, b):  # about the centroid, for a well-conditioned system
-        lx, ly = ranges[i] * cos[i], ranges[i] * sin[i]
-        x = pose[0] + c * lx - s * ly - cx
-        y = pose[1] + s * lx + c * ly - cy
-        z = x * x + y * y
-        sxx += x * x
-        sxy += x * y
-        syy += y * y
-        sxz += x * z
-        syz += y * z
-        sz += z
+    sxx, sxy, syy, sxz, syz, sz = _moments(ranges, cos, sin, pose, c, s, a, b, cx, cy)
     det = sxx * syy - sxy * sxy
     if not det > 1e-9 * (sxx + syy) * (sxx + syy):  # collinear: a straight face
         return cx, cy, False
@@ -148,14 +167,7 @@ def line_fit(
     n = b - a
     if max_width <= 0.0 or n < 3:
         return 0.0, 0.0, False
-    sxx, sxy, syy = 0.0, 0.0, 0.0
-    for i in range(a, b):
-        lx, ly = ranges[i] * cos[i], ranges[i] * sin[i]
-        x = pose[0] + c * lx - s * ly - cx
-        y = pose[1] + s * lx + c * ly - cy
-        sxx += x * x
-        sxy += x * y
-        syy += y * y
+    sxx, sxy, syy, _, _, _ = _moments(ranges, cos, sin, pose, c, s, a, b, cx, cy)
     half = 0.5 * (sxx - syy)
     smallest = 0.5 * (sxx + syy) - np.sqrt(half * half + sxy * sxy)  # the least eigenvalue
     if smallest > max_width * max_width * n:
