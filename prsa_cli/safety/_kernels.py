@@ -71,7 +71,7 @@ def conflict_kernel(
 
 
 @_jit
-def _moments(
+def cluster_moments(
     ranges: NDArray[np.float64],
     cos: NDArray[np.float64],
     sin: NDArray[np.float64],
@@ -112,6 +112,7 @@ def circle_fit(
     b: int,
     cx: float,  # [m] its centroid, odometry frame
     cy: float,
+    moments: tuple[float, float, float, float, float, float],  # cluster_moments of the cluster
     max_radius: float,  # [m] a larger circle is no object's outline (a flat face: no circle)
     max_residual: float,  # [m] RMS distance of the points from the circle; 0: no fit
 ) -> tuple[float, float, bool]:
@@ -122,7 +123,7 @@ def circle_fit(
     n = b - a
     if max_residual <= 0.0 or n < 5:
         return cx, cy, False
-    sxx, sxy, syy, sxz, syz, sz = _moments(ranges, cos, sin, pose, c, s, a, b, cx, cy)
+    sxx, sxy, syy, sxz, syz, sz = moments
     det = sxx * syy - sxy * sxy
     if not det > 1e-9 * (sxx + syy) * (sxx + syy):  # collinear: a straight face
         return cx, cy, False
@@ -148,26 +149,17 @@ def circle_fit(
 
 @_jit
 def line_fit(
-    ranges: NDArray[np.float64],  # (N,) [m]
-    cos: NDArray[np.float64],
-    sin: NDArray[np.float64],
-    pose: NDArray[np.float64],  # (3,) x [m], y [m], yaw [rad]
-    c: float,  # cos(yaw), sin(yaw): computed once per scan, by the caller
-    s: float,
-    a: int,  # the cluster's beams [a, b)
-    b: int,
-    cx: float,  # [m] its centroid, odometry frame
-    cy: float,
+    moments: tuple[float, float, float, float, float, float],  # cluster_moments of the cluster
+    n: int,  # its points
     max_width: float,  # [m] RMS distance of the points from their line; 0: no line
 ) -> tuple[float, float, bool]:
     """The unit normal (odometry frame) of the straight line through a cluster's points (their
     principal axis), and whether they lie on it: at least 3 points within ``max_width`` RMS. A
     straight piece moving along itself looks the same (the aperture problem): a wall seen at a
     grazing angle breaks into such pieces, and their centroids slide along it as the robot moves."""
-    n = b - a
     if max_width <= 0.0 or n < 3:
         return 0.0, 0.0, False
-    sxx, sxy, syy, _, _, _ = _moments(ranges, cos, sin, pose, c, s, a, b, cx, cy)
+    sxx, sxy, syy = moments[0], moments[1], moments[2]
     half = 0.5 * (sxx - syy)
     smallest = 0.5 * (sxx + syy) - np.sqrt(half * half + sxy * sxy)  # the least eigenvalue
     if smallest > max_width * max_width * n:
@@ -238,14 +230,13 @@ def cluster_kernel(
             left = a == 0 or ranges[a - 1] < ranges[a]
             right = b == n or ranges[b] < ranges[b - 1]
             partial[count] = left or right
+            cx, cy = centroids[count, 0], centroids[count, 1]
+            moments = cluster_moments(ranges, cos, sin, pose, c, s, a, b, cx, cy)  # one pass, both fits
             fx, fy, ok = circle_fit(
-                ranges, cos, sin, pose, c, s, a, b, centroids[count, 0], centroids[count, 1], fit_radius,
-                fit_residual,
-            )  # fmt: skip
-            fits[count, 0], fits[count, 1], fit_ok[count] = fx, fy, ok
-            nx, ny, line = line_fit(
-                ranges, cos, sin, pose, c, s, a, b, centroids[count, 0], centroids[count, 1], line_width
+                ranges, cos, sin, pose, c, s, a, b, cx, cy, moments, fit_radius, fit_residual
             )
+            fits[count, 0], fits[count, 1], fit_ok[count] = fx, fy, ok
+            nx, ny, line = line_fit(moments, b - a, line_width)
             normals[count, 0], normals[count, 1], straight[count] = nx, ny, line
             count += 1
     return count

@@ -410,8 +410,9 @@ def _shape_fits(
     its line's normal and whether they lie on a line: :func:`~prsa_cli.safety._kernels.circle_fit`
     and ``line_fit``, run as plain Python (their float operations, in order, so the compiled
     tracker and this reference decide alike; tests check both against shapes worked by hand)."""
-    from prsa_cli.safety._kernels import circle_fit, line_fit
+    from prsa_cli.safety._kernels import circle_fit, cluster_moments, line_fit
 
+    moments_of = getattr(cluster_moments, "py_func", cluster_moments)
     fit_circle = getattr(circle_fit, "py_func", circle_fit)
     fit_line = getattr(line_fit, "py_func", line_fit)
     at = np.array(pose, dtype=np.float64)
@@ -421,9 +422,12 @@ def _shape_fits(
     normals, straight = np.zeros((m, 2)), np.zeros(m, dtype=np.bool_)
     for k, (a, b) in enumerate(clusters):
         cx, cy = float(centroids[k, 0]), float(centroids[k, 1])
-        fx, fy, valid = fit_circle(ranges, cos, sin, at, c, s, a, b, cx, cy, cfg.fit_radius, cfg.fit_residual)
+        moments = moments_of(ranges, cos, sin, at, c, s, a, b, cx, cy)
+        fx, fy, valid = fit_circle(
+            ranges, cos, sin, at, c, s, a, b, cx, cy, moments, cfg.fit_radius, cfg.fit_residual
+        )
         fits[k], ok[k] = (fx, fy), valid
-        nx, ny, line = fit_line(ranges, cos, sin, at, c, s, a, b, cx, cy, cfg.line_width)
+        nx, ny, line = fit_line(moments, b - a, cfg.line_width)
         normals[k], straight[k] = (nx, ny), line
     return fits, ok, normals, straight
 

@@ -292,7 +292,7 @@ def test_an_object_cut_by_the_edge_of_the_field_keeps_its_velocity(compiled: boo
 
 
 def test_the_circle_fit_finds_a_discs_centre_and_refuses_what_is_no_circle() -> None:
-    from prsa_cli.safety._kernels import circle_fit
+    from prsa_cli.safety._kernels import circle_fit, cluster_moments
 
     cos, sin = np.cos(ANGLES), np.sin(ANGLES)
     pose = np.array([1.0, -2.0, 0.3])  # the robot away from the origin, turned: the fit is in odometry
@@ -304,7 +304,8 @@ def test_the_circle_fit_finds_a_discs_centre_and_refuses_what_is_no_circle() -> 
         lx, ly = ranges[a:b] * cos[a:b], ranges[a:b] * sin[a:b]
         cx = float(np.mean(pose[0] + c * lx - s * ly))
         cy = float(np.mean(pose[1] + s * lx + c * ly))
-        return circle_fit(ranges, cos, sin, pose, c, s, int(a), int(b), cx, cy, 0.6, residual)
+        moments = cluster_moments(ranges, cos, sin, pose, c, s, int(a), int(b), cx, cy)
+        return circle_fit(ranges, cos, sin, pose, c, s, int(a), int(b), cx, cy, moments, 0.6, residual)
 
     local = (1.2, 0.4)  # a 0.3 m disc, robot frame
     fx, fy, ok = fit(_disc_scan(local, 0.3))
