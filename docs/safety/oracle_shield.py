@@ -94,7 +94,9 @@ class OracleTracker:
 
 def velocity_oracle(env: Any, which: str = "all") -> Any:
     """The scan tracker itself (its clusters, phantoms and ghosts), with each cluster's velocity
-    replaced by the true velocity of the moving obstacle it belongs to (zero for static ones)."""
+    replaced by the true velocity of the moving obstacle it belongs to (zero for static ones).
+    ``which``: "partial" or "whole" views only; "static": the tracker's own velocities, zeroed for
+    the clusters that belong to no moving obstacle (a perfect static/moving split)."""
     from prsa_cli.safety.tracking import MovingObstacleTracker
 
     sim = env.sim
@@ -111,6 +113,10 @@ def velocity_oracle(env: Any, which: str = "all") -> Any:
             if which == "all":
                 velocities[:] = 0.0
             for k, (a, b) in enumerate(clusters):
+                if which == "static":  # a perfect static/moving split, the tracker's own velocities
+                    if not self._belongs(k, clusters, ranges, robot, rotation, centres, reach):
+                        velocities[k] = 0.0
+                    continue
                 if (which == "partial" and not partial[k]) or (which == "whole" and partial[k]):
                     continue
                 c, s = rotation
@@ -121,6 +127,17 @@ def velocity_oracle(env: Any, which: str = "all") -> Any:
                         velocities[k] = true[i]
                         break
             return super()._closing(clusters, ranges, centroids, velocities, robot, rotation)
+
+        def _belongs(
+            self, k: int, clusters: Any, ranges: Any, robot: Any, rotation: Any, centres: Any, reach: Any
+        ) -> bool:
+            a, b = clusters[k]
+            c, s = rotation
+            lx, ly = ranges[a:b] * self.cos[a:b], ranges[a:b] * self.sin[a:b]
+            world = np.stack([robot[0] + c * lx - s * ly, robot[1] + s * lx + c * ly], axis=1)
+            return any(
+                float(np.hypot(*(world - centre).T).min()) <= reach[i] for i, centre in enumerate(centres)
+            )
 
     return Tracker(np.cos(env.sim.beam_angles), np.sin(env.sim.beam_angles), compiled=False)
 
@@ -144,7 +161,7 @@ def main() -> None:
     parser.add_argument("episodes", type=int)
     parser.add_argument(
         "--oracle",
-        choices=["seen", "all", "velocities", "velocities-partial", "velocities-whole"],
+        choices=["seen", "all", "velocities", "velocities-partial", "velocities-whole", "velocities-static"],
         required=True,
     )
     parser.add_argument("--task-seed", type=int, default=0)

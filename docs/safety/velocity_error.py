@@ -25,6 +25,7 @@ def main() -> None:
     pairs = [a.split("=", 1) for a in sys.argv[1:]]
     config = replace(TrackerConfig(), **{k: float(v) for k, v in pairs})
     errors: list[float] = []
+    missed = due = 0  # points of closing moving obstacles in the scan, and those not handed over
     for episode in range(4):
         env = MaplessNavEnv("denv0", dynamic_speed=0.4, seed=0)
         env.reset(seed=3 + episode)
@@ -38,6 +39,21 @@ def main() -> None:
             seen = shield.tracker.update(sim.ranges, tuple(sim.pose), sim.time)
             x, y, yaw = sim.pose
             c, s = math.cos(yaw), math.sin(yaw)
+            handed = {(round(float(p[0]), 9), round(float(p[1]), 9)) for p in seen.points}
+            reach = [_outline_reach(o.shape) for o in sim.world.dynamic]
+            for i, r in enumerate(sim.ranges):
+                if not r < config.reach:
+                    continue
+                lx, ly = r * shield.tracker.cos[i], r * shield.tracker.sin[i]
+                world = np.array([x + c * lx - s * ly, y + s * lx + c * ly])
+                gaps = np.hypot(*(sim.dynamic_positions - world).T)
+                j = int(np.argmin(gaps))
+                truth = sim.dynamic_velocities[j]
+                closing = float(truth @ (np.array([x, y]) - sim.dynamic_positions[j])) >= 0.0
+                fast = np.hypot(*truth) >= config.min_speed
+                if gaps[j] <= reach[j] and closing and len(history) >= 6 and fast:
+                    due += 1
+                    missed += (round(float(lx), 9), round(float(ly), 9)) not in handed
             for p, v in zip(seen.points, seen.velocities, strict=True):
                 world = (x + c * p[0] - s * p[1], y + s * p[0] + c * p[1])
                 j = int(np.argmin(np.hypot(*(sim.dynamic_positions - world).T)))
@@ -55,8 +71,19 @@ def main() -> None:
     e = np.asarray(errors)
     print(
         f"{dict(pairs) or 'defaults'}: {len(e)} points, error median {np.median(e):.3f}, "
-        f"90th percentile {np.quantile(e, 0.9):.3f}, mean {e.mean():.3f} m/s"
+        f"90th percentile {np.quantile(e, 0.9):.3f}, mean {e.mean():.3f} m/s; of {due} points of closing "
+        f"obstacles in the scans, {missed} not handed over ({100.0 * missed / max(due, 1):.1f} %)"
     )
+
+
+def _outline_reach(shape: object) -> float:
+    """[m] how far from its centre a point of a moving obstacle's outline can lie, plus 2 cm."""
+    from prsa_cli.simulator.geometry import Circle
+
+    if isinstance(shape, Circle):
+        return shape.radius + 0.02
+    w, h = shape.size  # type: ignore[attr-defined]
+    return 0.5 * math.hypot(w, h) + 0.02
 
 
 if __name__ == "__main__":

@@ -13,6 +13,10 @@ from numpy.typing import NDArray
 
 from prsa_cli.simulator._kernels import _jit  # njit(cache=True, nogil=True), in-memory fallback
 
+SCAN_MATCH_ITERATIONS = 4  # Gauss-Newton steps: displacements are centimetres a scan
+SCAN_MATCH_MIN_POINTS = 4  # fewer matched points measure nothing
+SCAN_MATCH_CONDITION = 0.1  # a weaker direction than this share of the strongest is unmeasured
+
 
 @_jit
 def admissible_kernel(
@@ -314,6 +318,17 @@ def match_kernel(
     normals: NDArray[np.float64],  # (M, 2) line_fit's normals
     straight: NDArray[np.bool_],  # (M,)
     previous_straight: NDArray[np.bool_],  # (L,)
+    ranges: NDArray[np.float64],  # (N,) this scan [m], for scan_match
+    cos: NDArray[np.float64],
+    sin: NDArray[np.float64],
+    pose: NDArray[np.float64],  # (3,)
+    starts: NDArray[np.int64],  # (M,) this scan's clusters [start, end)
+    ends: NDArray[np.int64],
+    previous_ranges: NDArray[np.float64],  # (N,) the last scan [m]
+    previous_pose: NDArray[np.float64],  # (3,)
+    previous_starts: NDArray[np.int64],  # (L,) its clusters
+    previous_ends: NDArray[np.int64],
+    match_residual: float,  # [m] scan_match's max_residual; 0: no scan matching
 ) -> None:
     """The matching of :meth:`~prsa_cli.safety.tracking.MovingObstacleTracker.update`: each
     centroid to the nearest previous one (first of equals, as ``argmin``), if within
@@ -334,28 +349,130 @@ def match_kernel(
         if nearest < 0 or not best <= max_speed * dt:
             continue
         seen_again[nearest] = True
-        if partial[i]:  # no measurement from a cut-off view: the track keeps its velocity
-            if previous_measured[nearest]:
-                velocities[i, 0] = previous_velocities[nearest, 0]
-                velocities[i, 1] = previous_velocities[nearest, 1]
-                measured[i] = True
-            continue
         fitted = fit_ok[i] and previous_fit_ok[nearest]  # both views round: their centres moved so
-        if fitted:
-            mx = (fits[i, 0] - previous_fits[nearest, 0]) / dt
-            my = (fits[i, 1] - previous_fits[nearest, 1]) / dt
-        else:
-            mx = (centroids[i, 0] - previous[nearest, 0]) / dt
-            my = (centroids[i, 1] - previous[nearest, 1]) / dt
-        if straight[i] and previous_straight[nearest]:  # only the motion across the line is seen
-            across = mx * normals[i, 0] + my * normals[i, 1]
-            mx, my = across * normals[i, 0], across * normals[i, 1]
+        scanned = False
+        if match_residual > 0.0 and (partial[i] or not fitted):
+            tx, ty = 0.0, 0.0
+            if previous_measured[nearest]:  # the search starts where the track predicts
+                tx, ty = previous_velocities[nearest, 0] * dt, previous_velocities[nearest, 1] * dt
+            tx, ty, scanned = scan_match(
+                ranges, cos, sin, pose, starts[i], ends[i], previous_ranges, previous_pose,
+                previous_starts[nearest], previous_ends[nearest], tx, ty, match_residual,
+            )  # fmt: skip
+            mx, my = tx / dt, ty / dt
+        if not scanned:
+            if partial[i]:  # a cut-off view's centroid moves with the cut: the track keeps its velocity
+                if previous_measured[nearest]:
+                    velocities[i, 0] = previous_velocities[nearest, 0]
+                    velocities[i, 1] = previous_velocities[nearest, 1]
+                    measured[i] = True
+                continue
+            if fitted:
+                mx = (fits[i, 0] - previous_fits[nearest, 0]) / dt
+                my = (fits[i, 1] - previous_fits[nearest, 1]) / dt
+            else:
+                mx = (centroids[i, 0] - previous[nearest, 0]) / dt
+                my = (centroids[i, 1] - previous[nearest, 1]) / dt
+            if straight[i] and previous_straight[nearest]:  # only the motion across the line is seen
+                across = mx * normals[i, 0] + my * normals[i, 1]
+                mx, my = across * normals[i, 0], across * normals[i, 1]
         if previous_measured[nearest]:
             mx = smoothing * mx + (1.0 - smoothing) * previous_velocities[nearest, 0]
             my = smoothing * my + (1.0 - smoothing) * previous_velocities[nearest, 1]
         velocities[i, 0] = mx
         velocities[i, 1] = my
         measured[i] = True
+
+
+@_jit
+def scan_match(
+    ranges: NDArray[np.float64],  # (N,) this scan [m]
+    cos: NDArray[np.float64],
+    sin: NDArray[np.float64],
+    pose: NDArray[np.float64],  # (3,) its pose, odometry frame
+    a: int,  # the cluster's beams [a, b)
+    b: int,
+    previous: NDArray[np.float64],  # (N,) the last scan [m]
+    previous_pose: NDArray[np.float64],  # (3,)
+    pa: int,  # the matched cluster's beams in it [pa, pb)
+    pb: int,
+    tx: float,  # [m] the predicted translation (odometry frame), where the search starts
+    ty: float,
+    max_residual: float,  # [m] points farther from the last view are not on it (newly seen)
+) -> tuple[float, float, bool]:
+    """The translation that carries the last view of an object onto this one: each point of
+    this cluster, moved back by the translation, is matched to the nearest segment of the last
+    cluster's outline (the segments between its neighbouring beams), and the translation
+    minimises the squared distances along the segments' normals (point-to-line ICP, a few
+    Gauss-Newton steps). Points whose foot falls beyond every segment, or farther than
+    ``max_residual``, lie on a part of the object the last scan did not see, and are left out,
+    so a view that grows, shrinks or is cut by the field's edge still measures the motion.
+
+    Returns the translation and whether at least ``SCAN_MATCH_MIN_POINTS`` points measured it.
+    When the matched parts are straight (one face), motion along the face is invisible (the
+    aperture problem): the translation is measured along the face's normal only, and keeps the
+    prediction's component along the face."""
+    c, s = np.cos(pose[2]), np.sin(pose[2])
+    pc, ps = np.cos(previous_pose[2]), np.sin(previous_pose[2])
+    for _ in range(SCAN_MATCH_ITERATIONS):
+        h00, h01, h11, g0, g1 = 0.0, 0.0, 0.0, 0.0, 0.0
+        used = 0
+        for i in range(a, b):
+            lx, ly = ranges[i] * cos[i], ranges[i] * sin[i]
+            qx = pose[0] + c * lx - s * ly - tx
+            qy = pose[1] + s * lx + c * ly - ty
+            best, bnx, bny, residual = max_residual, 0.0, 0.0, 0.0
+            found = False
+            for j in range(pa, pb - 1):
+                ux, uy = previous[j] * cos[j], previous[j] * sin[j]
+                wx, wy = previous[j + 1] * cos[j + 1], previous[j + 1] * sin[j + 1]
+                p1x, p1y = previous_pose[0] + pc * ux - ps * uy, previous_pose[1] + ps * ux + pc * uy
+                p2x, p2y = previous_pose[0] + pc * wx - ps * wy, previous_pose[1] + ps * wx + pc * wy
+                ex, ey = p2x - p1x, p2y - p1y
+                length2 = ex * ex + ey * ey
+                if not length2 > 1e-12:
+                    continue
+                along = ((qx - p1x) * ex + (qy - p1y) * ey) / length2
+                if along < 0.0 or along > 1.0:
+                    continue
+                length = np.sqrt(length2)
+                nx, ny = -ey / length, ex / length
+                d = (qx - p1x) * nx + (qy - p1y) * ny
+                if abs(d) <= best:
+                    best, bnx, bny, found = abs(d), nx, ny, True
+                    residual = d
+            if not found:
+                continue
+            h00 += bnx * bnx
+            h01 += bnx * bny
+            h11 += bny * bny
+            g0 += bnx * residual
+            g1 += bny * residual
+            used += 1
+        if used < SCAN_MATCH_MIN_POINTS:
+            return tx, ty, False
+        half = 0.5 * (h00 - h11)
+        spread = np.sqrt(half * half + h01 * h01)
+        largest = 0.5 * (h00 + h11) + spread
+        smallest = 0.5 * (h00 + h11) - spread
+        if smallest < SCAN_MATCH_CONDITION * largest:  # one face: move along its normal only
+            ax, ay = h01, largest - h00
+            bx, by = largest - h11, h01
+            if ax * ax + ay * ay >= bx * bx + by * by:
+                ex, ey = ax, ay
+            else:
+                ex, ey = bx, by
+            norm2 = ex * ex + ey * ey
+            if not norm2 > 0.0:
+                return tx, ty, False
+            step = (ex * g0 + ey * g1) / (largest * norm2)
+            tx += ex * step
+            ty += ey * step
+        else:
+            det = h00 * h11 - h01 * h01
+            tx += (h11 * g0 - h01 * g1) / det
+            ty += (h00 * g1 - h01 * g0) / det
+    return tx, ty, True
 
 
 @_jit
@@ -422,6 +539,11 @@ def track_kernel(
     seen_again: NDArray[np.bool_],  # (L,) out
     points: NDArray[np.float64],  # (N, 2) out, as closing_points_kernel
     point_velocities: NDArray[np.float64],  # (N, 2) out
+    previous_ranges: NDArray[np.float64],  # (N,) the last scan [m] (empty: none)
+    previous_pose: NDArray[np.float64],  # (3,)
+    previous_starts: NDArray[np.int64],  # (L,) its clusters [start, end)
+    previous_ends: NDArray[np.int64],
+    match_residual: float,  # [m] as match_kernel's
 ) -> tuple[int, int]:
     """One tracker step in one call (clusters, matching, closing points): the number of
     clusters and of closing points. Each part is the kernel above it, so the reference for
@@ -440,7 +562,9 @@ def track_kernel(
         match_kernel(
             centroids[:n_c], partial[:n_c], previous, previous_velocities, previous_measured, dt,
             params[3], params[4], velocities[:n_c], measured[:n_c], seen_again, fits[:n_c], fit_ok[:n_c],
-            previous_fits, previous_fit_ok, normals[:n_c], straight[:n_c], previous_straight,
+            previous_fits, previous_fit_ok, normals[:n_c], straight[:n_c], previous_straight, ranges, cos,
+            sin, pose, starts[:n_c], ends[:n_c], previous_ranges, previous_pose, previous_starts,
+            previous_ends, match_residual,
         )  # fmt: skip
     moving = False
     for i in range(n_c):

@@ -5,13 +5,18 @@ fast. Each scan is cut into clusters: runs of neighbouring beams whose ranges di
 less than ``cluster_gap``. A cluster wider than ``max_extent`` is structure (a wall) and is
 never tracked. Every other cluster's centroid is put into the odometry frame with the
 robot's pose, and matched to the nearest centroid of the previous scan if that means a
-speed of at most ``max_speed``. Its velocity is the centroid's displacement over the time
-between the scans, smoothed with the previous estimate. A cluster seen only in part (cut
-by the edge of the field of view, or by something nearer beside it) gives no measurement,
-since its centroid moves with the cut; it keeps the velocity its track had (an object
-coming from the side is cut by the field's edge just before it arrives). A cluster whose
-speed is at least ``min_speed`` and whose velocity has a component towards the robot of at
-least ``min_closing_speed`` (0: it is not moving away) is **closing in**; its points are
+speed of at most ``max_speed``. Its velocity is its displacement over the time between the
+scans, smoothed with the previous estimate. The displacement of a cluster that lies on a
+circle in both views is its circle's centre's. Any other is found by matching its points to
+the previous view's outline (point-to-line ICP, :func:`~prsa_cli.safety._kernels.scan_match`):
+the centroid of what is visible moves as the view changes (a box's corner as the robot
+passes it, an object cut by the edge of the field as it comes in), the outline does not. A
+cluster seen only in part (cut by the edge of the field of view, or by something nearer
+beside it) is measured the same way, on the part both views share; where that fails, it
+keeps the velocity its track had (an object coming from the side is cut by the field's
+edge just before it arrives). A cluster whose speed is at least ``min_speed`` and whose
+velocity has a component towards the robot of at least ``min_closing_speed`` (0: it is not
+moving away) is **closing in**; its points are
 handed to the shield with that velocity, to be extrapolated at it. A moving cluster that
 leaves the field of view is remembered, and extrapolated, for ``memory`` seconds. A closing
 cluster cut by the edge of the field is continued beyond the edge by phantom points over
@@ -22,9 +27,9 @@ its phantoms.
 Assumptions (docs/safety.md): obstacles keep their velocity over the shield's horizon;
 the pose comes from odometry and is exact between two scans (a drift of d metres per
 step reads as a speed of d / dt); only what the LiDAR has seen is tracked, so an
-obstacle that came from behind the robot (outside the 190° field) is unknown. The
-centroid of the visible part of an object moves as the robot passes it, but sideways,
-so it is not read as closing in.
+obstacle that came from behind the robot (outside the 190° field) is unknown. A straight
+piece is seen to move only across itself (the aperture problem), so its motion along
+itself is the track's prediction.
 
 Units: metres, seconds, radians; scan index 0 = rightmost beam.
 """
@@ -65,6 +70,10 @@ class TrackerConfig:
     line_width: float = 0.02  # [m] a cluster whose points lie this close (RMS) to a line is measured
     # across the line only: a straight piece moving along itself looks the same, and pieces of a
     # wall seen at a grazing angle slide along it as the robot moves (0: off; docs/safety.md)
+    match_residual: float = 0.08  # [m] a matched cluster that is no circle seen whole is measured by
+    # matching its points to the last view's outline (point-to-line ICP), leaving out points
+    # farther than this from it (newly seen parts); cut-off views too, so an object coming in at
+    # the field's edge is measured (0: centroids, and cut-off views unmeasured; docs/safety.md)
 
 
 @dataclass(frozen=True)
@@ -127,6 +136,10 @@ class MovingObstacleTracker:
         dt = None if self._time is None else time - self._time
         seen_again = np.zeros(len(self._centroids), dtype=np.bool_)
         if dt is not None and dt > 0 and len(self._centroids) and len(centroids):
+            from prsa_cli.safety._kernels import scan_match
+
+            match = getattr(scan_match, "py_func", scan_match)
+            here, before = np.array(pose, dtype=np.float64), np.array(self._pose, dtype=np.float64)
             diff = centroids[:, None, :] - self._centroids[None, :, :]
             d = np.sqrt((diff * diff).sum(axis=2))
             nearest = d.argmin(axis=1)
@@ -134,20 +147,32 @@ class MovingObstacleTracker:
             measured = (centroids - self._centroids[nearest]) / dt
             fitted = fit_ok & self._fit_ok[nearest]  # both views round: their centres moved so
             measured[fitted] = (fits[fitted] - self._fits[nearest[fitted]]) / dt
-            line = straight & self._straight[nearest]  # only the motion across the line is seen
-            across = measured[line, 0] * normals[line, 0] + measured[line, 1] * normals[line, 1]
-            measured[line] = across[:, None] * normals[line]
             previous = self._velocities[nearest]
             measured_before = self._measured[nearest]
+            scanned = np.zeros(len(centroids), dtype=np.bool_)  # measured by scan_match
+            if cfg.match_residual > 0.0:
+                for k in np.flatnonzero(matched & (partial | ~fitted)):
+                    j = nearest[k]
+                    t0 = self._velocities[j] * dt if self._measured[j] else np.zeros(2)
+                    (a, b), (pa, pb) = clusters[k], self._clusters[j]
+                    tx, ty, scanned[k] = match(
+                        ranges, self.cos, self.sin, here, a, b, self._ranges, before, int(pa), int(pb),
+                        float(t0[0]), float(t0[1]), cfg.match_residual,
+                    )  # fmt: skip
+                    if scanned[k]:
+                        measured[k] = tx / dt, ty / dt
+            line = straight & self._straight[nearest] & ~scanned  # only the motion across the line is seen
+            across = measured[line, 0] * normals[line, 0] + measured[line, 1] * normals[line, 1]
+            measured[line] = across[:, None] * normals[line]
             smoothed = np.where(
                 measured_before[:, None],
                 cfg.smoothing * measured + (1.0 - cfg.smoothing) * previous,
                 measured,
             )  # a track's first measurement is taken as it is, not averaged with "no velocity yet"
-            whole = ~partial  # a cut-off view's centroid moves as the cut moves
+            whole = ~partial | scanned  # a cut-off view's centroid moves as the cut moves
             velocities[matched & whole] = smoothed[matched & whole]
             measured_now[matched & whole] = True
-            carried = matched & partial & measured_before  # so it is not measured, but keeps its track's
+            carried = matched & partial & ~scanned & measured_before  # not measured: keeps its track's
             velocities[carried] = previous[carried]
             measured_now[carried] = True
             seen_again[nearest[matched]] = True
@@ -170,11 +195,14 @@ class MovingObstacleTracker:
         o = self._out
         dt = -1.0 if self._time is None else time - self._time
         seen_again = o.seen_again[: len(self._centroids)]
+        clusters = np.asarray(self._clusters, dtype=np.int64).reshape(-1, 2)
+        previous_starts, previous_ends = clusters[:, 0].copy(), clusters[:, 1].copy()
         n_c, n_p = track_kernel(
             ranges, self.cos, self.sin, np.array(pose), self._params, self._centroids, self._velocities,
             self._measured, self._fits, self._fit_ok, self._straight, dt, o.starts, o.ends, o.centroids,
             o.partial, o.fits, o.fit_ok, o.normals, o.straight, o.velocities, o.measured, seen_again,
-            o.points, o.point_velocities,
+            o.points, o.point_velocities, self._ranges, np.array(self._pose, dtype=np.float64),
+            previous_starts, previous_ends, self.config.match_residual,
         )  # fmt: skip
         self._remember_the_unseen(seen_again, time, pose)
         self._centroids, self._velocities = o.centroids[:n_c].copy(), o.velocities[:n_c].copy()

@@ -129,13 +129,19 @@ def test_the_ghost_of_an_object_cut_by_the_edge_keeps_its_phantoms() -> None:
     assert len(ghost.points) == len(seen.points)  # its last view and the 12 phantoms
 
 
-def test_tracked_velocities_match_the_simulators() -> None:
+def _track_a_standing_robot(config: TrackerConfig) -> tuple[list[float], int, int]:
+    """denv0 at 0.4 m/s, the robot standing for 400 steps: per point handed to the shield, the
+    distance of its velocity from its obstacle's true one; and, of the scan points on obstacles
+    closing in at min_speed or more (within 2 cm of a disc's outline), how many there were and
+    how many the tracker handed over."""
     env = MaplessNavEnv("denv0", dynamic_speed=0.4, seed=0)
     env.reset(seed=3)
-    shield = shield_for(env)
+    shield = shield_for(env, None, config)
     assert shield.tracker is not None
     errors: list[float] = []
+    due = handed = 0
     history: list[np.ndarray] = []  # the obstacles' true velocities, step by step
+    radii = [getattr(o.shape, "radius", None) for o in env.sim.world.dynamic]
     for _ in range(400):
         sim = env.sim
         history.append(sim.dynamic_velocities.copy())
@@ -150,18 +156,38 @@ def test_tracked_velocities_match_the_simulators() -> None:
                 continue  # it turned within the last 0.5 s: the smoothed estimate lags, as designed
             truth_robot = (c * truth[0] + s * truth[1], -s * truth[0] + c * truth[1])
             errors.append(math.dist(v, truth_robot))
+        given = {(float(p[0]), float(p[1])) for p in seen.points}
+        for i, r in enumerate(sim.ranges):
+            local = (float(r * shield.cos[i]), float(r * shield.sin[i]))
+            world = np.array([x + c * local[0] - s * local[1], y + s * local[0] + c * local[1]])
+            gaps = np.hypot(*(sim.dynamic_positions - world).T)
+            j = int(np.argmin(gaps))
+            truth = sim.dynamic_velocities[j]
+            towards = float(truth @ (np.array([x, y]) - sim.dynamic_positions[j]))
+            on_disc = radii[j] is not None and gaps[j] <= radii[j] + 0.02
+            if on_disc and towards >= 0.0 and np.hypot(*truth) >= config.min_speed and len(history) >= 6:
+                due += 1
+                handed += local in given
         _, _, terminated, truncated, _ = env.step(np.array([-1.0, 0.0], dtype=np.float32))  # it stands still
         if terminated or truncated:  # hit by an obstacle (it does not dodge), or out of time: again
             env.reset(seed=len(history))
             shield.reset()
             history.clear()
-    # a cluster that splits or merges with the background misleads the centroid for a few steps
+    return errors, due, handed
+
+
+def test_tracked_velocities_match_the_simulators() -> None:
+    errors, due, handed = _track_a_standing_robot(TrackerConfig())
     assert len(errors) > 30
-    # measured: median 3e-6, 90th percentile 0.006 m/s per point, for obstacles moving at 0.4 m/s
-    # (denv0's four discs are measured by their circles' centres, exact in a noise-free scan; with
-    # centroids only, fit_residual = 0, it was 0.10 and 0.13: the centroid of a visible arc turns with
-    # the bearing); bounds well above that
-    assert float(np.median(errors)) < 0.01 and float(np.quantile(errors, 0.9)) < 0.05
+    # measured: median 0.015, 90th percentile 0.096 m/s per point, for obstacles moving at 0.4 m/s
+    # (a disc seen whole is measured by its circle's centre, exact in a noise-free scan; one cut by
+    # the field's edge by matching its arc, which from a few points is off by up to 0.1 m/s)
+    assert float(np.median(errors)) < 0.03 and float(np.quantile(errors, 0.9)) < 0.15
+    # and more of what closes in is handed over, cut-off views too: measured 69 % of the points on
+    # the discs, against 45 % with centroids (which give a cut-off view no velocity)
+    _, due_before, handed_before = _track_a_standing_robot(TrackerConfig(match_residual=0.0))
+    assert due == due_before > 100
+    assert handed / due > 0.6 and handed_before / due < 0.5
 
 
 @settings(max_examples=60, deadline=None)
@@ -336,7 +362,98 @@ def test_a_pillar_the_robot_drives_past_reads_as_standing(compiled: bool) -> Non
         return float(np.hypot(*tracker._velocities.T).max())
 
     assert speed(TrackerConfig()) < 0.01
-    assert speed(TrackerConfig(fit_residual=0.0)) > 0.05  # the centroid's bias, as before the fit
+    assert speed(TrackerConfig(fit_residual=0.0, match_residual=0.0)) > 0.05  # the centroid's bias
+    assert speed(TrackerConfig(fit_residual=0.0)) < 0.01  # matching the outline has none either
+
+
+def _box_corner_scan(corner: tuple[float, float], size: float, far: float = 8.0) -> np.ndarray:
+    """Ranges of an axis-aligned square box (robot frame: its corner nearest the robot at
+    ``corner``, the box extending away in +x and +y) seen from the origin, per beam."""
+    cx, cy = corner
+    ranges = np.full(len(ANGLES), far)
+    for i, a in enumerate(ANGLES):
+        ux, uy = math.cos(a), math.sin(a)
+        best = far
+        if abs(ux) > 1e-12:  # the face x = cx, y in [cy, cy + size]
+            t = cx / ux
+            if t > 0 and cy <= t * uy <= cy + size:
+                best = min(best, t)
+        if abs(uy) > 1e-12:  # the face y = cy, x in [cx, cx + size]
+            t = cy / uy
+            if t > 0 and cx <= t * ux <= cx + size:
+                best = min(best, t)
+        ranges[i] = best
+    return ranges
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+def test_a_box_corner_the_robot_drives_past_reads_as_standing(compiled: bool) -> None:
+    """A 0.8 m box's corner is neither circle nor line: the centroid of its two visible faces moves
+    as the robot passes it (their visible shares change) and reads as moving. Matched to its last
+    view's outline, it stands."""
+
+    def speed(config: TrackerConfig) -> float:
+        tracker = MovingObstacleTracker(np.cos(ANGLES), np.sin(ANGLES), config, compiled=compiled)
+        fastest = 0.0
+        for k in range(20):
+            x = -1.0 + 0.05 * k  # the robot drives along +x at 0.5 m/s; the corner is at (0.3, 0.5)
+            tracker.update(_box_corner_scan((0.3 - x, 0.5), 0.8), (x, 0.0, 0.0), 0.1 * k)
+            fastest = max(fastest, float(np.hypot(*tracker._velocities.T).max()))
+        return fastest
+
+    assert speed(TrackerConfig(match_residual=0.0)) > 0.15  # above min_speed: read as moving
+    assert speed(TrackerConfig()) < 0.02  # measured 0.009 m/s, far below min_speed
+
+
+def _view(ranges: np.ndarray) -> tuple[int, int]:
+    """The beams [a, b) that hit something (range below 8 m): one object's cluster."""
+    hit = np.flatnonzero(ranges < 8.0)
+    return int(hit[0]), int(hit[-1]) + 1
+
+
+def test_scan_matching_recovers_a_translation_worked_by_hand() -> None:
+    """A box corner moved by (-0.03, 0.02) m between two scans from a standing robot comes out
+    as that translation (both faces are seen: the motion is seen in full). A single straight face
+    moved by (0.02, 0.03) m along and across itself gives only the motion across it (0.03 m along
+    its normal, y), plus the prediction's component along it, which the scan cannot see."""
+    from prsa_cli.safety._kernels import scan_match
+
+    cos, sin, pose = np.cos(ANGLES), np.sin(ANGLES), np.zeros(3)
+    before = _box_corner_scan((0.6, 0.4), 0.8)
+    after = _box_corner_scan((0.57, 0.42), 0.8)
+    for match in (scan_match, scan_match.py_func):
+        tx, ty, ok = match(after, cos, sin, pose, *_view(after), before, pose, *_view(before), 0.0, 0.0, 0.08)
+        assert ok
+        assert abs(tx + 0.03) < 1e-4 and abs(ty - 0.02) < 1e-4  # 4 Gauss-Newton steps: 7 µm off
+    wall_before = _segment_scan((-0.5, 1.0), (0.5, 1.0))
+    wall_after = _segment_scan((-0.48, 1.03), (0.52, 1.03))
+    for predicted in (0.0, 0.015):
+        tx, ty, ok = scan_match(wall_after, cos, sin, pose, *_view(wall_after), wall_before, pose,
+                                *_view(wall_before), predicted, 0.0, 0.08)  # fmt: skip
+        assert ok
+        assert abs(ty - 0.03) < 1e-4 and abs(tx - predicted) < 1e-4
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+def test_an_object_coming_in_at_the_edge_of_the_field_is_measured(compiled: bool) -> None:
+    """A disc crossing into the field from its left edge at 0.4 m/s, towards the standing robot's
+    front, is cut by the edge for its first steps. Its centroid moves with the cut, so with
+    centroids it gets no velocity while it is cut and is not handed to the shield; its points
+    matched to the last view's outline measure it from its second view on."""
+
+    def speeds(config: TrackerConfig) -> list[float]:
+        tracker = MovingObstacleTracker(np.cos(ANGLES), np.sin(ANGLES), config, compiled=compiled)
+        out = []
+        for k in range(8):
+            seen = tracker.update(_disc_scan((0.1 + 0.04 * k, 1.4 - 0.04 * k), 0.3), (0.0, 0.0, 0.0), 0.1 * k)
+            out.append(float(np.hypot(*seen.velocities.T).max()) if len(seen.points) else 0.0)
+        return out
+
+    truth = 0.04 * math.sqrt(2.0) / 0.1  # [m/s]
+    before, measured = speeds(TrackerConfig(match_residual=0.0)), speeds(TrackerConfig())
+    assert before[:3] == [0.0] * 3  # cut by the edge in its first three views: nothing measured
+    assert measured[0] == 0.0  # one view: no motion yet
+    assert all(abs(v - truth) < 0.02 * truth for v in measured[1:] + before[3:]), (measured, before)
 
 
 def _segment_scan(p: tuple[float, float], q: tuple[float, float], far: float = 8.0) -> np.ndarray:
@@ -370,6 +487,9 @@ def test_a_straight_piece_is_measured_across_itself_only(compiled: bool) -> None
         assert len(tracker._velocities) == 1
         return tracker._velocities[0]
 
-    assert np.hypot(*velocity(TrackerConfig(), 0.3, 0.0)) < 1e-9
-    assert np.hypot(*velocity(TrackerConfig(line_width=0.0), 0.3, 0.0)) > 0.25  # as before: a speed
-    np.testing.assert_allclose(velocity(TrackerConfig(), 0.0, 0.3), (-0.3, 0.0), atol=1e-9)
+    centroids = TrackerConfig(line_width=0.0, match_residual=0.0)
+    assert np.hypot(*velocity(centroids, 0.3, 0.0)) > 0.25  # a speed
+    # the line's rule, and matching the outline (which sees the motion across the piece only)
+    for config in (TrackerConfig(match_residual=0.0), TrackerConfig(line_width=0.0), TrackerConfig()):
+        assert np.hypot(*velocity(config, 0.3, 0.0)) < 1e-6
+        np.testing.assert_allclose(velocity(config, 0.0, 0.3), (-0.3, 0.0), atol=1e-6)
