@@ -152,6 +152,18 @@ def circle_fit(
 
 
 @_jit
+def eigenvector(a: float, b: float, d: float, eigenvalue: float) -> tuple[float, float]:
+    """An eigenvector (not normalised) of the symmetric [[a, b], [b, d]] for ``eigenvalue``: the
+    normal of whichever row of (M - eigenvalue I) is longer. No trigonometry, so it rounds alike
+    in compiled and plain Python."""
+    ax, ay = b, eigenvalue - a
+    bx, by = eigenvalue - d, b
+    if ax * ax + ay * ay >= bx * bx + by * by:
+        return ax, ay
+    return bx, by
+
+
+@_jit
 def line_fit(
     moments: tuple[float, float, float, float, float, float],  # cluster_moments of the cluster
     n: int,  # its points
@@ -168,14 +180,7 @@ def line_fit(
     smallest = 0.5 * (sxx + syy) - np.sqrt(half * half + sxy * sxy)  # the least eigenvalue
     if smallest > max_width * max_width * n:
         return 0.0, 0.0, False
-    # the eigenvector of the least eigenvalue, from whichever row of (M - smallest I) is larger
-    # (no trigonometry: square roots round alike in compiled and plain Python)
-    ax, ay = sxy, smallest - sxx
-    bx, by = smallest - syy, sxy
-    if ax * ax + ay * ay >= bx * bx + by * by:
-        nx, ny = ax, ay
-    else:
-        nx, ny = bx, by
+    nx, ny = eigenvector(sxx, sxy, syy, smallest)
     norm = np.sqrt(nx * nx + ny * ny)
     if not norm > 0.0:  # the points are one point
         return 0.0, 0.0, False
@@ -456,12 +461,7 @@ def scan_match(
         largest = 0.5 * (h00 + h11) + spread
         smallest = 0.5 * (h00 + h11) - spread
         if smallest < SCAN_MATCH_CONDITION * largest:  # one face: move along its normal only
-            ax, ay = h01, largest - h00
-            bx, by = largest - h11, h01
-            if ax * ax + ay * ay >= bx * bx + by * by:
-                ex, ey = ax, ay
-            else:
-                ex, ey = bx, by
+            ex, ey = eigenvector(h00, h01, h11, largest)
             norm2 = ex * ex + ey * ey
             if not norm2 > 0.0:
                 return tx, ty, False
