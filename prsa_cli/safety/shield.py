@@ -67,7 +67,8 @@ class ShieldConfig:
     v_samples: int = 6  # candidate linear speeds, v_min..v_max
     w_samples: int = 17  # candidate angular speeds, -w_max..w_max
     arc_samples: int = 12  # predicted positions along the horizon
-    moving_horizon: float = 2.5  # [s] moving points are extrapolated this far; 0 = static points only
+    moving_horizon: float = 3.0  # [s] moving points are extrapolated this far; 0 = static points only
+    # (2.5 until the outline matching; 3.0 had fewer collisions on all three task sets, docs/safety.md)
     moving_samples: int = 25  # instants checked over it
     escape_tolerance: float = 0.3  # [s] when every candidate conflicts, last step's choice is kept while
     # its conflict comes at most this much earlier than the latest one
