@@ -419,6 +419,11 @@ def scan_match(
     prediction's component along the face."""
     c, s = np.cos(pose[2]), np.sin(pose[2])
     pc, ps = np.cos(previous_pose[2]), np.sin(previous_pose[2])
+    outline = np.empty((max(pb - pa, 0), 2))  # the last view's points, odometry frame: once per call
+    for j in range(pa, pb):
+        ux, uy = previous[j] * cos[j], previous[j] * sin[j]
+        outline[j - pa, 0] = previous_pose[0] + pc * ux - ps * uy
+        outline[j - pa, 1] = previous_pose[1] + ps * ux + pc * uy
     for _ in range(SCAN_MATCH_ITERATIONS):
         h00, h01, h11, g0, g1 = 0.0, 0.0, 0.0, 0.0, 0.0
         used = 0
@@ -428,12 +433,9 @@ def scan_match(
             qy = pose[1] + s * lx + c * ly - ty
             best, bnx, bny, residual = max_residual, 0.0, 0.0, 0.0
             found = False
-            for j in range(pa, pb - 1):
-                ux, uy = previous[j] * cos[j], previous[j] * sin[j]
-                wx, wy = previous[j + 1] * cos[j + 1], previous[j + 1] * sin[j + 1]
-                p1x, p1y = previous_pose[0] + pc * ux - ps * uy, previous_pose[1] + ps * ux + pc * uy
-                p2x, p2y = previous_pose[0] + pc * wx - ps * wy, previous_pose[1] + ps * wx + pc * wy
-                ex, ey = p2x - p1x, p2y - p1y
+            for j in range(pb - pa - 1):
+                p1x, p1y = outline[j, 0], outline[j, 1]
+                ex, ey = outline[j + 1, 0] - p1x, outline[j + 1, 1] - p1y
                 length2 = ex * ex + ey * ey
                 if not length2 > 1e-12:
                     continue
