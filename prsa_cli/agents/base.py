@@ -4,6 +4,7 @@ Polyak averaging, optimizer construction and the float mode training runs in."""
 from __future__ import annotations
 
 import contextlib
+import math
 from collections.abc import Iterable, Iterator
 from typing import Any, Protocol
 
@@ -53,7 +54,8 @@ def check_finite(name: str, value: Tensor, update_index: int) -> None:
 
     Called before each optimizer step, so the networks in memory stay finite.
     """
-    if not bool(torch.isfinite(value).all()):
+    finite = math.isfinite(value.item()) if value.dim() == 0 else bool(torch.isfinite(value).all())
+    if not finite:  # a scalar loss: one op instead of three (isfinite, all, item)
         raise TrainingError(
             f"non-finite loss '{name}' = {value.detach().reshape(-1)[0].item()} at gradient update "
             f"{update_index}; training stopped and the last good checkpoint is kept. Check the reward "

@@ -45,7 +45,26 @@ def frozen(module: nn.Module) -> Iterator[None]:
             p.requires_grad_(True)
 
 
-def mlp(in_dim: int, hidden: Sequence[int], out_dim: int, layer_norm: bool = False) -> nn.Sequential:
+class MLP(nn.Sequential):
+    """``nn.Sequential`` of ``Linear`` / ``LayerNorm`` / ``ReLU`` layers whose forward calls
+    their functional ops directly: bit for bit the same computation and the same state-dict
+    keys (``0.weight``, ...), without one ``Module.__call__`` per layer. For the small layers
+    of these agents that call costs a measurable part of an update (docs/agents.md)."""
+
+    def forward(self, x: Tensor) -> Tensor:
+        for layer in self:
+            if isinstance(layer, nn.Linear):
+                x = F.linear(x, layer.weight, layer.bias)
+            elif isinstance(layer, nn.ReLU):
+                x = F.relu(x)
+            elif isinstance(layer, nn.LayerNorm):
+                x = F.layer_norm(x, layer.normalized_shape, layer.weight, layer.bias, layer.eps)
+            else:
+                x = layer(x)
+        return x
+
+
+def mlp(in_dim: int, hidden: Sequence[int], out_dim: int, layer_norm: bool = False) -> MLP:
     """``Linear-ReLU`` stack ending in a plain ``Linear`` to ``out_dim``; ``layer_norm``
     puts a LayerNorm (no affine) between each hidden ``Linear`` and its ReLU."""
     layers: list[nn.Module] = []
@@ -57,7 +76,7 @@ def mlp(in_dim: int, hidden: Sequence[int], out_dim: int, layer_norm: bool = Fal
         layers.append(nn.ReLU())
         last = width
     layers.append(nn.Linear(last, out_dim))
-    return nn.Sequential(*layers)
+    return MLP(*layers)
 
 
 # ---------------------------------------------------------------------------------------
@@ -197,6 +216,12 @@ class SquashedGaussianActor(nn.Module):
         mean, log_std = self.dist_params(obs)
         return squashed_gaussian(mean, log_std, eps)
 
+    def sample_action(self, obs: Tensor, eps: Tensor) -> Tensor:
+        """The action of :meth:`forward` without its log-density (what acting needs): the
+        same expression as :func:`squashed_gaussian`'s, so the same bits."""
+        mean, log_std = self.dist_params(obs)
+        return torch.tanh(mean + log_std.exp() * eps)
+
     def mean_action(self, obs: Tensor) -> Tensor:
         """The deterministic action tanh(μ) used at evaluation (paper section 4.4)."""
         return torch.tanh(self.dist_params(obs)[0])
@@ -245,6 +270,8 @@ class EnsembleLinear(nn.Module):
     def forward(self, x: Tensor) -> Tensor:
         """``x`` is (m, B, in) with m ≤ n: the first m members run (slices are views)."""
         m = x.shape[0]
+        if m == self.weight.shape[0]:  # no slice: its backward would copy each gradient once more
+            return torch.baddbmm(self.bias, x, self.weight)
         return torch.baddbmm(self.bias[:m], x, self.weight[:m])
 
 

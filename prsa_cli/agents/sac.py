@@ -112,10 +112,7 @@ class SAC:
     @torch.inference_mode()
     def act(self, obs: NDArray[Any], deterministic: bool = False) -> NDArray[np.float32]:
         o = obs_tensor(obs)
-        if deterministic:
-            action = self.actor.mean_action(o)
-        else:
-            action, _ = self.actor(o, self._noise(1))
+        action = self.actor.mean_action(o) if deterministic else self.actor.sample_action(o, self._noise(1))
         return action[0].numpy().astype(np.float32, copy=False)
 
     def _noise(self, batch: int) -> Tensor:

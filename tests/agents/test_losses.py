@@ -8,12 +8,14 @@ import numpy as np
 import pytest
 import torch
 
+from prsa_cli.agents.base import check_finite
 from prsa_cli.agents.buffer import ReplayBatch
 from prsa_cli.agents.config import IRSACConfig, SACConfig, TD3Config
 from prsa_cli.agents.icm import ICM, icm_loss, intrinsic_reward
 from prsa_cli.agents.networks import frozen, squashed_gaussian
 from prsa_cli.agents.sac import SAC
 from prsa_cli.agents.td3 import TD3, td3_smoothed_action
+from prsa_cli.errors import TrainingError
 from tests.agents.reference import (
     critic_np,
     mlp_np,
@@ -410,3 +412,12 @@ def test_td3_policy_delay() -> None:
     agent = TD3(TD3Config(batch_size=B, buffer_size=10, policy_delay=2), OBS, ACT, seed=0)
     assert "losses/actor" not in agent.update(_batch(), 0)
     assert "losses/actor" in agent.update(_batch(), 1)
+
+
+@pytest.mark.parametrize("bad", [float("nan"), float("inf"), float("-inf")])
+def test_nan_guard_names_the_loss_for_scalars_and_tensors(bad: float) -> None:
+    check_finite("losses/qf", torch.tensor(1.5), 7)  # a finite scalar passes
+    check_finite("losses/qf", torch.tensor([1.0, -2.0]), 7)
+    for value in (torch.tensor(bad), torch.tensor([0.0, bad])):
+        with pytest.raises(TrainingError, match=r"non-finite loss 'losses/qf'.*gradient update 7"):
+            check_finite("losses/qf", value, 7)

@@ -10,7 +10,16 @@ import torch.nn.functional as F  # noqa: N812
 from pydantic import TypeAdapter, ValidationError
 
 from prsa_cli.agents.config import AgentConfig, IRSACConfig, SACConfig, TD3Config
-from prsa_cli.agents.networks import IPAPREC_ALPHA_MIN, CLNEncoder, EnsembleCritic, IPAPRec
+from prsa_cli.agents.networks import (
+    IPAPREC_ALPHA_MIN,
+    CLNEncoder,
+    EnsembleCritic,
+    EnsembleLinear,
+    IPAPRec,
+    SquashedGaussianActor,
+    mlp,
+    squashed_gaussian,
+)
 
 ALPHA_MIN_F32 = float(torch.tensor(IPAPREC_ALPHA_MIN))  # the bound as float32 represents it
 
@@ -67,6 +76,48 @@ def test_critic_first_member_alone_equals_the_ensembles_first_row() -> None:
         torch.testing.assert_close(critic(obs, act, members=1), critic(obs, act)[:1])
     with pytest.raises(ValueError, match="members"):
         critic(obs, act, members=3)
+
+
+@pytest.mark.parametrize("layer_norm", [False, True])
+def test_mlp_computes_what_nn_sequential_computes_bit_for_bit(layer_norm: bool) -> None:
+    """MLP's functional forward against nn.Sequential's module calls over the same layers:
+    the same outputs, input and weight gradients, and state-dict keys, exactly."""
+    torch.manual_seed(2)
+    net = mlp(7, (16, 16), 3, layer_norm)
+    ref = torch.nn.Sequential(*net)  # the same layer objects, run by nn.Sequential.forward
+    assert type(net).forward is not torch.nn.Sequential.forward
+    x = torch.randn(9, 7, requires_grad=True)
+    out, out_ref = net(x), ref(x)
+    assert torch.equal(out, out_ref)
+    grads = torch.autograd.grad(out.square().sum(), [x, *net.parameters()])
+    grads_ref = torch.autograd.grad(out_ref.square().sum(), [x, *ref.parameters()])
+    assert all(torch.equal(g, r) for g, r in zip(grads, grads_ref, strict=True))
+    assert list(net.state_dict()) == list(ref.state_dict())
+
+
+def test_actor_sample_action_is_the_action_of_its_forward_exactly() -> None:
+    torch.manual_seed(3)
+    actor = SquashedGaussianActor(6, 2, (8, 8), None)
+    obs, eps = torch.randn(5, 6), torch.randn(5, 2)
+    action, log_prob = actor(obs, eps)
+    assert torch.equal(actor.sample_action(obs, eps), action)
+    mean, log_std = actor.dist_params(obs)
+    assert torch.equal(squashed_gaussian(mean, log_std, eps)[1], log_prob)
+
+
+def test_ensemble_linear_full_ensemble_equals_the_sliced_path_exactly() -> None:
+    """All members run on the whole weights (no slice, so no slice in the backward either);
+    the result and gradients are those of the explicitly sliced computation."""
+    torch.manual_seed(4)
+    layer = EnsembleLinear(2, 5, 3)
+    x = torch.randn(2, 4, 5)
+    out = layer(x)
+    ref = torch.baddbmm(layer.bias[:2], x, layer.weight[:2])
+    assert torch.equal(out, ref)
+    grads = torch.autograd.grad(out.sum(), [layer.weight, layer.bias])
+    grads_ref = torch.autograd.grad(ref.sum(), [layer.weight, layer.bias])
+    assert all(torch.equal(g, r) for g, r in zip(grads, grads_ref, strict=True))
+    assert torch.equal(layer(x[:1]), out[:1])
 
 
 def test_configs_forbid_extra_fields_and_check_ranges() -> None:
