@@ -75,6 +75,17 @@ def make_bench_env(kind: str = "sac") -> tuple[Any, str]:
     return gym.make("prsa/MaplessNav-v0"), "prsa/MaplessNav-v0 (world train, prsa, r1)"
 
 
+def env_label(agents: Sequence[str]) -> str:
+    """The env each agent is timed on: one label, with ``itd3``'s own env named apart."""
+    labels: dict[str, str] = {}
+    for kind in dict.fromkeys("itd3" if k == "itd3" else "sac" for k in agents):
+        env, labels[kind] = make_bench_env(kind)
+        env.close()
+    main = labels.get("sac")
+    itd3 = f"itd3: {labels['itd3']}" if "itd3" in labels else None
+    return "; ".join(x for x in (main, itd3) if x)
+
+
 class Runner(NamedTuple):
     timed: Callable[[int], float]  # run N env steps (+1 update each) → steps/s
     gflop: Callable[[], float]  # counted GFLOP of one gradient update
@@ -212,7 +223,7 @@ def bench_train(
     n_threads = threads or max(1, torch.get_num_threads())
     torch.set_num_threads(n_threads)
     load_before = os.getloadavg()[0]
-    _, env_name = make_bench_env()
+    env_name = env_label(agents)
     rows: list[TrainBenchRow] = []
     peaks: dict[int, float] = {}
     for hidden in hidden_sizes:

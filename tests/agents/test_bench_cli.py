@@ -77,3 +77,13 @@ def test_bench_does_one_update_per_env_step_like_sb3(kind: str) -> None:
     before = trainer.n_updates
     trainer.run(until=50)
     assert trainer.n_updates - before == 10
+
+
+def test_bench_train_names_the_env_each_agent_is_timed_on() -> None:
+    from prsa_cli.bench.train import env_label
+
+    nav = "prsa/MaplessNav-v0 (world train, prsa, r1)"
+    itd3 = "itd3: prsa/MaplessNav-v0 (world train, raw, r3)"  # the reference network's raw scan
+    assert env_label(["sac", "sb3_sac"]) == nav
+    assert env_label(["itd3"]) == itd3
+    assert env_label(["itd3", "sac"]) == f"{nav}; {itd3}"
