@@ -179,6 +179,11 @@ Encoder = IPAPRec | CLNEncoder
 # ---------------------------------------------------------------------------------------
 
 
+def _presquash(mean: Tensor, log_std: Tensor, eps: Tensor) -> Tensor:
+    """u = μ + σ·ε, the Gaussian sample before its tanh: one expression for training and acting."""
+    return mean + log_std.exp() * eps
+
+
 def squashed_gaussian(mean: Tensor, log_std: Tensor, eps: Tensor) -> tuple[Tensor, Tensor]:
     """Reparameterised sample a = tanh(μ + σ·ε) and its log-density log π(a|s).
 
@@ -187,7 +192,7 @@ def squashed_gaussian(mean: Tensor, log_std: Tensor, eps: Tensor) -> tuple[Tenso
     stable log(1 - tanh² u) = 2·(log 2 - u - softplus(-2u)). Returns (a, log π) with
     shapes (B, A) and (B,).
     """
-    u = mean + log_std.exp() * eps
+    u = _presquash(mean, log_std, eps)
     gauss = -0.5 * eps.pow(2) - log_std - 0.5 * _LOG_2PI
     log_det = 2.0 * (_LOG_2 - u - F.softplus(-2.0 * u))
     return torch.tanh(u), (gauss - log_det).sum(dim=-1)
@@ -218,9 +223,8 @@ class SquashedGaussianActor(nn.Module):
 
     def sample_action(self, obs: Tensor, eps: Tensor) -> Tensor:
         """The action of :meth:`forward` without its log-density (what acting needs): the
-        same expression as :func:`squashed_gaussian`'s, so the same bits."""
-        mean, log_std = self.dist_params(obs)
-        return torch.tanh(mean + log_std.exp() * eps)
+        same :func:`_presquash` as :func:`squashed_gaussian`, so the same bits."""
+        return torch.tanh(_presquash(*self.dist_params(obs), eps))
 
     def mean_action(self, obs: Tensor) -> Tensor:
         """The deterministic action tanh(μ) used at evaluation (paper section 4.4)."""

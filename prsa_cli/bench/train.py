@@ -61,29 +61,34 @@ class TrainBenchResult(BaseModel):
     results: list[TrainBenchRow]
 
 
+# The env each agent kind is timed on: the navigation env (PRSA + R1, world ``train``); for
+# ``itd3`` the raw 190-beam scan and R3, the ITD3-CLN network issue 12's 3× target was set on
+# (Fig. 10 now trains a narrower one over the 38 LN sectors, docs/tuning/itd3-cln.md).
+_BENCH_ENVS: dict[str, tuple[dict[str, Any], str]] = {
+    "sac": ({}, "prsa/MaplessNav-v0 (world train, prsa, r1)"),
+    "itd3": (
+        {"observation": {"kind": "raw"}, "reward": {"kind": "r3"}},
+        "prsa/MaplessNav-v0 (world train, raw, r3)",
+    ),
+}
+
+
 def make_bench_env(kind: str = "sac") -> tuple[Any, str]:
-    """The navigation env (PRSA + R1, world ``train``); for ``itd3`` the raw 190-beam scan
-    and R3: the ITD3-CLN network issue 12's 3× target was set on (Fig. 10 now trains a
-    narrower one over the 38 LN sectors, docs/tuning/itd3-cln.md)."""
+    """The env ``kind`` is timed on (see ``_BENCH_ENVS``) and its label."""
     import gymnasium as gym
 
     import prsa_cli  # noqa: F401  (registers prsa/MaplessNav-v0)
 
-    if kind == "itd3":
-        env = gym.make("prsa/MaplessNav-v0", observation={"kind": "raw"}, reward={"kind": "r3"})
-        return env, "prsa/MaplessNav-v0 (world train, raw, r3)"
-    return gym.make("prsa/MaplessNav-v0"), "prsa/MaplessNav-v0 (world train, prsa, r1)"
+    kwargs, label = _BENCH_ENVS["itd3" if kind == "itd3" else "sac"]
+    return gym.make("prsa/MaplessNav-v0", **kwargs), label
 
 
 def env_label(agents: Sequence[str]) -> str:
     """The env each agent is timed on: one label, with ``itd3``'s own env named apart."""
-    labels: dict[str, str] = {}
-    for kind in dict.fromkeys("itd3" if k == "itd3" else "sac" for k in agents):
-        env, labels[kind] = make_bench_env(kind)
-        env.close()
-    main = labels.get("sac")
-    itd3 = f"itd3: {labels['itd3']}" if "itd3" in labels else None
-    return "; ".join(x for x in (main, itd3) if x)
+    parts = [_BENCH_ENVS["sac"][1]] if any(k != "itd3" for k in agents) else []
+    if "itd3" in agents:
+        parts.append(f"itd3: {_BENCH_ENVS['itd3'][1]}")
+    return "; ".join(parts)
 
 
 class Runner(NamedTuple):
