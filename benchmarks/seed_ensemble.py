@@ -10,8 +10,9 @@ moves as its own Adam would), each seed's losses summed (disjoint parameters, so
 gets its own gradient). It starts from S real ``SAC`` agents of the default config (batch
 128, 128×2) and checks, before timing, that 30 ensembled updates move every seed's
 networks as 30 of that seed's own ``SAC.update`` calls on the same batches and noise do
-(it prints the largest weight difference). Then it times, in alternating rounds (CPU and
-wall time), S separate ``SAC.update`` calls against one ensembled update on the same batches.
+(it prints the largest weight difference). Both sides run the NaN guard and return SAC's
+metrics. Then it times, in alternating rounds (CPU and wall time), S separate
+``SAC.update`` calls against one ensembled update on the same batches.
 
 It measures the update only. A trainer built this way would also step S envs and act for S
 observations in one forward pass, and would no longer give each seed the bit-exact result
@@ -28,9 +29,9 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
-from prsa_cli.agents.base import adam
+from prsa_cli.agents.base import adam, check_finite, polyak_update
 from prsa_cli.agents.config import SACConfig
-from prsa_cli.agents.networks import LOG_STD_MAX, LOG_STD_MIN, EnsembleLinear, squashed_gaussian
+from prsa_cli.agents.networks import LOG_STD_MAX, LOG_STD_MIN, EnsembleLinear, frozen, squashed_gaussian
 from prsa_cli.agents.sac import SAC, sac_actor_loss, sac_alpha_loss, sac_critic_target
 
 OBS_DIM, ACT_DIM = 44, 2
@@ -84,7 +85,7 @@ class SeedEnsembleSAC:
         """(S, B, d) → (2S, B, d): each seed's rows for both of its critics."""
         return x.repeat_interleave(2, dim=0)
 
-    def update(self, batch: tuple[Tensor, ...], eps: Tensor) -> None:
+    def update(self, batch: tuple[Tensor, ...], eps: Tensor) -> dict[str, Tensor]:
         """One update of every seed: ``batch`` is (obs, act, rew, next_obs, terminated), each
         (S, B, ·); ``eps`` (2, S, B, A) the noise of the target and of the actor step."""
         c, S = self.c, self.S
@@ -97,24 +98,34 @@ class SeedEnsembleSAC:
             target = sac_critic_target(rew, term, torch.full_like(rew, c.gamma), q_next, next_log_prob, alpha)
         q = run_mlp(self.critic, self._pairs(torch.cat([obs, act], -1))).view(S, 2, -1)
         loss_q = (0.5 * (q - target.unsqueeze(1)).pow(2).mean(dim=2).sum(dim=1)).sum()
+        check_finite("losses/qf", loss_q, 0)
         self.critic_opt.zero_grad(set_to_none=True)
         loss_q.backward()  # type: ignore[no-untyped-call]
         self.critic_opt.step()
 
         action, log_prob = self._actor(obs, eps[1])
-        for p in self.critic.parameters():
-            p.requires_grad_(False)
-        min_q = run_mlp(self.critic, self._pairs(torch.cat([obs, action], -1))).view(S, 2, -1).min(1).values
-        for p in self.critic.parameters():
-            p.requires_grad_(True)
+        with frozen(self.critic):
+            q_pi = run_mlp(self.critic, self._pairs(torch.cat([obs, action], -1)))
+        min_q = q_pi.view(S, 2, -1).min(1).values
         loss_pi = sum(sac_actor_loss(log_prob[s], min_q[s], alpha[s, 0]) for s in range(S))
         entropy = self.target_entropy
         loss_alpha = sum(sac_alpha_loss(self.log_alpha[s], log_prob[s], entropy) for s in range(S))
+        assert isinstance(loss_pi, Tensor) and isinstance(loss_alpha, Tensor)
+        check_finite("losses/actor", loss_pi, 0)
+        check_finite("losses/alpha", loss_alpha, 0)
         self.actor_opt.zero_grad(set_to_none=True)
-        (loss_pi + loss_alpha).backward()  # type: ignore[union-attr]
+        (loss_pi + loss_alpha).backward()  # type: ignore[no-untyped-call]
         self.actor_opt.step()
-        with torch.no_grad():
-            torch._foreach_lerp_(list(self.critic_target.parameters()), list(self.critic.parameters()), c.tau)
+        polyak_update(self.critic_target, self.critic, c.tau)
+        # the metrics SAC.update returns, per seed, so both sides do the same work
+        return {
+            "losses/qf": loss_q.detach(),
+            "losses/actor": loss_pi.detach(),
+            "losses/alpha": loss_alpha.detach(),
+            "charts/alpha": alpha.squeeze(1),
+            "charts/q_mean": q.detach().mean(dim=(1, 2)),
+            "charts/entropy": -log_prob.detach().mean(dim=1),
+        }
 
 
 def random_batches(S: int, B: int, rng: np.random.Generator) -> list[tuple[Tensor, ...]]:
