@@ -117,7 +117,7 @@ class SeedEnsembleSAC:
         (loss_pi + loss_alpha).backward()  # type: ignore[no-untyped-call]
         self.actor_opt.step()
         polyak_update(self.critic_target, self.critic, c.tau)
-        # the metrics SAC.update returns, per seed, so both sides do the same work
+        # the metrics SAC.update returns (losses summed over the seeds, charts per seed): equal work
         return {
             "losses/qf": loss_q.detach(),
             "losses/actor": loss_pi.detach(),
