@@ -27,18 +27,13 @@ def main() -> None:
     args = parser.parse_args()
     bench.pin_one_thread()
     torch.set_flush_denormal(True)
-    job = bench.LearnJob(
-        agent="sac", seed=0, steps=2000, eval_every=2000, eval_episodes=1,
-        spec_path="experiments.toml", train_every=2,
-    )  # fmt: skip
-    config = bench._configuration(job, *bench.OURS["sac"], ours=True)
-    learner = bench._OurLearner(config, 0, 2000)
-    learner.train_until(2000)
-    agent, buffer = learner.trainer.agent, learner.trainer.buffer
+    trainer = bench.our_trainer("sac", 2000)
+    trainer.run(until=2000)
+    agent, buffer = trainer.agent, trainer.buffer
     monkey: Any = sac_module
     monkey.check_finite = lambda *args: None
     update = torch.compile(agent.update) if args.mode == "compile" else agent.update
-    batches = [buffer.sample(config.algorithm.batch_size) for _ in range(8)]
+    batches = [buffer.sample(trainer.config.batch_size) for _ in range(8)]
     start = time.perf_counter()
     for i in range(10):
         update(batches[i % 8], i)

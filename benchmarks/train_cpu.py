@@ -23,18 +23,12 @@ def main() -> None:
     parser.add_argument("steps", type=int, nargs="?", default=14_000)
     args = parser.parse_args()
     bench.pin_one_thread()
-    job = bench.LearnJob(
-        agent=args.agent, seed=0, steps=args.steps, eval_every=args.steps, eval_episodes=1,
-        spec_path="experiments.toml", train_every=2,
-    )  # fmt: skip
-    exp, name = bench.OURS[args.agent]
-    config = bench._configuration(job, exp, name, ours=True)
-    learner = bench._OurLearner(config, 0, args.steps)
+    trainer = bench.our_trainer(args.agent, args.steps)
     start = time.process_time()
-    learner.train_until(args.steps)
+    trainer.run(until=args.steps)
     cpu_s = time.process_time() - start
     digest = hashlib.sha256()
-    for module in learner.trainer.agent.modules.values():
+    for module in trainer.agent.modules.values():
         for p in module.parameters():
             digest.update(p.detach().numpy().tobytes())
     print(f"{args.agent}: {args.steps} env steps in {cpu_s:.2f} CPU s; parameters {digest.hexdigest()[:16]}")

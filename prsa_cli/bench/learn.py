@@ -207,6 +207,16 @@ def _configuration(job: LearnJob, exp: str, name: str, ours: bool) -> Any:
     return spec.runs()[0].configuration
 
 
+def our_trainer(agent: str, steps: int, seed: int = 0, spec_path: str = "experiments.toml") -> Any:
+    """The ``Trainer`` this benchmark trains ``agent`` (one of ``OURS``) with, for scripts that
+    time its training on their own (``benchmarks/train_cpu.py``, ``compile_update.py``)."""
+    job = LearnJob(
+        agent=agent, seed=seed, steps=steps, eval_every=steps, eval_episodes=1,
+        spec_path=spec_path, train_every=2,
+    )  # fmt: skip
+    return _OurLearner(_configuration(job, *OURS[agent], ours=True), seed, steps).trainer
+
+
 def env_label(jobs: Sequence[LearnJob]) -> str:
     """What the runs train on, read from each chosen agent's resolved configuration (the
     peers train on irsac's, without the overrides)."""

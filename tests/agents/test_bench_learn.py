@@ -167,3 +167,14 @@ def test_a_killed_benchmark_leaves_no_training_process_behind(tmp_path: Path) ->
     finally:
         if driver.poll() is None:
             driver.kill()
+
+
+def test_our_trainer_is_the_benchmarks_configuration() -> None:
+    from prsa_cli.bench.learn import our_trainer
+    from prsa_cli.experiments.spec import load_experiment
+
+    spec_path = str(Path(__file__).resolve().parents[2] / "experiments.toml")
+    trainer = our_trainer("sac", 100, spec_path=spec_path)
+    spec = load_experiment(spec_path, "table3", configurations=["sac-r1"], seeds=[0])
+    assert trainer.config == spec.runs()[0].configuration.algorithm
+    assert trainer.total_steps == 100 and trainer.seed == 0
