@@ -29,9 +29,10 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
-from prsa_cli.agents.base import adam, check_finite, polyak_update
+from prsa_cli.agents.base import check_finite, polyak_update
 from prsa_cli.agents.config import SACConfig
 from prsa_cli.agents.networks import LOG_STD_MAX, LOG_STD_MIN, EnsembleLinear, frozen, squashed_gaussian
+from prsa_cli.agents.optim import adam
 from prsa_cli.agents.sac import SAC, sac_actor_loss, sac_alpha_loss, sac_critic_target
 
 OBS_DIM, ACT_DIM = 44, 2

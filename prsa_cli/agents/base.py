@@ -1,11 +1,11 @@
 """What every agent shares: the ``Agent`` protocol the trainer drives, the NaN guard,
-Polyak averaging, optimizer construction and the float mode training runs in."""
+Polyak averaging and the float mode training runs in (the optimizer: ``optim.py``)."""
 
 from __future__ import annotations
 
 import contextlib
 import math
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterator
 from typing import Any, Protocol
 
 import numpy as np
@@ -69,12 +69,6 @@ def polyak_update(target: nn.Module, online: nn.Module, tau: float) -> None:
     t_params: list[Tensor] = list(target.parameters())
     o_params: list[Tensor] = list(online.parameters())
     torch._foreach_lerp_(t_params, o_params, tau)
-
-
-def adam(groups: Iterable[tuple[Iterable[nn.Parameter], float]]) -> torch.optim.Adam:
-    """One fused Adam over several parameter groups (each with its own learning rate)."""
-    param_groups: list[dict[str, Any]] = [{"params": list(params), "lr": lr} for params, lr in groups]
-    return torch.optim.Adam(param_groups, fused=True)
 
 
 def obs_tensor(obs: NDArray[Any]) -> Tensor:

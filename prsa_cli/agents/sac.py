@@ -23,11 +23,12 @@ import torch
 from numpy.typing import NDArray
 from torch import Tensor, nn
 
-from prsa_cli.agents.base import adam, check_finite, obs_tensor, polyak_update
+from prsa_cli.agents.base import check_finite, obs_tensor, polyak_update
 from prsa_cli.agents.buffer import ReplayBatch, ReplayBuffer
 from prsa_cli.agents.config import IRSACConfig, SACConfig
 from prsa_cli.agents.icm import ICM, icm_loss, intrinsic_reward
 from prsa_cli.agents.networks import EnsembleCritic, SquashedGaussianActor, frozen, make_encoder
+from prsa_cli.agents.optim import adam
 
 # ---- the losses, as pure functions (unit-tested against hand computations) --------------
 

@@ -20,7 +20,7 @@ import torch
 from numpy.typing import NDArray
 from torch import Tensor, nn
 
-from prsa_cli.agents.base import adam, check_finite, obs_tensor, polyak_update
+from prsa_cli.agents.base import check_finite, obs_tensor, polyak_update
 from prsa_cli.agents.buffer import (
     PrioritizedReplayBuffer,
     ReplayBatch,
@@ -30,6 +30,7 @@ from prsa_cli.agents.buffer import (
 )
 from prsa_cli.agents.config import TD3Config
 from prsa_cli.agents.networks import DeterministicActor, EnsembleCritic, frozen, make_encoder
+from prsa_cli.agents.optim import adam
 
 
 def td3_smoothed_action(next_mean: Tensor, eps: Tensor, noise_std: float, noise_clip: float) -> Tensor:
