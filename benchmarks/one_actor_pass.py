@@ -7,7 +7,7 @@ The critic step between the two passes does not change the actor, so one pass ov
 stacked batch with one (2B, A) noise draw computes the same actions and log-densities with
 about half the small ops (the noise is the same numbers when B·A is a multiple of 16, as for
 the default batch of 128). Its cost: the actor step's backward then runs over all 2B rows,
-the s' rows with zero gradients, which is +13 % of the update's matmul work at 128 units.
+the s' rows with zero gradients: +11.6 % of the update's matmul work at 128 units.
 This script checks that both variants train the same parameters to the bit over ``--check``
 updates, then times them in alternating rounds in one process (one thread, denormals
 flushed) and prints the medians and the median of the per-round ratios.
