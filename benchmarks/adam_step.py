@@ -23,6 +23,7 @@ import torch
 
 def main() -> None:
     from prsa_cli.agents.base import flush_denormals
+    from prsa_cli.agents.buffer import add_random_transitions
     from prsa_cli.agents.config import IRSACConfig, SACConfig, TD3Config
     from prsa_cli.agents.factory import build_agent
     from prsa_cli.agents.optim import FusedAdam
@@ -39,12 +40,7 @@ def main() -> None:
     obs_dim, act_dim = 42, 2
     ours = build_agent(config, obs_dim, act_dim, 0)
     buffer = ours.make_buffer(10_000, 0)
-    rng = np.random.default_rng(0)
-    for _ in range(5000):
-        buffer.add(
-            rng.random(obs_dim).astype(np.float32), rng.uniform(-1, 1, act_dim).astype(np.float32),
-            float(rng.random()), rng.random(obs_dim).astype(np.float32), False, False,
-        )  # fmt: skip
+    add_random_transitions(buffer, 5000)
     torch.optim.Adam([torch.zeros(1, requires_grad=True)])  # Adam.step as torch wraps it in use
     reference, reference_buffer = copy.deepcopy(ours), copy.deepcopy(buffer)
     optimizers = [name for name, value in vars(reference).items() if isinstance(value, FusedAdam)]

@@ -18,14 +18,13 @@ from __future__ import annotations
 import argparse
 import copy
 import time
-from typing import Any
 
 import numpy as np
 import torch
 from torch import Tensor
 
 from prsa_cli.agents.base import check_finite, flush_denormals, polyak_update
-from prsa_cli.agents.buffer import ReplayBatch
+from prsa_cli.agents.buffer import ReplayBatch, add_random_transitions
 from prsa_cli.agents.config import SACConfig
 from prsa_cli.agents.networks import frozen
 from prsa_cli.agents.sac import SAC, sac_actor_loss, sac_alpha_loss, sac_critic_loss, sac_critic_target
@@ -88,15 +87,7 @@ def main() -> None:
     two_passes = SAC(config, obs_dim, act_dim, seed=0)
     one_pass = OneActorPassSAC(config, obs_dim, act_dim, seed=0)
     one_pass.load_state_dict(copy.deepcopy(two_passes.state_dict()))
-    buffers = [two_passes.make_buffer(10_000, 0), one_pass.make_buffer(10_000, 0)]
-    rng = np.random.default_rng(0)
-    for _ in range(5000):
-        row: tuple[Any, ...] = (
-            rng.random(obs_dim).astype(np.float32), rng.uniform(-1, 1, act_dim).astype(np.float32),
-            float(rng.random()), rng.random(obs_dim).astype(np.float32), False, False,
-        )  # fmt: skip
-        for buffer in buffers:
-            buffer.add(*row)
+    buffers = [add_random_transitions(agent.make_buffer(10_000, 0), 5000) for agent in (two_passes, one_pass)]
     agents = [two_passes, one_pass]
     with flush_denormals():
         for i in range(args.check):

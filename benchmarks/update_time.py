@@ -13,11 +13,11 @@ from __future__ import annotations
 import argparse
 import time
 
-import numpy as np
 import torch
 
 
 def main() -> None:
+    from prsa_cli.agents.buffer import add_random_transitions
     from prsa_cli.agents.config import IRSACConfig, SACConfig, TD3Config
     from prsa_cli.agents.factory import build_agent
 
@@ -31,12 +31,7 @@ def main() -> None:
     obs_dim, act_dim = 42, 2
     agent = build_agent(config, obs_dim, act_dim, 0)
     buffer = agent.make_buffer(10_000, 0)
-    rng = np.random.default_rng(0)
-    for _ in range(5000):
-        buffer.add(
-            rng.random(obs_dim).astype(np.float32), rng.uniform(-1, 1, act_dim).astype(np.float32),
-            float(rng.random()), rng.random(obs_dim).astype(np.float32), False, False,
-        )  # fmt: skip
+    add_random_transitions(buffer, 5000)
     for i in range(50):  # warm-up: allocator, optimizer state
         agent.learn(buffer, i)
     start = time.perf_counter()

@@ -57,6 +57,19 @@ def random_batch(batch_size: int, obs_dim: int, act_dim: int, seed: int = 0) -> 
     )
 
 
+def add_random_transitions(buffer: ReplayBuffer, n: int, seed: int = 0) -> ReplayBuffer:
+    """Add ``n`` random transitions (observations in [0, 1), actions in [-1, 1], rewards in
+    [0, 1), no terminals) and return the buffer: the replay that benchmarks of an update
+    learn from when the data's values do not matter (the update's arithmetic does not)."""
+    rng = np.random.default_rng(seed)
+    for _ in range(n):
+        obs = rng.random(buffer.obs_dim).astype(np.float32)
+        action = rng.uniform(-1, 1, buffer.act_dim).astype(np.float32)
+        reward = float(rng.random())
+        buffer.add(obs, action, reward, rng.random(buffer.obs_dim).astype(np.float32), False, False)
+    return buffer
+
+
 class _Pending(NamedTuple):
     obs: FloatArray
     action: FloatArray

@@ -15,8 +15,9 @@ class FusedAdam(torch.optim.Adam):
 
     Why: on these small networks the Python layers of ``Adam.step`` around its one kernel
     call (the profiling and grad-mode wrappers, the state bookkeeping, regrouping the tensors
-    by device and dtype) cost about 5 % of a whole SAC update (docs/agents.md, "Adam's step
-    without its Python layers"). :meth:`step` makes the two calls that
+    by device and dtype), with ``zero_grad``'s profiler label, cost about 9 % of a whole SAC
+    update (``benchmarks/adam_step.py``; docs/agents.md, "Adam's step without its Python
+    layers"). :meth:`step` makes the two calls that
     ``torch.optim.adam._fused_adam`` makes (``torch._foreach_add_`` on the step counters, then
     ``torch._fused_adam_``) on the same tensors in the same order, so parameters and optimizer
     state come out the same to the bit (``tests/agents/test_optim.py``), and the state dict is
@@ -73,7 +74,7 @@ class FusedAdam(torch.optim.Adam):
         return loss
 
     def zero_grad(self, set_to_none: bool = True) -> None:
-        """Optimizer.zero_grad without its profiler label, which cost about 1 % of an update."""
+        """``Optimizer.zero_grad`` without its profiler label (part of the cost measured above)."""
         if not set_to_none:
             super().zero_grad(set_to_none=False)
             return

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from prsa_cli.agents.buffer import PrioritizedReplayBuffer, ReplayBuffer
+from prsa_cli.agents.buffer import PrioritizedReplayBuffer, ReplayBuffer, add_random_transitions
 
 
 def _fill(
@@ -99,3 +99,15 @@ def test_prioritized_sampling_follows_priorities() -> None:
 def test_memory_of_one_million_prsa_transitions_is_as_documented() -> None:
     buf = ReplayBuffer(44, 2, 1000, seed=0)
     assert buf.nbytes / 1000 == 372  # docs/agents.md: 1M transitions take 372 MB
+
+
+def test_add_random_transitions_fills_rows_in_range_and_repeats_by_seed() -> None:
+    a = add_random_transitions(ReplayBuffer(4, 2, 50, seed=0), 30, seed=7)
+    b = add_random_transitions(ReplayBuffer(4, 2, 50, seed=0), 30, seed=7)
+    c = add_random_transitions(ReplayBuffer(4, 2, 50, seed=0), 30, seed=8)
+    assert a.size == 30
+    rows = slice(0, 30)
+    assert np.all((a.obs[rows] >= 0) & (a.obs[rows] < 1)) and np.all(np.abs(a.actions[rows]) <= 1)
+    assert not a.terminated[rows].any()
+    assert np.array_equal(a.obs[rows], b.obs[rows]) and np.array_equal(a.next_obs[rows], b.next_obs[rows])
+    assert not np.array_equal(a.obs[rows], c.obs[rows])
