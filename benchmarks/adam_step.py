@@ -15,9 +15,7 @@ from __future__ import annotations
 
 import argparse
 import copy
-import time
 
-import numpy as np
 import torch
 
 
@@ -27,6 +25,7 @@ def main() -> None:
     from prsa_cli.agents.config import IRSACConfig, SACConfig, TD3Config
     from prsa_cli.agents.factory import build_agent
     from prsa_cli.agents.optim import FusedAdam
+    from prsa_cli.bench.update_ab import Comparison, compare_updates, report
 
     parser = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
     parser.add_argument("agent", choices=["sac", "irsac", "td3"])
@@ -48,39 +47,13 @@ def main() -> None:
         getattr(reference, name).__class__ = torch.optim.Adam  # the same state, torch's own step
 
     with flush_denormals():
-        for i in range(args.check):
-            reference.learn(reference_buffer, i)
-            ours.learn(buffer, i)
-        same = all(
-            torch.equal(p, q)
-            for name, module in ours.modules.items()
-            for p, q in zip(module.parameters(), reference.modules[name].parameters(), strict=True)
+        result = compare_updates(
+            [ours, reference], [buffer, reference_buffer], args.check, args.rounds, args.updates
         )
-        print(f"{args.agent}: optimizers {', '.join(optimizers)}; parameters after {args.check} updates "
-              f"{'bit-identical' if same else 'DIFFER'}")  # fmt: skip
-
-        def ms_per_update(agent: object, buf: object, first: int) -> float:
-            start = time.process_time()
-            for i in range(args.updates):
-                agent.learn(buf, first + i)  # type: ignore[attr-defined]
-            return (time.process_time() - start) / args.updates * 1e3
-
-        adam_ms: list[float] = []
-        fused_ms: list[float] = []
-        for r in range(args.rounds):
-            first = args.check + r * args.updates
-            if r % 2:
-                adam_ms.append(ms_per_update(reference, reference_buffer, first))
-                fused_ms.append(ms_per_update(ours, buffer, first))
-            else:
-                fused_ms.append(ms_per_update(ours, buffer, first))
-                adam_ms.append(ms_per_update(reference, reference_buffer, first))
-    print("torch.optim.Adam ms:", " ".join(f"{v:.2f}" for v in adam_ms))
-    print("FusedAdam ms:       ", " ".join(f"{v:.2f}" for v in fused_ms))
-    ratios = np.array(fused_ms) / np.array(adam_ms)
-    print(f"median {np.median(adam_ms):.3f} -> {np.median(fused_ms):.3f} ms; "
-          f"median of the round ratios {np.median(ratios):.3f}")  # fmt: skip
-    if not same:
+    print(f"{args.agent}: optimizers {', '.join(optimizers)}; parameters after {args.check} updates "
+          f"{'bit-identical' if result.same else 'DIFFER'}")  # fmt: skip
+    report(Comparison(result.same, (result.ms[1], result.ms[0])), ("torch.optim.Adam", "FusedAdam"))
+    if not result.same:
         raise SystemExit(1)
 
 

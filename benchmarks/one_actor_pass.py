@@ -17,9 +17,7 @@ from __future__ import annotations
 
 import argparse
 import copy
-import time
 
-import numpy as np
 import torch
 from torch import Tensor
 
@@ -28,6 +26,7 @@ from prsa_cli.agents.buffer import ReplayBatch, add_random_transitions
 from prsa_cli.agents.config import SACConfig
 from prsa_cli.agents.networks import frozen
 from prsa_cli.agents.sac import SAC, sac_actor_loss, sac_alpha_loss, sac_critic_loss, sac_critic_target
+from prsa_cli.bench.update_ab import compare_updates, report
 
 
 class OneActorPassSAC(SAC):
@@ -88,31 +87,11 @@ def main() -> None:
     one_pass = OneActorPassSAC(config, obs_dim, act_dim, seed=0)
     one_pass.load_state_dict(copy.deepcopy(two_passes.state_dict()))
     buffers = [add_random_transitions(agent.make_buffer(10_000, 0), 5000) for agent in (two_passes, one_pass)]
-    agents = [two_passes, one_pass]
     with flush_denormals():
-        for i in range(args.check):
-            for agent, buffer in zip(agents, buffers, strict=True):
-                agent.learn(buffer, i)
-        same = all(
-            torch.equal(p, q)
-            for name, module in two_passes.modules.items()
-            for p, q in zip(module.parameters(), one_pass.modules[name].parameters(), strict=True)
-        )
-        print(f"hidden {args.hidden}x2, batch {args.batch}: parameters after {args.check} updates "
-              f"{'bit-identical' if same else 'differ'}")  # fmt: skip
-        times: list[list[float]] = [[], []]
-        for r in range(args.rounds):
-            order = (0, 1) if r % 2 == 0 else (1, 0)
-            for k in order:
-                start = time.process_time()
-                for i in range(args.updates):
-                    agents[k].learn(buffers[k], args.check + r * args.updates + i)
-                times[k].append((time.process_time() - start) / args.updates * 1e3)
-    print("two passes ms:", " ".join(f"{v:.2f}" for v in times[0]))
-    print("one pass ms:  ", " ".join(f"{v:.2f}" for v in times[1]))
-    ratios = np.array(times[1]) / np.array(times[0])
-    print(f"median {np.median(times[0]):.3f} -> {np.median(times[1]):.3f} ms; "
-          f"median of the round ratios {np.median(ratios):.3f}")  # fmt: skip
+        result = compare_updates([two_passes, one_pass], buffers, args.check, args.rounds, args.updates)
+    print(f"hidden {args.hidden}x2, batch {args.batch}: parameters after {args.check} updates "
+          f"{'bit-identical' if result.same else 'differ'}")  # fmt: skip
+    report(result, ("two passes", "one pass"))
 
 
 if __name__ == "__main__":
