@@ -87,6 +87,11 @@ class Callback:
     def on_metrics(self, global_step: int, metrics: Mapping[str, float]) -> None:
         """Every ``log_every`` updates: means of the losses, α, r_in, ... and ``charts/SPS``."""
 
+    def before_checkpoint(self, global_step: int) -> None:
+        """Before a checkpoint file is written. A resume starts from the newest checkpoint and
+        does not log the steps before it again, so what was logged up to here must be durable
+        by the time the file exists."""
+
     def on_checkpoint(self, global_step: int, path: Path) -> None:
         """After a checkpoint file is written."""
 
@@ -445,6 +450,8 @@ class Trainer:
         """Write a checkpoint now (exact iff at an episode boundary)."""
         if self.checkpoint_dir is None:
             raise InputError("save_checkpoint() needs a checkpoint_dir")
+        for cb in self.callbacks:
+            cb.before_checkpoint(self.global_step)
         path = ckpt.save_checkpoint(
             self.checkpoint_dir, self.global_step, self.checkpoint_payload(), self.keep_last_k
         )

@@ -474,6 +474,11 @@ class _Tracker:
         self.logger.log_metrics(out, global_step)
         self.progress.update(global_step)
 
+    def before_checkpoint(self, global_step: int) -> None:
+        # Without this, a SIGKILL after the checkpoint file lands but before the logger's next
+        # 2 s batch loses the metrics of the steps just before it: the resume does not retrace them.
+        self.logger.flush()
+
     def on_checkpoint(self, global_step: int, path: Path) -> None:
         self.logger.set_tags({tags.CHECKPOINT: str(path), tags.CHECKPOINT_STEP: str(global_step)})
 

@@ -204,6 +204,27 @@ def test_graceful_stop_writes_checkpoint_and_reports_interrupted(tmp_path: Path)
     assert resumed.n_episodes >= 3
 
 
+def test_before_checkpoint_runs_before_the_file_exists_and_on_checkpoint_after(tmp_path: Path) -> None:
+    class Order(Callback):
+        def __init__(self) -> None:
+            self.calls: list[tuple[str, int, bool]] = []
+
+        def before_checkpoint(self, global_step: int) -> None:
+            self.calls.append(("before", global_step, any(tmp_path.glob("ckpt_*.pt"))))
+
+        def on_checkpoint(self, global_step: int, path: Path) -> None:
+            self.calls.append(("after", global_step, path.is_file()))
+
+    cb = Order()
+    _trainer(CONFIGS["sac-ipaprec"], 90, tmp_path, checkpoint_every=40, keep_last_k=1, callbacks=[cb]).run()
+    kinds = [kind for kind, _, _ in cb.calls]
+    assert kinds == ["before", "after"] * (len(kinds) // 2) and len(kinds) >= 4  # periodic + final
+    assert [exists for kind, _, exists in cb.calls if kind == "after"] == [True] * (len(kinds) // 2)
+    first_before = cb.calls[0]
+    assert first_before[2] is False  # no checkpoint on disk yet when the first one is announced
+    assert all(cb.calls[i][1] == cb.calls[i + 1][1] for i in range(0, len(kinds), 2))
+
+
 def test_resume_refuses_other_spec_unless_forced(tmp_path: Path) -> None:
     _trainer(CONFIGS["sac-ipaprec"], 30, tmp_path).run()
     other = _trainer(CONFIGS["sac-ipaprec"].model_copy(update={"gamma": 0.5}), 60)

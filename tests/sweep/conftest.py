@@ -128,24 +128,20 @@ def reference(tmp_path_factory: pytest.TempPathFactory) -> dict[str, dict[int, f
         return histories(open_store(), result.run_id)
 
 
-def assert_same_metrics(
-    got: dict[str, dict[int, float]], want: dict[str, dict[int, float]], *, resumed_at: int | None = None
-) -> None:
-    """Equal metric histories, bit for bit.
+def assert_same_metrics(got: dict[str, dict[int, float]], want: dict[str, dict[int, float]]) -> None:
+    """Equal metric histories, bit for bit, every point present.
 
-    A worker killed outright loses what its run's logger had not sent yet (it sends every
-    2 s); the steps it retraces after resuming from the checkpoint at ``resumed_at`` are
-    logged again, the earlier ones are not. So for a resumed run the points up to the
-    checkpoint may be missing, and every point present must be equal.
+    This holds for a worker killed outright too: the run's logger is flushed before each
+    checkpoint file is written (``before_checkpoint``), so every point up to the checkpoint a
+    retry resumes from is already stored, and the retry logs the steps after it again.
     """
     assert {"losses/qf", "eval/train/SR", "charts/episodic_return"} <= set(want)  # it trained
     assert set(got) == set(want)
     for key, series in want.items():
-        expected = series if resumed_at is None else {s: v for s, v in series.items() if s > resumed_at}
-        present = {s: v for s, v in series.items() if s in got[key]}
         assert set(got[key]) <= set(series), f"metric {key}: steps that the reference does not have"
-        assert {s: got[key][s] for s in expected} == expected, f"metric {key} differs after the resume"
-        assert {s: got[key][s] for s in present} == present, f"metric {key} differs"
+        missing = sorted(set(series) - set(got[key]))
+        assert not missing, f"metric {key}: steps {missing} were lost"
+        assert got[key] == series, f"metric {key} differs"
 
 
 def subprocess_env(runs: Path) -> dict[str, str]:

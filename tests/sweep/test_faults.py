@@ -61,11 +61,48 @@ def env_restore_is_honoured() -> bool:
     return bool(tasks[0] == tasks[1])
 
 
+def test_every_metric_up_to_a_checkpoint_is_stored_before_its_file_exists(
+    store_dir: Path, spec_file: Path, reference: Any, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A resume retraces only the steps after its checkpoint, so the metrics before it must be
+    in the store by the time the file is written; otherwise a SIGKILL just after the file lands
+    loses them. The logger's timed batches are switched off here (one per 10^9 s), so only the
+    flush before each checkpoint can have stored anything."""
+    import functools
+
+    from prsa_cli.agents import checkpoint as ckpt
+    from prsa_cli.experiments import runner
+    from prsa_cli.experiments.runner import train_experiment
+    from prsa_cli.experiments.spec import load_experiment
+    from prsa_cli.tracking.logger import RunLogger
+
+    monkeypatch.setattr(runner, "RunLogger", functools.partial(RunLogger, flush_s=1e9))
+    stored_at: dict[int, dict[str, dict[int, float]]] = {}
+    save = ckpt.save_checkpoint
+
+    def save_and_look(directory: Any, step: int, *args: Any, **kwargs: Any) -> Path:
+        stored_at[step] = histories(open_store(), Path(directory).parent.name)
+        return save(directory, step, *args, **kwargs)
+
+    monkeypatch.setattr(ckpt, "save_checkpoint", save_and_look)
+    spec = load_experiment(spec_file, "tiny", seeds=[0], configurations=["r1"])
+    (result,) = train_experiment(spec)
+    assert result.status == "FINISHED"
+    # the periodic ones, which a retry resumes from (the final evaluation follows the last one)
+    periodic = {step: stored for step, stored in stored_at.items() if step < 300}
+    assert len(periodic) >= 2, sorted(stored_at)
+    for step, stored in periodic.items():
+        for key, series in reference.items():
+            want = {s: v for s, v in series.items() if s <= step}
+            assert stored.get(key, {}) == want, f"checkpoint at step {step}: {key} not all stored"
+
+
 def test_killed_worker_is_retried_from_its_checkpoint(
     store_dir: Path, spec_file: Path, reference: Any
 ) -> None:
     """SIGKILL the worker after its first checkpoint: `prsa sweep` retries the job, the retry
-    resumes the same run from that checkpoint, and the final metrics equal an uninterrupted run."""
+    resumes the same run from its newest checkpoint, and the metrics equal an uninterrupted
+    run's, every point present."""
     cmd = [sys.executable, "-m", "prsa_cli.cli.app", "sweep", str(spec_file), "-c", "r1", "-s", "0"]
     proc = subprocess.Popen(
         [*cmd, "--retries", "1"],
@@ -99,7 +136,7 @@ def test_killed_worker_is_retried_from_its_checkpoint(
         "MaplessNavEnv.reset re-seeded from its construction seed, discarding the np_random "
         "restored from the checkpoint, so no resume can be exact"
     )
-    assert_same_metrics(histories(store, run_id), reference, resumed_at=step)
+    assert_same_metrics(histories(store, run_id), reference)
 
 
 def test_resume_skips_finished_jobs_and_continues_unfinished_ones(store_dir: Path, spec_file: Path) -> None:
