@@ -11,6 +11,11 @@ its first ``members`` networks only: TD3's actor step needs Q_1 alone.
 The actor's loss goes through the critics inside :func:`frozen`: their parameters do not
 require gradients there, so the loss back-propagates into the actions only and autograd
 skips the critics' weight-gradient matmuls (which the actor step would throw away).
+
+Every ReLU runs in place on the fresh output of the layer before it (``linear``, ``baddbmm``,
+``conv1d``, ``layer_norm``), whose backward does not read that output: the same bits without
+one allocation and one pass over memory per hidden layer (``benchmarks/inplace_relu.py``).
+Autograd refuses, loudly, any in-place change to a tensor a backward still needs.
 """
 
 from __future__ import annotations
@@ -56,7 +61,7 @@ class MLP(nn.Sequential):
             if isinstance(layer, nn.Linear):
                 x = F.linear(x, layer.weight, layer.bias)
             elif isinstance(layer, nn.ReLU):
-                x = F.relu(x)
+                x = F.relu(x, inplace=True)  # on a fresh output (see the module docstring)
             elif isinstance(layer, nn.LayerNorm):
                 x = F.layer_norm(x, layer.normalized_shape, layer.weight, layer.bias, layer.eps)
             else:
@@ -165,7 +170,7 @@ class CLNEncoder(nn.Module):
             for conv in self.convs:
                 assert isinstance(conv, nn.Conv1d) and conv.bias is not None
                 rows = slice(m * conv.out_channels // self.n, (m + 1) * conv.out_channels // self.n)
-                x = F.relu(F.conv1d(x, conv.weight[rows], conv.bias[rows], conv.stride))
+                x = F.relu(F.conv1d(x, conv.weight[rows], conv.bias[rows], conv.stride), inplace=True)
             feats.append(x.flatten(1))  # (B, C*L'), channel-major as the grouped layout
         rest = torch.cat([obs[:, : self.lo], obs[:, self.hi :]], dim=1).unsqueeze(0).expand(n, B, -1)
         return torch.cat([torch.stack(feats), rest], dim=-1)
@@ -314,7 +319,7 @@ class EnsembleCritic(nn.Module):
             if i < last:
                 if self.layer_norm:
                     x = F.layer_norm(x, x.shape[-1:])
-                x = F.relu(x)
+                x = F.relu(x, inplace=True)
         return x.squeeze(-1)
 
 

@@ -5,7 +5,7 @@ bits, and how long does an update of each take? (``benchmarks/adam_step.py``,
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -36,11 +36,20 @@ class Comparison:
 
 
 def compare_updates(
-    agents: Sequence[Agent], buffers: Sequence[ReplayBuffer], check: int, rounds: int, updates: int
+    agents: Sequence[Agent],
+    buffers: Sequence[ReplayBuffer],
+    check: int,
+    rounds: int,
+    updates: int,
+    clock: Callable[[], float] = time.process_time,
 ) -> Comparison:
     """Both agents take ``check`` updates on their own buffer (equal copies), then the parameters
     are compared; then rounds of ``updates`` updates alternate between them, the first agent
-    first in even rounds, so drift in the machine's speed hits both alike (CPU time)."""
+    first in even rounds, so drift in the machine's speed hits both alike.
+
+    ``clock`` is CPU time by default (a busy neighbour on a shared VM costs less than in wall
+    time); with more than one torch thread it would add up every thread's time, spinning
+    included, so pass ``time.perf_counter`` there."""
     for i in range(check):
         for agent, buffer in zip(agents, buffers, strict=True):
             agent.learn(buffer, i)
@@ -48,10 +57,10 @@ def compare_updates(
     ms: tuple[list[float], list[float]] = ([], [])
     for r in range(rounds):
         for k in (0, 1) if r % 2 == 0 else (1, 0):
-            start = time.process_time()
+            start = clock()
             for i in range(updates):
                 agents[k].learn(buffers[k], check + r * updates + i)
-            ms[k].append((time.process_time() - start) / updates * 1e3)
+            ms[k].append((clock() - start) / updates * 1e3)
     return Comparison(same, ms)
 
 

@@ -62,3 +62,11 @@ def test_rounds_alternate_which_version_goes_first() -> None:
 def test_median_round_ratio_is_second_over_first() -> None:
     assert Comparison(True, ([2.0, 4.0, 1.0], [1.0, 4.0, 2.0])).median_round_ratio == 1.0
     assert Comparison(True, ([2.0], [3.0])).median_round_ratio == 1.5
+
+
+def test_each_round_is_timed_on_the_given_clock() -> None:
+    ticks = iter(range(100))
+    agents: Any = [_Recorder("a", []), _Recorder("b", [])]
+    buffers: Any = [None, None]
+    result = compare_updates(agents, buffers, check=0, rounds=2, updates=4, clock=lambda: float(next(ticks)))
+    assert result.ms == ([250.0, 250.0], [250.0, 250.0])  # one tick per round of 4 updates, in ms per update
