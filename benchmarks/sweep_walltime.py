@@ -88,11 +88,11 @@ def main() -> None:
         spec = folder / "bench4.toml"
         spec.write_text(SPEC.format(steps=args.steps, eval_every=max(args.steps // 2, 1)))
         print(f"4 jobs (2 configurations × 2 seeds) of {args.steps} env steps, {os.cpu_count()} CPUs")
-        rows = []
+        rows: list[tuple[tuple[float, float], tuple[float, float]]] = []
         for i in range(args.repeat):
             sequential = _run(f"one after another #{i + 1}", ["train"], spec, folder)
-            pool = _run(f"local pool #{i + 1}", ["sweep"], spec, folder)
-            rows.append((sequential, pool))
+            pooled = _run(f"local pool #{i + 1}", ["sweep"], spec, folder)
+            rows.append((sequential, pooled))
         print(
             "\n| run | one after another (prsa train) wall / CPU [s] | local pool (prsa sweep) | speed-up |"
         )

@@ -12,8 +12,9 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -42,6 +43,7 @@ def main() -> None:
     args = parser.parse_args()
 
     import torch
+    from gymnasium.spaces import Box
 
     from prsa_cli.agents.config import config_from_dict
     from prsa_cli.agents.trainer import AgentPolicy, Trainer
@@ -53,7 +55,7 @@ def main() -> None:
     sets = _parse_sets(args.set)
     env_kwargs = {"max_episode_steps": 500, **sets["env"]}
     world = load_world("train")
-    make = lambda: MaplessNavEnv(  # noqa: E731
+    make: Callable[[], MaplessNavEnv] = lambda: MaplessNavEnv(  # noqa: E731
         world=world,
         observation={"kind": args.obs, **sets["observation"]},
         reward={"kind": args.reward, **sets["reward"]},
@@ -72,7 +74,7 @@ def main() -> None:
         while step < args.steps:
             step = min(step + args.eval_every, args.steps)
             trainer.run(until=step)
-            policy = AgentPolicy(trainer.agent, eval_env.action_space)
+            policy = AgentPolicy(trainer.agent, cast(Box, eval_env.action_space))
             outcomes: list[str] = []
             for i, task in enumerate(tasks):
                 obs, _ = eval_env.reset(seed=i, options={"task": task})

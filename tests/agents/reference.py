@@ -16,12 +16,14 @@ def np_params(module: nn.Module) -> dict[str, np.ndarray]:
 
 
 def relu(x: np.ndarray) -> np.ndarray:
-    return np.maximum(x, 0.0)
+    out: np.ndarray = np.maximum(x, 0.0)
+    return out
 
 
 def layer_norm_np(x: np.ndarray, eps: float = 1e-5) -> np.ndarray:
     """LayerNorm without affine over the last axis (biased variance, as torch)."""
-    return (x - x.mean(-1, keepdims=True)) / np.sqrt(x.var(-1, keepdims=True) + eps)
+    out: np.ndarray = (x - x.mean(-1, keepdims=True)) / np.sqrt(x.var(-1, keepdims=True) + eps)
+    return out
 
 
 def mlp_np(
@@ -59,7 +61,8 @@ def n_layers(critic: EnsembleCritic) -> int:
 
 def gauss_logpdf(u: np.ndarray, mean: np.ndarray, log_std: np.ndarray) -> np.ndarray:
     std = np.exp(log_std)
-    return -0.5 * ((u - mean) / std) ** 2 - log_std - 0.5 * math.log(2 * math.pi)
+    logp: np.ndarray = -0.5 * ((u - mean) / std) ** 2 - log_std - 0.5 * math.log(2 * math.pi)
+    return logp
 
 
 def squashed_logp_naive(

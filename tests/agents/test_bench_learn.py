@@ -153,7 +153,7 @@ def test_a_killed_benchmark_leaves_no_training_process_behind(tmp_path: Path) ->
     driver = subprocess.Popen(args, cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         deadline = time.monotonic() + 60
-        workers: list = []
+        workers: list[psutil.Process] = []
         while time.monotonic() < deadline and not workers:
             time.sleep(0.5)
             workers = [

@@ -12,7 +12,7 @@ from prsa_cli.agents.base import check_finite
 from prsa_cli.agents.buffer import ReplayBatch
 from prsa_cli.agents.config import IRSACConfig, SACConfig, TD3Config
 from prsa_cli.agents.icm import ICM, icm_loss, intrinsic_reward
-from prsa_cli.agents.networks import frozen, squashed_gaussian
+from prsa_cli.agents.networks import EnsembleLinear, frozen, squashed_gaussian
 from prsa_cli.agents.sac import SAC
 from prsa_cli.agents.td3 import TD3, td3_smoothed_action
 from prsa_cli.errors import TrainingError
@@ -192,7 +192,9 @@ def test_min_through_frozen_critics_equals_autograd_of_the_min(ipaprec: bool) ->
     act2 = act1.detach().clone().requires_grad_(True)
     with torch.no_grad():  # centre member 1 on member 0, so each is the min for some samples
         both = agent.critic(obs, act1)
-        agent.critic.layers[-1].bias[1] += (both[0] - both[1]).mean()
+        last = agent.critic.layers[-1]
+        assert isinstance(last, EnsembleLinear)
+        last.bias[1] += (both[0] - both[1]).mean()
     q_ref = agent.critic(obs, act1).min(dim=0).values
     (a_grad_ref,) = torch.autograd.grad((q_ref * torch.arange(64.0)).sum(), [act1])
     with frozen(agent.critic):
@@ -253,10 +255,10 @@ def test_icm_losses_and_intrinsic_reward_match_hand_computation() -> None:
     assert not r_in.requires_grad
 
     # L_FM trains the forward model only; L_IM trains features and the inverse model
-    fm.backward(retain_graph=True)
+    fm.backward(retain_graph=True)  # type: ignore[no-untyped-call]  # torch: Tensor.backward is unannotated
     assert all(q.grad is None for q in icm.feature.parameters())
     assert all(q.grad is not None for q in icm.forward_model.parameters())
-    im.backward()
+    im.backward()  # type: ignore[no-untyped-call]  # torch: Tensor.backward is unannotated
     assert all(q.grad is not None and torch.count_nonzero(q.grad) > 0 for q in icm.feature.parameters())
 
 

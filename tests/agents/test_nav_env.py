@@ -30,7 +30,9 @@ class _Log(Callback):
 def test_irsac_runs_on_nav_env_with_prsa_and_r1(tmp_path: Any) -> None:
     import prsa_cli  # noqa: F401  (registers the env)
 
-    make = lambda: gym.make("prsa/MaplessNav-v0", observation="prsa", reward="r1")  # noqa: E731
+    def make() -> gym.Env[Any, Any]:
+        return gym.make("prsa/MaplessNav-v0", observation="prsa", reward="r1")
+
     env = make()
     assert env.observation_space.shape == (44,) and env.action_space.shape == (2,)
     cfg = IRSACConfig(actor_hidden=(64, 64), critic_hidden=(64, 64), learning_starts=500, log_every=250)

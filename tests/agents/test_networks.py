@@ -57,6 +57,7 @@ def test_cln_members_equal_the_grouped_convolution_they_are_stored_as() -> None:
     assert out.shape == (2, 5, enc.out_dim) and enc.out_dim == 4 * 1 + 2  # L: 10 → 4 → 1
     x = obs[:, None, :10].expand(5, 2, 10)
     for conv in enc.convs:
+        assert isinstance(conv, torch.nn.Conv1d)
         x = F.relu(F.conv1d(x, conv.weight, conv.bias, stride=2, groups=2))
     ref = torch.cat([x.reshape(5, 2, -1).transpose(0, 1), obs[:, 10:].expand(2, 5, 2)], dim=-1)
     torch.testing.assert_close(out, ref)

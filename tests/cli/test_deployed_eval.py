@@ -39,7 +39,7 @@ evaluation = { shield = true }
 """
 
 
-def _client(runs: Path):  # type: ignore[no-untyped-def]
+def _client(runs: Path):
     from mlflow.tracking import MlflowClient
 
     return MlflowClient(tracking_uri=f"sqlite:///{runs / 'mlflow.db'}")

@@ -24,7 +24,7 @@ RATES = {"SR": m.success_rate, "CR": m.collision_rate, "LR": m.lost_rate}
 OTHERS = {"MNR": m.mean_navigation_risk, "MNS": m.mean_navigation_score}
 
 
-def _client(runs: Path):  # type: ignore[no-untyped-def]
+def _client(runs: Path):
     from mlflow.tracking import MlflowClient
 
     return MlflowClient(tracking_uri=f"sqlite:///{runs / 'mlflow.db'}")
@@ -37,7 +37,7 @@ def _invoke(*args: str) -> str:
     return result.output
 
 
-def _records(client, run, rel: str) -> list[EpisodeRecord]:  # type: ignore[no-untyped-def]
+def _records(client, run, rel: str) -> list[EpisodeRecord]:
     local = Path(client.download_artifacts(run.info.run_id, rel))
     return m.read_records_json(local)
 

@@ -23,7 +23,7 @@ from tests.cli.conftest import fast_spec, subprocess_env
 PRSA = [sys.executable, "-m", "prsa_cli.cli.app"]
 
 
-def _client(runs: Path):  # type: ignore[no-untyped-def]
+def _client(runs: Path):
     from mlflow.tracking import MlflowClient
 
     return MlflowClient(tracking_uri=f"sqlite:///{runs / 'mlflow.db'}")
@@ -52,7 +52,7 @@ def _wait_for_checkpoint(runs: Path, proc: subprocess.Popen[str], timeout: float
     raise AssertionError("no checkpoint appeared")
 
 
-def _only_train_run(runs: Path):  # type: ignore[no-untyped-def]
+def _only_train_run(runs: Path):
     client = _client(runs)
     exp = client.get_experiment_by_name("fast")
     (run,) = client.search_runs([exp.experiment_id], "tags.`prsa.run_type` = 'train'")

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import TypedDict
 
 import numpy as np
 import pytest
@@ -32,7 +33,9 @@ def _policy_file(tmp: Path, config_name: str = "prsa", seed: int = 3) -> Path:
     spec = load_experiment(REPO / "experiments.toml", "table4", configurations=[config_name]).runs()[0]
     config = spec.configuration
     env = make_env(config, config.env.world.ref)
-    dims = (int(env.observation_space.shape[0]), int(env.action_space.shape[0]))
+    obs_shape, act_shape = env.observation_space.shape, env.action_space.shape
+    assert obs_shape is not None and act_shape is not None
+    dims = (int(obs_shape[0]), int(act_shape[0]))
     agent_config = config.algorithm.model_dump(mode="json")
     agent = build_agent(stored_config(agent_config), *dims, seed=seed)
     with torch.no_grad():
@@ -48,7 +51,18 @@ def _policy_file(tmp: Path, config_name: str = "prsa", seed: int = 3) -> Path:
     return path
 
 
-def _recorded(policy_path: Path, n: int = 1200) -> tuple[np.ndarray, np.ndarray, list[dict[str, float]]]:
+class _RobotState(TypedDict):
+    ranges: np.ndarray  # [m]
+    x: float
+    y: float
+    yaw: float
+    gx: float
+    gy: float
+    v: float
+    w: float
+
+
+def _recorded(policy_path: Path, n: int = 1200) -> tuple[np.ndarray, np.ndarray, list[_RobotState]]:
     """``n`` observations the policy meets in ``train``, the torch actions in robot units, and the
     robot state behind each observation."""
     policy = read_policy_file(policy_path)
@@ -58,7 +72,9 @@ def _recorded(policy_path: Path, n: int = 1200) -> tuple[np.ndarray, np.ndarray,
     env = make_env(config, "train", seed=0)
     agent = load_policy_file(policy, env)
     robot = env.robot
-    obs_list, actions, states = [], [], []
+    obs_list: list[np.ndarray] = []
+    actions: list[tuple[float, float]] = []
+    states: list[_RobotState] = []
     obs, _ = env.reset(seed=0)
     episode = 0
     while len(obs_list) < n:
@@ -161,8 +177,12 @@ def test_export_keeps_the_exporters_torchvision_warnings_off_the_terminal(tmp_pa
 
     name = "torch.onnx._internal.exporter._registration"
     records: list[logging.LogRecord] = []
-    handler = logging.Handler()
-    handler.emit = records.append  # type: ignore[method-assign]
+
+    class Collect(logging.Handler):
+        def emit(self, record: logging.LogRecord) -> None:
+            records.append(record)
+
+    handler = Collect()
     log = logging.getLogger(name)
     log.addHandler(handler)
     try:

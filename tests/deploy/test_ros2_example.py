@@ -7,6 +7,7 @@ import importlib.util
 import math
 import re
 from pathlib import Path
+from types import ModuleType
 
 import numpy as np
 import pytest
@@ -14,7 +15,7 @@ import pytest
 NODE = Path(__file__).resolve().parents[2] / "examples" / "ros2" / "prsa_nav_node.py"
 
 
-def _node():  # type: ignore[no-untyped-def]
+def _node() -> ModuleType:
     spec = importlib.util.spec_from_file_location("prsa_nav_node", NODE)
     assert spec is not None and spec.loader is not None
     module = importlib.util.module_from_spec(spec)

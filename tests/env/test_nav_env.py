@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import warnings
+from typing import Any, SupportsFloat, cast
 
 import gymnasium
 import numpy as np
@@ -14,7 +15,7 @@ from prsa_cli.env.metrics import EpisodeRecord
 from prsa_cli.env.nav_env import InvalidActionError, MaplessNavEnv
 from prsa_cli.env.registration import ENV_ID
 from prsa_cli.errors import InputError
-from prsa_cli.simulator import Box, Pose, Region, Task, WorldSpec, load_world
+from prsa_cli.simulator import Box, Pose, Region, StaticShape, Task, WorldSpec, load_world
 
 INFO_KEYS = {
     "outcome",
@@ -37,7 +38,7 @@ def env() -> MaplessNavEnv:
     return MaplessNavEnv("senv2", seed=3)
 
 
-def open_room(size: float = 10.0, obstacles: tuple = ()) -> WorldSpec:
+def open_room(size: float = 10.0, obstacles: tuple[StaticShape, ...] = ()) -> WorldSpec:
     """A walled square room with optional static boxes, for hand-made tasks."""
     return WorldSpec(
         name="room",
@@ -76,7 +77,7 @@ def test_stable_baselines3_env_checker_passes_with_warnings_as_errors():
 def test_registered_and_made_through_gymnasium():
     env = gymnasium.make(ENV_ID, world="senv0", observation="ln", reward="r2")
     obs, info = env.reset(seed=0)
-    assert obs.shape == (42,) and env.unwrapped.obs_strategy.kind == "ln"
+    assert obs.shape == (42,) and cast(MaplessNavEnv, env.unwrapped).obs_strategy.kind == "ln"
     assert set(info) >= INFO_KEYS
     env.close()
 
@@ -114,7 +115,9 @@ def test_types_are_what_sb3_expects(env):
 # -------------------------------------------------------------------------- determinism
 
 
-def rollout(seed: int, steps: int = 50, **kwargs) -> tuple[list[bytes], list[float], list[tuple]]:
+def rollout(
+    seed: int, steps: int = 50, **kwargs
+) -> tuple[list[bytes], list[SupportsFloat], list[tuple[float, ...]]]:
     env = MaplessNavEnv("denv0", lidar_noise=0.02, dynamic_speed=0.2, **kwargs)
     obs, _ = env.reset(seed=seed)
     rng = np.random.default_rng(seed)
@@ -198,7 +201,8 @@ def test_a_bad_action_raises_and_leaves_the_state_untouched(bad):
     env.step(np.array([0.5, 0.1], np.float32))
     before = (env.sim.pose, env.sim.time, env._steps, env._path, env._risk_total, env.sim.ranges.copy())
     with pytest.raises(InvalidActionError) as exc:
-        env.step(np.array(bad) if not isinstance(bad, str) else bad)
+        action: Any = np.array(bad) if not isinstance(bad, str) else bad  # deliberately not a valid action
+        env.step(action)
     assert isinstance(exc.value, ValueError) and isinstance(exc.value, InputError)
     assert "action" in exc.value.message
     after = (env.sim.pose, env.sim.time, env._steps, env._path, env._risk_total)

@@ -11,8 +11,10 @@ from hypothesis import strategies as st
 
 from prsa_cli.env.observations import (
     ETA_PAPER,
+    LN,
     PRSA,
     LNConfig,
+    Observation,
     PRSAConfig,
     RecConfig,
     ScanSpec,
@@ -36,7 +38,14 @@ def free_scan(n: int = 190) -> np.ndarray:
     return np.full(n, FAR)
 
 
-def observe(obs, ranges, d_goal=3.0, phi_goal=0.0, v=0.0, w=0.0):
+def observe(
+    obs: Observation,
+    ranges: np.ndarray,
+    d_goal: float = 3.0,
+    phi_goal: float = 0.0,
+    v: float = 0.0,
+    w: float = 0.0,
+) -> np.ndarray:
     return obs.observe(ranges, d_goal, phi_goal, v, w)
 
 
@@ -196,6 +205,7 @@ def test_pool_starts_split_into_equal_angles():
 def test_other_beam_counts_keep_k_and_let_m_follow():
     assert make_observation("prsa", ScanSpec(n_beams=730)).scan_size == 146
     obs = make_observation("ln", ScanSpec(n_beams=191))  # k = 5 does not divide 191
+    assert isinstance(obs, LN)
     sizes = {b - a for a, b in obs.windows}
     assert obs.scan_size == 39 and sizes == {4, 5}
 

@@ -11,12 +11,12 @@ import pytest
 
 from prsa_cli.env.nav_env import MaplessNavEnv, nearest_beams
 from prsa_cli.experiments.evaluation import make_env, run_scenario
-from prsa_cli.experiments.spec import Scenario, load_experiment
+from prsa_cli.experiments.spec import BuiltinWorld, Scenario, load_experiment
 
 REPO = Path(__file__).resolve().parents[2]
 
 
-def _config(name: str):  # type: ignore[no-untyped-def]
+def _config(name: str):
     return load_experiment(REPO / "experiments.toml", "table4", configurations=[name]).configurations[0]
 
 
@@ -45,7 +45,9 @@ def test_nearest_beams_picks_the_closest_bearing() -> None:
 def test_a_731_beam_lidar_keeps_the_observation_size(name: str) -> None:
     config = _config(name)
     trained = make_env(config, "senv1")
-    robot = make_env(config, "senv1", scenario=Scenario(label="real", world="senv1", lidar_beams=731))
+    robot = make_env(
+        config, "senv1", scenario=Scenario(label="real", world=BuiltinWorld(name="senv1"), lidar_beams=731)
+    )
     assert robot.lidar.n_beams == 731 and trained.lidar.n_beams == 190
     assert robot.observation_space.shape == trained.observation_space.shape
     obs, _ = robot.reset(seed=3)
@@ -61,7 +63,8 @@ def test_a_mission_scenario_runs_its_legs() -> None:
     from prsa_cli.planners.config import APFConfig
     from prsa_cli.simulator.catalog import load_world
 
-    scenario = Scenario(label="loop", world="senv1", waypoints=[(1, 1), (5, 1), (5, 5), (1, 1)], v_cap=0.25,
+    scenario = Scenario(label="loop", world=BuiltinWorld(name="senv1"),
+                        waypoints=[(1, 1), (5, 1), (5, 5), (1, 1)], v_cap=0.25,
                         max_episode_steps=800)  # fmt: skip
     world = load_world("senv1")
     env = make_env(_config("prsa"), world, scenario=scenario)
@@ -72,6 +75,6 @@ def test_a_mission_scenario_runs_its_legs() -> None:
 
 
 def test_unused_fields_leave_the_spec_hash_alone() -> None:
-    plain = Scenario(label="senv1", world="senv1")
+    plain = Scenario(label="senv1", world=BuiltinWorld(name="senv1"))
     assert set(plain.model_dump()) == {"label", "world", "dynamic_speed"}
-    assert "v_cap" in Scenario(label="x", world="senv1", v_cap=0.25).model_dump()
+    assert "v_cap" in Scenario(label="x", world=BuiltinWorld(name="senv1"), v_cap=0.25).model_dump()

@@ -69,10 +69,10 @@ def test_layers_merge_key_by_key(layered: Path) -> None:
     assert keep.training.total_steps == 2000  # experiment overrides defaults
     assert keep.training.eval_every == 100  # ... key by key
     assert keep.algorithm.kind == "irsac" and keep.algorithm.batch_size == 64
-    assert keep.algorithm.icm_lambda == 0.5  # type: ignore[union-attr]
+    assert keep.algorithm.icm_lambda == 0.5
     # same kind: merged; a new kind replaces the inherited table (no irsac keys leak into apf)
     assert tweak.algorithm.icm_sigma == 0.7 and tweak.algorithm.icm_lambda == 0.5  # type: ignore[union-attr]
-    assert swap.algorithm.kind == "apf" and swap.algorithm.k_att == 0.9  # type: ignore[union-attr]
+    assert swap.algorithm.kind == "apf" and swap.algorithm.k_att == 0.9
     assert swap.evaluation_only and not keep.evaluation_only
 
 

@@ -79,7 +79,7 @@ def _record(
         risk_total=risk,
         return_ex=ret,
         score=score,
-    )  # type: ignore[arg-type]
+    )
 
 
 def _sets() -> list[EvalSet]:

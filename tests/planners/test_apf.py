@@ -79,7 +79,7 @@ def test_force_to_velocity_turns_in_place_when_the_force_points_back():
     v, w = force_to_velocity(np.array([-1.0, 0.1]), 0.5, 0.8, APFConfig())
     assert v == 0.0 and w == pytest.approx(0.8)
     v, w = force_to_velocity(np.array([0.3, 0.0]), 0.5, 0.8, APFConfig())
-    assert (v, w) == (pytest.approx(0.3), pytest.approx(0.0))
+    assert (v, w) == pytest.approx((0.3, 0.0))
 
 
 @given(

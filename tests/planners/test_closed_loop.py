@@ -149,4 +149,5 @@ def test_step_times_separate_replan_and_local_control():
         assert stack.times.local is not None
         replans += stack.times.replan is not None
     assert replans == 3  # at t = 0, 1 and 2 s (planner_frequency 1 Hz, dt 0.1 s)
+    assert stack.times.local is not None
     assert np.isfinite(stack.times.local)

@@ -50,9 +50,9 @@ def test_unknown_kind_is_an_input_error():
 def test_configs_are_frozen_and_forbid_extra_keys():
     cfg = MoveBaseConfig()
     with pytest.raises(ValidationError):
-        cfg.dwa.sim_time = 2.0  # type: ignore[misc]
+        cfg.dwa.sim_time = 2.0
     with pytest.raises(ValidationError):
-        APFConfig(kind="apf", nonsense=1)  # type: ignore[call-arg]
+        APFConfig(kind="apf", nonsense=1)
 
 
 def test_defaults_round_trip_and_the_bench_sample_counts():

@@ -20,13 +20,14 @@ from prsa_cli.planners.costmap import (
 )
 
 
-def brute_force_distance(occupied: np.ndarray) -> np.ndarray:
+def brute_force_distance(occupied: np.ndarray[tuple[int, int], np.dtype[np.bool_]]) -> np.ndarray:
     cells = np.argwhere(occupied)
     rows, cols = np.indices(occupied.shape)
     if len(cells) == 0:
         return np.full(occupied.shape, np.inf)
     d = np.hypot(rows[..., None] - cells[:, 0], cols[..., None] - cells[:, 1])
-    return d.min(axis=-1)
+    nearest: np.ndarray = d.min(axis=-1)
+    return nearest
 
 
 @pytest.mark.parametrize("seed", range(20))

@@ -8,6 +8,7 @@
 from __future__ import annotations
 
 import math
+from typing import cast
 
 import numpy as np
 import pytest
@@ -17,6 +18,7 @@ import prsa_cli.simulator.geometry as geometry
 import prsa_cli.simulator.tasks as tasks_mod
 from prsa_cli.planners import make_planner
 from prsa_cli.planners.config import APFConfig, MoveBaseConfig
+from prsa_cli.planners.policies import APFPolicy, MoveBasePolicy
 from prsa_cli.planners.rollout import Episode, rollout
 
 MaplessNavEnv = nav_env.MaplessNavEnv
@@ -28,7 +30,7 @@ Box, Pose, Task, WorldSpec, Region = (
 class Checked:
     """Wraps a policy and checks every action against the Policy contract."""
 
-    def __init__(self, policy):
+    def __init__(self, policy: APFPolicy | MoveBasePolicy) -> None:
         self.policy = policy
 
     def __getattr__(self, name):
@@ -49,7 +51,7 @@ def run_episode(env, policy, task) -> tuple[str, Episode]:
     return ("no_path" if episode.gave_up else episode.outcome), episode
 
 
-def u_trap_world() -> WorldSpec:
+def u_trap_world() -> geometry.WorldSpec:
     # 10 x 10 m room; a U (0.2 m walls) open towards the start at x = 4, the goal behind its bottom
     u = (
         Box((5.5, 3.1), (3.0, 0.2)),
@@ -80,7 +82,7 @@ def test_u_trap_leaves_apf_lost_while_movebase_escapes():
     task = Task(Pose(2.0, 5.0, 0.0), (8.5, 5.0))
     outcome, episode = run_episode(env, make_planner(APFConfig()), task)
     assert outcome == "lost" and episode.steps == 600
-    x, y, _ = env.unwrapped.sim.pose
+    x, y, _ = cast(MaplessNavEnv, env.unwrapped).sim.pose
     assert 4.0 < x < 6.8 and 3.2 < y < 6.8, "APF should be stuck inside the U"
     outcome, episode = run_episode(env, make_planner(MoveBaseConfig()), task)
     assert outcome == "success", episode
@@ -103,8 +105,10 @@ def test_policies_reset_per_episode_and_reuse_the_static_costmap():
     env = MaplessNavEnv("senv0", max_episode_steps=30)
     policy = make_planner(MoveBaseConfig())
     tasks = tasks_mod.evaluation_tasks(env.world, n=2)
+    assert isinstance(policy, MoveBasePolicy)
     run_episode(env, policy, tasks[0])
     stack = policy.stack
+    assert stack is not None
     run_episode(env, policy, tasks[1])
     assert policy.stack is stack and stack.goal == pytest.approx(tasks[1].goal)
     assert math.isfinite(stack.time)

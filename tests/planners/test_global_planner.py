@@ -25,8 +25,8 @@ def reference_dijkstra(cost: np.ndarray, start, goal) -> float:
     """
     rows, cols = cost.shape
 
-    def passable(r, c):
-        return 0 <= r < rows and 0 <= c < cols and cost[r, c] < LETHAL
+    def passable(r: int, c: int) -> bool:
+        return 0 <= r < rows and 0 <= c < cols and bool(cost[r, c] < LETHAL)
 
     edges: dict[tuple[int, int], list[tuple[tuple[int, int], float]]] = {}
     for r in range(rows):
@@ -85,7 +85,7 @@ def test_optimal_against_reference_dijkstra(seed, astar):
     if len(free) < 2:
         pytest.skip("no two free cells")
     i, j = rng.choice(len(free), size=2, replace=False)
-    start, goal = tuple(int(v) for v in free[i]), tuple(int(v) for v in free[j])
+    start, goal = (int(free[i, 0]), int(free[i, 1])), (int(free[j, 0]), int(free[j, 1]))
     expected = reference_dijkstra(cost, start, goal)
     cells, total = grid_path(cost, start, goal, NEUTRAL, FACTOR, LETHAL, astar)
     if math.isinf(expected):

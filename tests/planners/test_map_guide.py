@@ -12,7 +12,7 @@ from prsa_cli.planners.costmap import GridGeometry, make_costmap
 from prsa_cli.planners.map_guide import MapGuide, NoPathError
 
 
-def _room(wall: bool = False, closed: bool = False):  # type: ignore[no-untyped-def]
+def _room(wall: bool = False, closed: bool = False):
     """A 10 m × 10 m free grid at 0.05 m (origin at 0, 0); optionally a wall at x = 5 m with a
     gap at the top (``wall``), or without one (``closed``)."""
     occupied = np.zeros((200, 200), dtype=bool)
@@ -173,10 +173,10 @@ def test_a_guided_robot_stopped_where_the_map_has_no_path_plans_no_more(
 ) -> None:
     import prsa_cli.planners.map_guide as map_guide
     from prsa_cli.env.nav_env import MaplessNavEnv
+    from prsa_cli.planners.global_planner import plan as real_plan  # the function map_guide calls
     from prsa_cli.simulator.geometry import Pose, Task
 
     calls = []
-    real_plan = map_guide.plan
 
     def counting_plan(*args: object, **kwargs: object) -> object:
         calls.append(1)

@@ -7,9 +7,11 @@ goal here does so against an independent model of the robot and the LiDAR.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import NDArray
 
 D_COLL = 0.35  # [m] collision distance, as the simulator's
 
@@ -43,7 +45,7 @@ class ToyWorld:
         tmin = np.maximum(np.minimum(tx1, tx2), np.minimum(ty1, ty2))
         tmax = np.minimum(np.maximum(tx1, tx2), np.maximum(ty1, ty2))
         hit = (tmax >= np.maximum(tmin, 0.0)) & np.isfinite(tmin)
-        t = np.where(hit, np.maximum(tmin, 0.0), np.inf).min(axis=1)
+        t: NDArray[np.float64] = np.where(hit, np.maximum(tmin, 0.0), np.inf).min(axis=1)
         return np.clip(t, 0.15, self.range_max)
 
     def clearance(self) -> float:
@@ -79,7 +81,7 @@ class ToyWorld:
         return occ, (xmin, ymin)
 
 
-def room(width: float, height: float, inner: list[tuple[float, float, float, float]] = ()) -> ToyWorld:
+def room(width: float, height: float, inner: Sequence[tuple[float, float, float, float]] = ()) -> ToyWorld:
     """A walled room [0, width] x [0, height] with 0.1 m walls and extra boxes."""
     t = 0.1
     walls = [

@@ -5,6 +5,7 @@ loop: full speed ahead in senv2 for 50 episodes with the shield hits no static o
 from __future__ import annotations
 
 import math
+from typing import TypedDict
 
 import numpy as np
 import pytest
@@ -14,7 +15,14 @@ from hypothesis import strategies as st
 from prsa_cli.env.nav_env import MaplessNavEnv
 from prsa_cli.safety import SafetyShield, ShieldConfig, ShieldedPolicy, shield_for
 
-LIMITS = {"v_min": 0.0, "v_max": 0.5, "w_max": 0.8}
+
+class _Limits(TypedDict):
+    v_min: float  # [m/s]
+    v_max: float  # [m/s]
+    w_max: float  # [rad/s]
+
+
+LIMITS: _Limits = {"v_min": 0.0, "v_max": 0.5, "w_max": 0.8}
 
 
 def _shield() -> SafetyShield:

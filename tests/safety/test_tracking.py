@@ -4,6 +4,8 @@ simulator's own obstacle velocities, and the shield's conflict test against its 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+from typing import TYPE_CHECKING, TypeVar, cast
 
 import numpy as np
 import pytest
@@ -14,8 +16,18 @@ from prsa_cli.env.nav_env import MaplessNavEnv
 from prsa_cli.safety import SafetyShield, shield_for
 from prsa_cli.safety.tracking import MovingObstacleTracker, MovingPoints, TrackerConfig
 
+if TYPE_CHECKING:
+    from numba.core.dispatcher import Dispatcher
+
 FOV = math.radians(190.0)
 ANGLES = np.linspace(-FOV / 2, FOV / 2, 190)
+
+F = TypeVar("F", bound=Callable[..., object])
+
+
+def py_func(kernel: F) -> F:
+    """The Python function behind a numba kernel (``_jit`` types its result as the function)."""
+    return cast("Dispatcher[F]", kernel).py_func
 
 
 def _disc_scan(centre: tuple[float, float], radius: float, far: float = 8.0) -> np.ndarray:
@@ -145,7 +157,7 @@ def _track_a_standing_robot(config: TrackerConfig) -> tuple[list[float], int, in
     for _ in range(400):
         sim = env.sim
         history.append(sim.dynamic_velocities.copy())
-        seen = shield.tracker.update(sim.ranges, tuple(sim.pose), sim.time)
+        seen = shield.tracker.update(sim.ranges, (*sim.pose,), sim.time)
         x, y, yaw = sim.pose
         c, s = math.cos(yaw), math.sin(yaw)
         for p, v in zip(seen.points, seen.velocities, strict=True):
@@ -159,12 +171,13 @@ def _track_a_standing_robot(config: TrackerConfig) -> tuple[list[float], int, in
         given = {(float(p[0]), float(p[1])) for p in seen.points}
         for i, r in enumerate(sim.ranges):
             local = (float(r * shield.cos[i]), float(r * shield.sin[i]))
-            world = np.array([x + c * local[0] - s * local[1], y + s * local[0] + c * local[1]])
-            gaps = np.hypot(*(sim.dynamic_positions - world).T)
+            world_point = np.array([x + c * local[0] - s * local[1], y + s * local[0] + c * local[1]])
+            gaps = np.hypot(*(sim.dynamic_positions - world_point).T)
             j = int(np.argmin(gaps))
             truth = sim.dynamic_velocities[j]
             towards = float(truth @ (np.array([x, y]) - sim.dynamic_positions[j]))
-            on_disc = radii[j] is not None and gaps[j] <= radii[j] + 0.02
+            radius = radii[j]
+            on_disc = radius is not None and gaps[j] <= radius + 0.02
             if on_disc and towards >= 0.0 and np.hypot(*truth) >= config.min_speed and len(history) >= 6:
                 due += 1
                 handed += local in given
@@ -421,7 +434,7 @@ def test_scan_matching_recovers_a_translation_worked_by_hand() -> None:
     cos, sin, pose = np.cos(ANGLES), np.sin(ANGLES), np.zeros(3)
     before = _box_corner_scan((0.6, 0.4), 0.8)
     after = _box_corner_scan((0.57, 0.42), 0.8)
-    for match in (scan_match, scan_match.py_func):
+    for match in (scan_match, py_func(scan_match)):
         tx, ty, ok = match(after, cos, sin, pose, *_view(after), before, pose, *_view(before), 0.0, 0.0, 0.08)
         assert ok
         assert abs(tx + 0.03) < 1e-4 and abs(ty - 0.02) < 1e-4  # 4 Gauss-Newton steps: 7 µm off
@@ -485,7 +498,8 @@ def test_a_straight_piece_is_measured_across_itself_only(compiled: bool) -> None
             x, y = 1.5 - towards * 0.1 * k, along * 0.1 * k
             tracker.update(_segment_scan((x, y - 0.3), (x, y + 0.3)), (0.0, 0.0, 0.0), 0.1 * k)
         assert len(tracker._velocities) == 1
-        return tracker._velocities[0]
+        measured: np.ndarray = tracker._velocities[0]
+        return measured
 
     centroids = TrackerConfig(line_width=0.0, match_residual=0.0)
     assert np.hypot(*velocity(centroids, 0.3, 0.0)) > 0.25  # a speed

@@ -6,6 +6,7 @@ import contextlib
 import json
 import subprocess
 import sys
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -136,7 +137,7 @@ b = [5.0, 4.0]
 """
 
 
-BAD_CASES = {
+BAD_CASES: dict[str, tuple[Callable[[Path], Path], str, list[str]]] = {
     # case: (builder, command, words the message must contain)
     "missing image": (lambda t: _map(t, image="nowhere.pgm"), "show", ["m.yaml", "image", "does not exist"]),
     "zero resolution": (

@@ -10,7 +10,7 @@ import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from prsa_cli.simulator.geometry import Box, Circle, Polygon, Pose, Segment, WorldSpec
+from prsa_cli.simulator.geometry import Box, Circle, Polygon, Pose, Segment, StaticShape, WorldSpec
 from prsa_cli.simulator.lidar import LidarConfig, beam_angles, scan_pymunk
 from prsa_cli.simulator.physics import OBSTACLE_FILTER
 from prsa_cli.simulator.simulator import D_COLL, Simulator
@@ -54,6 +54,7 @@ def _oracle_check(sim: Simulator, rng: np.random.Generator, n_poses: int) -> int
                 assert abs(db) < 1e-6 or abs(sim.nearest_distance - q.distance) < TOL
             if abs(q.distance - D_COLL) > 1e-6:
                 probe = pymunk.Circle(pymunk.Body(body_type=pymunk.Body.KINEMATIC), D_COLL)
+                assert probe.body is not None
                 probe.body.position = (pose.x, pose.y)
                 probe.filter = pymunk.ShapeFilter(
                     categories=pymunk.ShapeFilter.ALL_CATEGORIES(), mask=OBSTACLE_FILTER.mask
@@ -117,12 +118,13 @@ def test_single_shape_anywhere_matches_pymunk(
     kind: str, x: float, y: float, size: float, angle: float, th: float
 ) -> None:
     """One shape at any place, size and angle around a robot at the origin (including the robot inside it)."""
-    shape = {
+    shapes: dict[str, StaticShape] = {
         "box": Box((x, y), (size, 0.5 * size + 0.05), angle),
         "circle": Circle((x, y), size),
         "segment": Segment((x, y), (x + size * math.cos(angle), y + size * math.sin(angle))),
         "polygon": Polygon(((x, y), (x + size, y), (x + 0.3 * size, y + size * (1 + abs(angle))))),
-    }[kind]
+    }
+    shape = shapes[kind]
     world = WorldSpec("one", (-5, -5, 5, 5), False, (shape,))
     # a robot centre exactly on a boundary (|distance| ~ 0) is degenerate for any ray caster,
     # and unreachable in the simulator (contact stops the footprint 0.3 m away)

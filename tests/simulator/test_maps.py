@@ -9,6 +9,7 @@ import pytest
 from PIL import Image
 
 from prsa_cli.simulator.catalog import load_world
+from prsa_cli.simulator.geometry import Box
 from prsa_cli.simulator.physics import STATIC_FILTER
 from prsa_cli.simulator.rosmap import load_ros_map, read_ros_map
 from prsa_cli.simulator.simulator import D_COLL, Simulator
@@ -52,7 +53,8 @@ def test_every_shared_map_can_be_driven_without_passing_through_walls(shared_map
                     footprint_penetration(space, s.pose.x, s.pose.y, s.robot.radius, STATIC_FILTER.mask)
                     < 1e-6
                 )
-                near = space.point_query_nearest(tuple(s.pose[:2]), 1e9, STATIC_FILTER)
+                near = space.point_query_nearest(s.pose[:2], 1e9, STATIC_FILTER)
+                assert near is not None
                 assert abs(near.distance - s.nearest_distance) < 1e-6
                 assert s.collided == (near.distance <= D_COLL)
 
@@ -89,7 +91,9 @@ def test_pixel_classification_and_orientation(tmp_path: Path) -> None:
     assert m.unknown.sum() == 6
     world = load_world(path)
     assert world.bounds == pytest.approx((-1.0, -2.0, 2.0, 0.0))
-    assert sum(b.size[0] * b.size[1] for b in world.obstacles) == pytest.approx(36 * 0.01)
+    boxes = [b for b in world.obstacles if isinstance(b, Box)]
+    assert len(boxes) == len(world.obstacles)
+    assert sum(b.size[0] * b.size[1] for b in boxes) == pytest.approx(36 * 0.01)
     neg = read_ros_map(_write_map(tmp_path, 255 - img, negate=1))
     assert np.array_equal(neg.occupied, m.occupied) and np.array_equal(neg.free, m.free)
     raw = np.full((4, 4), 0, dtype=np.uint8)

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 import pymunk
@@ -149,12 +151,12 @@ def test_kernels_compile_in_memory_when_the_numba_cache_is_unavailable(
 
     real = numba.njit
 
-    def njit(*args: object, cache: bool = False, **kw: object) -> object:
+    def njit(*args: Any, cache: bool = False, **kw: Any) -> Any:
         if cache:
             raise RuntimeError("cannot cache function 'f': no locator available for file '/ro/f.py'")
         return real(*args, **kw)
 
     monkeypatch.setattr(numba, "njit", njit)
     with pytest.warns(RuntimeWarning, match="numba cache unavailable"):
-        f = _jit(lambda x: 2 * x + 1)
+        f: Callable[[int], int] = _jit(lambda x: 2 * x + 1)
     assert f(20) == 41

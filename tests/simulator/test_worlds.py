@@ -103,13 +103,13 @@ def test_evaluation_tasks_are_fixed_clear_and_reachable(name: str) -> None:
     for t in tasks:
         for p in (t.start[:2], t.goal):
             q = space.point_query_nearest(p, 1e9, STATIC_FILTER)
+            assert q is not None
             assert q.distance >= DEFAULT_CLEARANCE - 1e-9  # pymunk: clear of static obstacles
             for lane in lanes:  # and of the dynamic obstacles' lanes
                 lane_space = static_space((lane,))
-                assert (
-                    lane_space.point_query_nearest(p, 1e9, OBSTACLE_FILTER).distance
-                    >= DEFAULT_CLEARANCE - 1e-9
-                )
+                lane_q = lane_space.point_query_nearest(p, 1e9, OBSTACLE_FILTER)
+                assert lane_q is not None
+                assert lane_q.distance >= DEFAULT_CLEARANCE - 1e-9
         assert reach.label_at(*t.start[:2]) == reach.label_at(*t.goal) > 0
         assert math.dist(t.start[:2], t.goal) >= 0.5
         assert any(r.contains(*t.start[:2]) for r in world.spawn_regions)

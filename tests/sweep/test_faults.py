@@ -11,7 +11,7 @@ import tempfile
 import threading
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import pytest
 
@@ -46,6 +46,7 @@ def env_restore_is_honoured() -> bool:
     """
     import numpy as np
 
+    from prsa_cli.env.nav_env import MaplessNavEnv
     from prsa_cli.experiments.evaluation import make_env
     from prsa_cli.experiments.spec import load_experiment
     from prsa_cli.simulator.catalog import load_world
@@ -56,7 +57,7 @@ def env_restore_is_honoured() -> bool:
         env = make_env(config, load_world("train"), seed=seed)
         env.unwrapped.np_random = np.random.Generator(np.random.PCG64(12345))
         env.reset()
-        tasks.append(env.unwrapped.task)
+        tasks.append(cast(MaplessNavEnv, env.unwrapped).task)
         env.close()
     return bool(tasks[0] == tasks[1])
 
