@@ -30,7 +30,7 @@ from prsa_cli.agents.base import flush_denormals
 from prsa_cli.agents.buffer import add_random_transitions
 from prsa_cli.agents.factory import build_agent
 from prsa_cli.bench.train import bench_agent_config, make_bench_env
-from prsa_cli.bench.update_ab import compare_updates, report
+from prsa_cli.bench.update_ab import Learner, compare_updates, report
 
 
 class _InBfloat16:
@@ -71,11 +71,11 @@ def main() -> None:
     obs_dim, act_dim = env.observation_space.shape[0], env.action_space.shape[0]
     fp32 = build_agent(config, obs_dim, act_dim, 0)
     bf16 = copy.deepcopy(fp32)
-    agents = [fp32, _InBfloat16(bf16)]
+    agents: list[Learner] = [fp32, _InBfloat16(bf16)]
     buffers = [add_random_transitions(a.make_buffer(100_000, 0), 20_000) for a in (fp32, bf16)]
     with flush_denormals():
         result = compare_updates(
-            agents,  # type: ignore[arg-type]
+            agents,
             buffers,
             args.check,
             args.rounds,

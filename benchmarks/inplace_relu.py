@@ -87,7 +87,7 @@ def main() -> None:
     buffers = [add_random_transitions(a.agent.make_buffer(100_000, 0), 20_000) for a in agents]
     with flush_denormals():
         result = compare_updates(
-            agents,  # type: ignore[arg-type]
+            agents,
             buffers,
             args.check,
             args.rounds,

@@ -7,15 +7,25 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 import torch
+from torch import Tensor, nn
 
-from prsa_cli.agents.base import Agent
 from prsa_cli.agents.buffer import ReplayBuffer
 
 
-def same_parameters(a: Agent, b: Agent) -> bool:
+class Learner(Protocol):
+    """What the harness needs of an agent: an ``Agent``, or a wrapper that changes how it learns."""
+
+    @property
+    def modules(self) -> dict[str, nn.Module]: ...
+
+    def learn(self, buffer: ReplayBuffer, update_index: int) -> dict[str, Tensor]: ...
+
+
+def same_parameters(a: Learner, b: Learner) -> bool:
     """Every parameter of every module equal to the bit."""
     return all(
         torch.equal(p, q)
@@ -36,7 +46,7 @@ class Comparison:
 
 
 def compare_updates(
-    agents: Sequence[Agent],
+    agents: Sequence[Learner],
     buffers: Sequence[ReplayBuffer],
     check: int,
     rounds: int,
