@@ -20,7 +20,6 @@ import torch
 
 
 def main() -> None:
-    from prsa_cli.agents.base import flush_denormals
     from prsa_cli.agents.buffer import add_random_transitions
     from prsa_cli.agents.config import IRSACConfig, SACConfig, TD3Config
     from prsa_cli.agents.factory import build_agent
@@ -46,10 +45,9 @@ def main() -> None:
     for name in optimizers:
         getattr(reference, name).__class__ = torch.optim.Adam  # the same state, torch's own step
 
-    with flush_denormals():
-        result = compare_updates(
-            [ours, reference], [buffer, reference_buffer], args.check, args.rounds, args.updates
-        )
+    result = compare_updates(
+        [ours, reference], [buffer, reference_buffer], args.check, args.rounds, args.updates
+    )
     print(f"{args.agent}: optimizers {', '.join(optimizers)}; parameters after {args.check} updates "
           f"{'bit-identical' if result.same else 'DIFFER'}")  # fmt: skip
     report(Comparison(result.same, (result.ms[1], result.ms[0])), ("torch.optim.Adam", "FusedAdam"))

@@ -26,7 +26,6 @@ from typing import Any
 
 import torch
 
-from prsa_cli.agents.base import flush_denormals
 from prsa_cli.agents.buffer import add_random_transitions
 from prsa_cli.agents.factory import build_agent
 from prsa_cli.bench.train import bench_agent_config, make_bench_env
@@ -73,15 +72,14 @@ def main() -> None:
     bf16 = copy.deepcopy(fp32)
     agents: list[Learner] = [fp32, _InBfloat16(bf16)]
     buffers = [add_random_transitions(a.make_buffer(100_000, 0), 20_000) for a in (fp32, bf16)]
-    with flush_denormals():
-        result = compare_updates(
-            agents,
-            buffers,
-            args.check,
-            args.rounds,
-            args.updates,
-            clock=time.perf_counter,
-        )
+    result = compare_updates(
+        agents,
+        buffers,
+        args.check,
+        args.rounds,
+        args.updates,
+        clock=time.perf_counter,
+    )
     print(
         f"{args.agent} {args.hidden}x2, batch 256, {args.threads} thread(s), {label}: after "
         f"{args.check + args.rounds * args.updates} updates each, the largest relative gap between "

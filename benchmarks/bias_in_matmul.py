@@ -21,7 +21,6 @@ import types
 import torch
 from torch import Tensor
 
-from prsa_cli.agents.base import flush_denormals
 from prsa_cli.agents.buffer import add_random_transitions
 from prsa_cli.agents.factory import build_agent
 from prsa_cli.agents.networks import EnsembleLinear
@@ -57,10 +56,9 @@ def main() -> None:
                 patched += 1
     assert patched == 6, patched  # 3 layers in each of the two critics' ensembles
     buffers = [add_random_transitions(a.make_buffer(100_000, 0), 20_000) for a in (in_matmul, after)]
-    with flush_denormals():
-        result = compare_updates(
-            [in_matmul, after], buffers, args.check, args.rounds, args.updates, clock=time.perf_counter
-        )
+    result = compare_updates(
+        [in_matmul, after], buffers, args.check, args.rounds, args.updates, clock=time.perf_counter
+    )
     print(
         f"sac {args.hidden}x2, batch 256, {args.threads} thread(s): parameters after {args.check} "
         f"updates {'bit-identical' if result.same else 'differ'}"

@@ -25,7 +25,6 @@ import torch
 import torch.nn.functional as F  # noqa: N812 (the usual alias)
 
 from prsa_cli.agents import networks
-from prsa_cli.agents.base import flush_denormals
 from prsa_cli.agents.buffer import add_random_transitions
 from prsa_cli.agents.config import config_from_dict
 from prsa_cli.agents.factory import build_agent
@@ -85,15 +84,14 @@ def main() -> None:
     out_of_place = copy.deepcopy(in_place)
     agents = [_WithFunctional(out_of_place, _OutOfPlaceF("F")), _WithFunctional(in_place, F)]
     buffers = [add_random_transitions(a.agent.make_buffer(100_000, 0), 20_000) for a in agents]
-    with flush_denormals():
-        result = compare_updates(
-            agents,
-            buffers,
-            args.check,
-            args.rounds,
-            args.updates,
-            clock=time.perf_counter,
-        )
+    result = compare_updates(
+        agents,
+        buffers,
+        args.check,
+        args.rounds,
+        args.updates,
+        clock=time.perf_counter,
+    )
     print(
         f"{args.agent} {args.hidden}x2, batch {args.batch}, {args.threads} thread(s): parameters after "
         f"{args.check} updates {'bit-identical' if result.same else 'differ'}"

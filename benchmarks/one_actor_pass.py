@@ -21,7 +21,7 @@ import copy
 import torch
 from torch import Tensor
 
-from prsa_cli.agents.base import check_finite, flush_denormals, polyak_update
+from prsa_cli.agents.base import check_finite, polyak_update
 from prsa_cli.agents.buffer import ReplayBatch, add_random_transitions
 from prsa_cli.agents.config import SACConfig
 from prsa_cli.agents.networks import frozen
@@ -87,8 +87,7 @@ def main() -> None:
     one_pass = OneActorPassSAC(config, obs_dim, act_dim, seed=0)
     one_pass.load_state_dict(copy.deepcopy(two_passes.state_dict()))
     buffers = [add_random_transitions(agent.make_buffer(10_000, 0), 5000) for agent in (two_passes, one_pass)]
-    with flush_denormals():
-        result = compare_updates([two_passes, one_pass], buffers, args.check, args.rounds, args.updates)
+    result = compare_updates([two_passes, one_pass], buffers, args.check, args.rounds, args.updates)
     print(f"hidden {args.hidden}x2, batch {args.batch}: parameters after {args.check} updates "
           f"{'bit-identical' if result.same else 'differ'}")  # fmt: skip
     report(result, ("two passes", "one pass"))

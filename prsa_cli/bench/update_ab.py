@@ -13,6 +13,7 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
+from prsa_cli.agents.base import flush_denormals
 from prsa_cli.agents.buffer import ReplayBuffer
 
 
@@ -59,18 +60,20 @@ def compare_updates(
 
     ``clock`` is CPU time by default (a busy neighbour on a shared VM costs less than in wall
     time); with more than one torch thread it would add up every thread's time, spinning
-    included, so pass ``time.perf_counter`` there."""
-    for i in range(check):
-        for agent, buffer in zip(agents, buffers, strict=True):
-            agent.learn(buffer, i)
-    same = same_parameters(agents[0], agents[1])
-    ms: tuple[list[float], list[float]] = ([], [])
-    for r in range(rounds):
-        for k in (0, 1) if r % 2 == 0 else (1, 0):
-            start = clock()
-            for i in range(updates):
-                agents[k].learn(buffers[k], check + r * updates + i)
-            ms[k].append((clock() - start) / updates * 1e3)
+    included, so pass ``time.perf_counter`` there. Denormals are flushed throughout, as in
+    training (``Trainer``), so that both versions are timed as they would train."""
+    with flush_denormals():
+        for i in range(check):
+            for agent, buffer in zip(agents, buffers, strict=True):
+                agent.learn(buffer, i)
+        same = same_parameters(agents[0], agents[1])
+        ms: tuple[list[float], list[float]] = ([], [])
+        for r in range(rounds):
+            for k in (0, 1) if r % 2 == 0 else (1, 0):
+                start = clock()
+                for i in range(updates):
+                    agents[k].learn(buffers[k], check + r * updates + i)
+                ms[k].append((clock() - start) / updates * 1e3)
     return Comparison(same, ms)
 
 
