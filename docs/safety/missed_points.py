@@ -22,7 +22,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 def main() -> None:
     from velocity_error import closing_obstacle_points, drive, handed_over
 
-    from prsa_cli.safety.tracking import TrackerConfig, _closing_mask, _partial
+    from prsa_cli.safety.obstacle_tracking import TrackerConfig, _closing_mask, _partial
 
     pairs = [a.split("=", 1) for a in sys.argv[1:]]
     config = replace(TrackerConfig(), **{k: float(v) for k, v in pairs})

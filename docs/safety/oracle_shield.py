@@ -47,10 +47,10 @@ def outline(shape: Any) -> np.ndarray:
 
 
 class OracleTracker:
-    """Stands in for :class:`~prsa_cli.safety.tracking.MovingObstacleTracker` (same ``update``)."""
+    """Stands in for :class:`~prsa_cli.safety.obstacle_tracking.MovingObstacleTracker` (same ``update``)."""
 
     def __init__(self, env: Any, mode: str, half_fov: float) -> None:
-        from prsa_cli.safety.tracking import TrackerConfig
+        from prsa_cli.safety.obstacle_tracking import TrackerConfig
 
         self.env, self.mode, self.half_fov = env, mode, half_fov
         self.config = TrackerConfig()
@@ -61,7 +61,7 @@ class OracleTracker:
         self._last: dict[int, tuple[np.ndarray, np.ndarray, float]] = {}  # centre, velocity, time seen
 
     def update(self, ranges: np.ndarray, pose: tuple[float, float, float], time: float) -> Any:
-        from prsa_cli.safety.tracking import MovingPoints
+        from prsa_cli.safety.obstacle_tracking import MovingPoints
 
         sim, cfg = self.env.sim, self.config
         x, y, yaw = pose
@@ -97,7 +97,7 @@ def velocity_oracle(env: Any, which: str = "all") -> Any:
     replaced by the true velocity of the moving obstacle it belongs to (zero for static ones).
     ``which``: "partial" or "whole" views only; "static": the tracker's own velocities, zeroed for
     the clusters that belong to no moving obstacle (a perfect static/moving split)."""
-    from prsa_cli.safety.tracking import MovingObstacleTracker
+    from prsa_cli.safety.obstacle_tracking import MovingObstacleTracker
 
     sim = env.sim
     reach = [float(np.hypot(*outline(o.shape).T).max()) + 0.05 for o in sim.world.dynamic]
@@ -106,7 +106,7 @@ def velocity_oracle(env: Any, which: str = "all") -> Any:
         def _closing(
             self, clusters: Any, ranges: Any, centroids: Any, velocities: Any, robot: Any, rotation: Any
         ) -> Any:
-            from prsa_cli.safety.tracking import _partial
+            from prsa_cli.safety.obstacle_tracking import _partial
 
             centres, true = sim.dynamic_positions, sim.dynamic_velocities
             partial = _partial(ranges, clusters)

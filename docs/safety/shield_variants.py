@@ -32,7 +32,7 @@ def main() -> None:
     from prsa_cli.experiments.spec import RunSpec
     from prsa_cli.policies import resolve
     from prsa_cli.safety import ShieldConfig, ShieldedPolicy, shield_for
-    from prsa_cli.safety.tracking import MovingObstacleTracker, TrackerConfig
+    from prsa_cli.safety.obstacle_tracking import MovingObstacleTracker, TrackerConfig
 
     parser = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
     parser.add_argument("policy")

@@ -88,7 +88,7 @@ def handed_over(s: Step) -> set[tuple[float, float]]:
 
 
 def main() -> None:
-    from prsa_cli.safety.tracking import TrackerConfig
+    from prsa_cli.safety.obstacle_tracking import TrackerConfig
 
     pairs = [a.split("=", 1) for a in sys.argv[1:]]
     config = replace(TrackerConfig(), **{k: float(v) for k, v in pairs})

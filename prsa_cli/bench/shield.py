@@ -1,7 +1,7 @@
 """Cost of the safety shield per control step: ``SafetyShield.filter`` on scans (and odometry
 poses) recorded in a world while a policy drives full speed ahead, so the shield has to
 intervene often. The default world, denv0, has moving obstacles, so the tracking of
-moving points (:mod:`prsa_cli.safety.tracking`) is part of the cost. Reports the median
+moving points (:mod:`prsa_cli.safety.obstacle_tracking`) is part of the cost. Reports the median
 and 99th percentile in microseconds, apart for the steps where the command passed and
 where it was replaced; the replay runs the recorded steps in order, each episode from a
 reset shield, as in closed loop. The same steps are then replayed through the numpy

@@ -8,8 +8,8 @@ from typing import Any
 import numpy as np
 
 from prsa_cli.env.kinematics import action_to_velocity, velocity_to_action
+from prsa_cli.safety.obstacle_tracking import TrackerConfig
 from prsa_cli.safety.shield import Decision, SafetyShield, ShieldConfig
-from prsa_cli.safety.tracking import TrackerConfig
 
 __all__ = [
     "Decision",

@@ -208,8 +208,9 @@ def cluster_kernel(
     normals: NDArray[np.float64],  # (N, 2) out: line_fit's normal
     straight: NDArray[np.bool_],  # (N,) out: whether the points lie on a line
 ) -> int:
-    """The trackable clusters of one scan (:func:`prsa_cli.safety.tracking._clusters` and what
-    :meth:`~prsa_cli.safety.tracking.MovingObstacleTracker.update` derives from them, in one pass)."""
+    """The trackable clusters of one scan (:func:`prsa_cli.safety.obstacle_tracking._clusters`
+    and what :meth:`~prsa_cli.safety.obstacle_tracking.MovingObstacleTracker.update` derives
+    from them, in one pass)."""
     n = ranges.shape[0]
     c, s = np.cos(pose[2]), np.sin(pose[2])
     count = 0
@@ -335,7 +336,7 @@ def match_kernel(
     previous_ends: NDArray[np.int64],
     match_residual: float,  # [m] scan_match's max_residual; 0: no scan matching
 ) -> None:
-    """The matching of :meth:`~prsa_cli.safety.tracking.MovingObstacleTracker.update`: each
+    """The matching of :meth:`~prsa_cli.safety.obstacle_tracking.MovingObstacleTracker.update`: each
     centroid to the nearest previous one (first of equals, as ``argmin``), if within
     ``max_speed * dt``; the same float operations as its numpy reference."""
     m, n_prev = centroids.shape[0], previous.shape[0]
@@ -549,7 +550,7 @@ def track_kernel(
 ) -> tuple[int, int]:
     """One tracker step in one call (clusters, matching, closing points): the number of
     clusters and of closing points. Each part is the kernel above it, so the reference for
-    each stays :mod:`prsa_cli.safety.tracking`'s numpy code."""
+    each stays :mod:`prsa_cli.safety.obstacle_tracking`'s numpy code."""
     n_c = cluster_kernel(
         ranges, cos, sin, pose, params[0], params[1], params[2], starts, ends, centroids, partial,
         params[7], params[8], fits, fit_ok, params[9], normals, straight,

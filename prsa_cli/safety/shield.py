@@ -16,7 +16,7 @@ always admissible for the round robot: turning in place moves no part of it clos
 anything, so the shield never leaves the robot without an action.
 
 **Moving obstacles.** Given the robot's pose each step, the shield tracks clusters of scan
-points from scan to scan (:mod:`.tracking`). The points of a cluster closing in are
+points from scan to scan (:mod:`.obstacle_tracking`). The points of a cluster closing in are
 extrapolated at its observed velocity over ``moving_horizon`` seconds, and each candidate
 is followed at constant (v, ω) over the same time: a candidate **conflicts** when the robot
 would come within ``collision_distance + moving_margin`` of an extrapolated point at the
@@ -52,7 +52,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from prsa_cli.safety.tracking import MovingObstacleTracker, MovingPoints, TrackerConfig
+from prsa_cli.safety.obstacle_tracking import MovingObstacleTracker, MovingPoints, TrackerConfig
 from prsa_cli.simulator.simulator import D_COLL
 
 FloatArray = NDArray[np.float64]

@@ -14,7 +14,7 @@ from hypothesis import strategies as st
 
 from prsa_cli.env.nav_env import MaplessNavEnv
 from prsa_cli.safety import SafetyShield, shield_for
-from prsa_cli.safety.tracking import MovingObstacleTracker, MovingPoints, TrackerConfig
+from prsa_cli.safety.obstacle_tracking import MovingObstacleTracker, MovingPoints, TrackerConfig
 
 if TYPE_CHECKING:
     from numba.core.dispatcher import Dispatcher
@@ -242,7 +242,13 @@ def test_a_command_into_an_oncoming_object_is_replaced() -> None:
 @given(seed=st.integers(0, 10_000), x=st.floats(-5, 5), y=st.floats(-5, 5), yaw=st.floats(-3.2, 3.2))
 def test_the_compiled_clustering_agrees_with_numpy(seed: int, x: float, y: float, yaw: float) -> None:
     from prsa_cli.safety._kernels import cluster_kernel
-    from prsa_cli.safety.tracking import TrackerConfig, _clusters, _partial, _scan_clusters, _shape_fits
+    from prsa_cli.safety.obstacle_tracking import (
+        TrackerConfig,
+        _clusters,
+        _partial,
+        _scan_clusters,
+        _shape_fits,
+    )
 
     rng = np.random.default_rng(seed)
     ranges = np.repeat(rng.uniform(0.2, 6.0, size=19), 10) + rng.normal(0, 0.03, size=190)  # steps: clusters
