@@ -1,5 +1,5 @@
 """Training time with and without denormals flushed to zero, side by side, and whether the
-results differ (issue 12, docs/agents.md "Denormals").
+results differ (docs/agents.md, "Exact speed work").
 
     python benchmarks/denormals.py irsac [--steps 48000] [--segments 8] [--seed 0] [--out F]
 

@@ -1,5 +1,5 @@
-"""Issue 12's lever "train the 3 seeds of one configuration in one process, as one network
-ensemble over a seed dimension": is one seed-ensembled SAC update cheaper than S updates?
+"""The lever "train the 3 seeds of one configuration in one process, as one network ensemble
+over a seed dimension": is one seed-ensembled SAC update cheaper than S updates?
 
     python benchmarks/seed_ensemble.py [--seeds 3] [--rounds 6] [--updates 200] [--threads 1]
 

@@ -2,7 +2,7 @@
 
 Trains one configuration with the project's Trainer and prints, every EVAL_EVERY
 steps, the success/collision/lost rates of the deterministic policy on the fixed
-evaluation tasks of `train`. Used to choose the defaults recorded in docs/tuning.md.
+evaluation tasks of `train`. Used to choose the defaults (docs/ledger.md; logs in docs/tuning/*.jsonl).
 
     python benchmarks/tune_probe.py --steps 60000 --set reward.kappa1=20 --tag k1-20
 """
