@@ -22,7 +22,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 def main() -> None:
     from velocity_error import closing_obstacle_points, drive, handed_over
 
-    from prsa_cli.safety.obstacle_tracking import TrackerConfig, _closing_mask, _partial
+    from prsa_cli.safety.obstacle_tracking import TrackerConfig, _closing_mask
+    from prsa_cli.safety.scan_clusters import partial_views
 
     pairs = [a.split("=", 1) for a in sys.argv[1:]]
     config = replace(TrackerConfig(), **{k: float(v) for k, v in pairs})
@@ -30,7 +31,7 @@ def main() -> None:
     for s in drive(config):
         tracker, sim = s.tracker, s.sim
         clusters = [(int(a), int(b)) for a, b in tracker._clusters]
-        cut = _partial(np.asarray(sim.ranges, dtype=np.float64), clusters)
+        cut = partial_views(np.asarray(sim.ranges, dtype=np.float64), clusters)
         closing = _closing_mask(tracker._centroids, tracker._velocities, tuple(sim.pose[:2]), config)
         handed = handed_over(s)
         for i, (lx, ly) in closing_obstacle_points(s, config):

@@ -106,10 +106,10 @@ def velocity_oracle(env: Any, which: str = "all") -> Any:
         def _closing(
             self, clusters: Any, ranges: Any, centroids: Any, velocities: Any, robot: Any, rotation: Any
         ) -> Any:
-            from prsa_cli.safety.obstacle_tracking import _partial
+            from prsa_cli.safety.scan_clusters import partial_views
 
             centres, true = sim.dynamic_positions, sim.dynamic_velocities
-            partial = _partial(ranges, clusters)
+            partial = partial_views(ranges, clusters)
             if which == "all":
                 velocities[:] = 0.0
             for k, (a, b) in enumerate(clusters):
@@ -143,14 +143,9 @@ def velocity_oracle(env: Any, which: str = "all") -> Any:
 
 
 def main() -> None:
+    from prsa_cli.evaluation.episodes import fixed_tasks, load_scenario_world, make_env, parse_envs, run_tasks
+
     from prsa_cli.agents.policy_file import load_policy_file
-    from prsa_cli.experiments.evaluation import (
-        fixed_tasks,
-        load_scenario_world,
-        make_env,
-        parse_envs,
-        run_tasks,
-    )
     from prsa_cli.experiments.spec import RunSpec
     from prsa_cli.policies import resolve
     from prsa_cli.safety import ShieldedPolicy, shield_for

@@ -208,7 +208,7 @@ def cluster_kernel(
     normals: NDArray[np.float64],  # (N, 2) out: line_fit's normal
     straight: NDArray[np.bool_],  # (N,) out: whether the points lie on a line
 ) -> int:
-    """The trackable clusters of one scan (:func:`prsa_cli.safety.obstacle_tracking._clusters`
+    """The trackable clusters of one scan (:func:`prsa_cli.safety.scan_clusters.cluster_spans`
     and what :meth:`~prsa_cli.safety.obstacle_tracking.MovingObstacleTracker.update` derives
     from them, in one pass)."""
     n = ranges.shape[0]

@@ -42,6 +42,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from prsa_cli.safety.scan_clusters import scan_clusters, shape_fits
+
 FloatArray = NDArray[np.float64]
 
 
@@ -127,8 +129,8 @@ class MovingObstacleTracker:
         cfg = self.config
         x, y, yaw = pose
         c, s = math.cos(yaw), math.sin(yaw)
-        clusters, centroids, partial = _scan_clusters(ranges, pose, cfg, self.cos, self.sin)
-        fits, fit_ok, normals, straight = _shape_fits(
+        clusters, centroids, partial = scan_clusters(ranges, pose, cfg, self.cos, self.sin)
+        fits, fit_ok, normals, straight = shape_fits(
             ranges, pose, cfg, self.cos, self.sin, clusters, centroids
         )
         velocities = np.zeros_like(centroids)
@@ -136,10 +138,6 @@ class MovingObstacleTracker:
         dt = None if self._time is None else time - self._time
         seen_again = np.zeros(len(self._centroids), dtype=np.bool_)
         if dt is not None and dt > 0 and len(self._centroids) and len(centroids):
-            from prsa_cli.safety._kernels import scan_match
-
-            match = getattr(scan_match, "py_func", scan_match)
-            here, before = np.array(pose, dtype=np.float64), np.array(self._pose, dtype=np.float64)
             diff = centroids[:, None, :] - self._centroids[None, :, :]
             d = np.sqrt((diff * diff).sum(axis=2))
             nearest = d.argmin(axis=1)
@@ -149,18 +147,9 @@ class MovingObstacleTracker:
             measured[fitted] = (fits[fitted] - self._fits[nearest[fitted]]) / dt
             previous = self._velocities[nearest]
             measured_before = self._measured[nearest]
-            scanned = np.zeros(len(centroids), dtype=np.bool_)  # measured by scan_match
-            if cfg.match_residual > 0.0:
-                for k in np.flatnonzero(matched & (partial | ~fitted)):
-                    j = nearest[k]
-                    t0 = self._velocities[j] * dt if self._measured[j] else np.zeros(2)
-                    (a, b), (pa, pb) = clusters[k], self._clusters[j]
-                    tx, ty, scanned[k] = match(
-                        ranges, self.cos, self.sin, here, a, b, self._ranges, before, int(pa), int(pb),
-                        float(t0[0]), float(t0[1]), cfg.match_residual,
-                    )  # fmt: skip
-                    if scanned[k]:
-                        measured[k] = tx / dt, ty / dt
+            scanned = self._scan_match(
+                ranges, pose, clusters, nearest, matched & (partial | ~fitted), measured, dt
+            )
             line = straight & self._straight[nearest] & ~scanned  # only the motion across the line is seen
             across = measured[line, 0] * normals[line, 0] + measured[line, 1] * normals[line, 1]
             measured[line] = across[:, None] * normals[line]
@@ -184,6 +173,38 @@ class MovingObstacleTracker:
         closing = self._closing(clusters, ranges, centroids, velocities, (x, y), (c, s))
         closing = _join(closing, self._edge_phantoms())
         return _join(closing, self._ghost_points(time, (x, y), (c, s)))
+
+    def _scan_match(
+        self,
+        ranges: FloatArray,
+        pose: tuple[float, float, float],
+        clusters: list[tuple[int, int]],
+        nearest: NDArray[np.int64],
+        candidates: NDArray[np.bool_],
+        measured: FloatArray,
+        dt: float,
+    ) -> NDArray[np.bool_]:
+        """Which ``candidates`` clusters :func:`~prsa_cli.safety._kernels.scan_match` measured by
+        matching their points to the previous view of track ``nearest``; their ``measured``
+        velocity [m/s] is overwritten in place with the match's displacement over ``dt`` [s]."""
+        from prsa_cli.safety._kernels import scan_match
+
+        match = getattr(scan_match, "py_func", scan_match)
+        here, before = np.array(pose, dtype=np.float64), np.array(self._pose, dtype=np.float64)
+        scanned = np.zeros(len(measured), dtype=np.bool_)
+        if self.config.match_residual <= 0.0:
+            return scanned
+        for k in np.flatnonzero(candidates):
+            j = nearest[k]
+            t0 = self._velocities[j] * dt if self._measured[j] else np.zeros(2)
+            (a, b), (pa, pb) = clusters[k], self._clusters[j]
+            tx, ty, scanned[k] = match(
+                ranges, self.cos, self.sin, here, a, b, self._ranges, before, int(pa), int(pb),
+                float(t0[0]), float(t0[1]), self.config.match_residual,
+            )  # fmt: skip
+            if scanned[k]:
+                measured[k] = tx / dt, ty / dt
+        return scanned
 
     def _update_compiled(
         self, ranges: FloatArray, pose: tuple[float, float, float], time: float
@@ -400,88 +421,3 @@ def _join(a: MovingPoints, b: MovingPoints) -> MovingPoints:
     if not a.points.size:
         return b
     return MovingPoints(np.concatenate([a.points, b.points]), np.concatenate([a.velocities, b.velocities]))
-
-
-def _scan_clusters(
-    ranges: FloatArray, pose: tuple[float, float, float], cfg: TrackerConfig, cos: FloatArray, sin: FloatArray
-) -> tuple[list[tuple[int, int]], FloatArray, NDArray[np.bool_]]:
-    """The trackable clusters, their centroids (odometry frame) and which are seen only in part
-    (the numpy reference of :func:`~prsa_cli.safety._kernels.cluster_kernel`)."""
-    x, y, yaw = pose
-    c, s = math.cos(yaw), math.sin(yaw)
-    local = np.stack([ranges * cos, ranges * sin], axis=1)
-    # each point into the odometry frame, and summed, beam by beam in the compiled kernel's order:
-    # the same float operations, so the two trackers' velocities agree to the bit and a speed
-    # that lands on a threshold falls the same way in both
-    world = np.array([(x + c * lx - s * ly, y + s * lx + c * ly) for lx, ly in local.tolist()]).reshape(-1, 2)
-    clusters = _clusters(ranges, local, cfg)
-    centroids = np.zeros((len(clusters), 2))
-    for k, (a, b) in enumerate(clusters):
-        sx = sy = 0.0
-        for wx, wy in world[a:b].tolist():
-            sx += wx
-            sy += wy
-        centroids[k] = sx / (b - a), sy / (b - a)
-    return clusters, centroids, _partial(ranges, clusters)
-
-
-def _shape_fits(
-    ranges: FloatArray,
-    pose: tuple[float, float, float],
-    cfg: TrackerConfig,
-    cos: FloatArray,
-    sin: FloatArray,
-    clusters: list[tuple[int, int]],
-    centroids: FloatArray,
-) -> tuple[FloatArray, NDArray[np.bool_], FloatArray, NDArray[np.bool_]]:
-    """Each cluster's circle centre (odometry frame) and whether its points lie on a circle, and
-    its line's normal and whether they lie on a line: :func:`~prsa_cli.safety._kernels.circle_fit`
-    and ``line_fit``, run as plain Python (their float operations, in order, so the compiled
-    tracker and this reference decide alike; tests check both against shapes worked by hand)."""
-    from prsa_cli.safety._kernels import circle_fit, cluster_moments, line_fit
-
-    moments_of = getattr(cluster_moments, "py_func", cluster_moments)
-    fit_circle = getattr(circle_fit, "py_func", circle_fit)
-    fit_line = getattr(line_fit, "py_func", line_fit)
-    at = np.array(pose, dtype=np.float64)
-    c, s = math.cos(pose[2]), math.sin(pose[2])
-    m = len(clusters)
-    fits, ok = np.zeros((m, 2)), np.zeros(m, dtype=np.bool_)
-    normals, straight = np.zeros((m, 2)), np.zeros(m, dtype=np.bool_)
-    for k, (a, b) in enumerate(clusters):
-        cx, cy = float(centroids[k, 0]), float(centroids[k, 1])
-        moments = moments_of(ranges, cos, sin, at, c, s, a, b, cx, cy)
-        fx, fy, valid = fit_circle(
-            ranges, cos, sin, at, c, s, a, b, cx, cy, moments, cfg.fit_radius, cfg.fit_residual
-        )
-        fits[k], ok[k] = (fx, fy), valid
-        nx, ny, line = fit_line(moments, b - a, cfg.line_width)
-        normals[k], straight[k] = (nx, ny), line
-    return fits, ok, normals, straight
-
-
-def _partial(ranges: FloatArray, clusters: list[tuple[int, int]]) -> NDArray[np.bool_]:
-    """Clusters seen only in part: cut by the edge of the field of view, or by something nearer
-    beside them (an occluder)."""
-    n = len(ranges)
-    if not clusters:
-        return np.zeros(0, dtype=np.bool_)
-    a = np.array([c[0] for c in clusters])
-    b = np.array([c[1] for c in clusters])
-    cut_left = (a == 0) | (ranges[np.maximum(a - 1, 0)] < ranges[a])
-    cut_right = (b == n) | (ranges[np.minimum(b, n - 1)] < ranges[b - 1])
-    return np.asarray(cut_left | cut_right)
-
-
-def _clusters(ranges: FloatArray, local: FloatArray, cfg: TrackerConfig) -> list[tuple[int, int]]:
-    """[start, end) beam index ranges of the trackable clusters (within reach, not walls)."""
-    near = ranges < cfg.reach
-    n = len(ranges)
-    # a cluster starts where a beam within reach follows one out of reach, or a range jump
-    jump = np.abs(np.diff(ranges)) > cfg.cluster_gap
-    starts = np.flatnonzero(near & np.concatenate([[True], jump | ~near[:-1]]))
-    ends = np.flatnonzero(near & np.concatenate([jump | ~near[1:], [True]])) + 1
-    width = np.hypot(*(local[ends - 1] - local[starts]).T) if len(starts) else np.zeros(0)
-    keep = width <= cfg.max_extent
-    assert len(starts) == len(ends) <= n
-    return [(int(a), int(b)) for a, b in zip(starts[keep], ends[keep], strict=True)]

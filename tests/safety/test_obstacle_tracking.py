@@ -242,13 +242,8 @@ def test_a_command_into_an_oncoming_object_is_replaced() -> None:
 @given(seed=st.integers(0, 10_000), x=st.floats(-5, 5), y=st.floats(-5, 5), yaw=st.floats(-3.2, 3.2))
 def test_the_compiled_clustering_agrees_with_numpy(seed: int, x: float, y: float, yaw: float) -> None:
     from prsa_cli.safety._kernels import cluster_kernel
-    from prsa_cli.safety.obstacle_tracking import (
-        TrackerConfig,
-        _clusters,
-        _partial,
-        _scan_clusters,
-        _shape_fits,
-    )
+    from prsa_cli.safety.obstacle_tracking import TrackerConfig
+    from prsa_cli.safety.scan_clusters import cluster_spans, partial_views, scan_clusters, shape_fits
 
     rng = np.random.default_rng(seed)
     ranges = np.repeat(rng.uniform(0.2, 6.0, size=19), 10) + rng.normal(0, 0.03, size=190)  # steps: clusters
@@ -257,13 +252,13 @@ def test_the_compiled_clustering_agrees_with_numpy(seed: int, x: float, y: float
     c, s = math.cos(yaw), math.sin(yaw)
     world = local @ np.array([[c, s], [-s, c]]) + (x, y)
     cfg = TrackerConfig()
-    clusters, centroids, partial = _scan_clusters(ranges, (x, y, yaw), cfg, cos, sin)
-    expected = _clusters(ranges, local, cfg)
+    clusters, centroids, partial = scan_clusters(ranges, (x, y, yaw), cfg, cos, sin)
+    expected = cluster_spans(ranges, local, cfg)
     assert clusters == expected
     np.testing.assert_allclose(
         centroids, np.array([world[a:b].mean(axis=0) for a, b in expected]).reshape(-1, 2)
     )
-    np.testing.assert_array_equal(partial, _partial(ranges, expected))
+    np.testing.assert_array_equal(partial, partial_views(ranges, expected))
     n = len(ranges)
     starts, ends = np.empty(n, dtype=np.int64), np.empty(n, dtype=np.int64)
     out_c, out_p = np.empty((n, 2)), np.empty(n, dtype=np.bool_)
@@ -277,7 +272,7 @@ def test_the_compiled_clustering_agrees_with_numpy(seed: int, x: float, y: float
     assert [(int(a), int(b)) for a, b in zip(starts[:count], ends[:count], strict=True)] == expected
     np.testing.assert_allclose(out_c[:count], centroids, atol=1e-12)
     np.testing.assert_array_equal(out_p[:count], partial)
-    fits, fit_ok, normals, straight = _shape_fits(ranges, (x, y, yaw), cfg, cos, sin, clusters, centroids)
+    fits, fit_ok, normals, straight = shape_fits(ranges, (x, y, yaw), cfg, cos, sin, clusters, centroids)
     np.testing.assert_array_equal(out_ok[:count], fit_ok)
     np.testing.assert_allclose(out_f[:count], fits, atol=1e-12)
     np.testing.assert_array_equal(out_s[:count], straight)
