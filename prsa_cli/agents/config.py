@@ -58,8 +58,8 @@ class _AgentBase(BaseModel):
 
 
 class _SACFields(_AgentBase):
-    # batch 128 and lr 1e-3 by measurement on `train` (issue 12, docs/agents.md "Time to a
-    # policy"): IRSAC reached SR 0.9 in 40-60k env steps on 3 of 3 seeds, at ≈ 0.55× the
+    # batch 128 and lr 1e-3 by measurement on `train` (docs/agents.md "Time to a policy"):
+    # IRSAC reached SR 0.9 in 40-60k env steps on 3 of 3 seeds, at ≈ 0.55× the
     # update time of batch 256 with lr 3e-4, which needed 80k
     batch_size: int = Field(128, gt=0, le=1_000_000)
     lr_actor: float = Field(1e-3, gt=0.0, le=1.0)

@@ -1,12 +1,14 @@
-"""Networks: MLPs, the tanh-squashed Gaussian actor, the fused twin-critic ensemble,
-the IPAPRec input layer and the 1-D convolutional laser encoder (CLN).
+"""Networks: MLPs, the tanh-squashed Gaussian actor, the twin-critic ensemble, the IPAPRec
+input layer and the 1-D convolutional laser encoder (CLN).
 
-Speed note: on a 2-core CPU most of the time of a small-network update is per-op
-overhead, so the twin critics are one *ensemble*: each layer holds a stacked weight
-``(n, in, out)`` and runs both critics in one ``torch.baddbmm``. Input encoders
-(IPAPRec, CLN) are ensembles too (one α per network; CLN's weights stored as one grouped
-convolution but run member by member, see :class:`CLNEncoder`). Every ensemble can run
-its first ``members`` networks only: TD3's actor step needs Q_1 alone.
+Ensembles: on a 2-core CPU most of the time of a small-network update is per-op overhead,
+so the twin critics are one *ensemble*: each layer stacks its ``n`` members' weights on a
+leading axis (``(n, in, out)`` for a linear layer, ``(n, c_out, c_in, k)`` for a
+convolution) and runs them together where one op can (``torch.baddbmm`` for the linear
+layers). The CLN's convolutions run member by member, one ``conv1d`` each: on this
+project's 2-core AMD EPYC the TD3 update ran 1.12× faster so than as one grouped
+convolution (docs/agents.md, ITD3-CLN). Every ensemble can run its first ``members``
+networks only: TD3's actor step needs Q_1 alone.
 
 The actor's loss goes through the critics inside :func:`frozen`: their parameters do not
 require gradients there, so the loss back-propagates into the actions only and autograd
@@ -14,7 +16,7 @@ skips the critics' weight-gradient matmuls (which the actor step would throw awa
 
 Every ReLU runs in place on the fresh output of the layer before it (``linear``, ``baddbmm``,
 ``conv1d``, ``layer_norm``), whose backward does not read that output: the same bits without
-one allocation and one pass over memory per hidden layer (``benchmarks/inplace_relu.py``).
+one allocation and one pass over memory per hidden layer (docs/agents.md).
 Autograd refuses, loudly, any in-place change to a tensor a backward still needs.
 """
 
@@ -24,6 +26,7 @@ import contextlib
 import math
 from collections.abc import Iterator, Sequence
 from itertools import pairwise
+from typing import Any
 
 import torch
 import torch.nn.functional as F  # noqa: N812 (the usual alias)
@@ -31,7 +34,7 @@ from torch import Tensor, nn
 
 LOG_STD_MIN = -20.0  # clamp of the actor's log-std (Haarnoja et al. 2018, softlearning)
 LOG_STD_MAX = 2.0
-IPAPREC_ALPHA_MIN = 1e-8  # the IPAPRec offset α stays ≥ this (issue 4, item 5)
+IPAPREC_ALPHA_MIN = 1e-8  # [m] the IPAPRec offset α stays ≥ this, so 1/(x + α) ≤ 1e8 for ranges x ≥ 0
 _LOG_2PI = math.log(2.0 * math.pi)
 _LOG_2 = math.log(2.0)
 
@@ -50,26 +53,7 @@ def frozen(module: nn.Module) -> Iterator[None]:
             p.requires_grad_(True)
 
 
-class MLP(nn.Sequential):
-    """``nn.Sequential`` of ``Linear`` / ``LayerNorm`` / ``ReLU`` layers whose forward calls
-    their functional ops directly: bit for bit the same computation and the same state-dict
-    keys (``0.weight``, ...), without one ``Module.__call__`` per layer. For the small layers
-    of these agents that call costs a measurable part of an update (docs/agents.md)."""
-
-    def forward(self, x: Tensor) -> Tensor:
-        for layer in self:
-            if isinstance(layer, nn.Linear):
-                x = F.linear(x, layer.weight, layer.bias)
-            elif isinstance(layer, nn.ReLU):
-                x = F.relu(x, inplace=True)  # on a fresh output (see the module docstring)
-            elif isinstance(layer, nn.LayerNorm):
-                x = F.layer_norm(x, layer.normalized_shape, layer.weight, layer.bias, layer.eps)
-            else:
-                x = layer(x)
-        return x
-
-
-def mlp(in_dim: int, hidden: Sequence[int], out_dim: int, layer_norm: bool = False) -> MLP:
+def mlp(in_dim: int, hidden: Sequence[int], out_dim: int, layer_norm: bool = False) -> nn.Sequential:
     """``Linear-ReLU`` stack ending in a plain ``Linear`` to ``out_dim``; ``layer_norm``
     puts a LayerNorm (no affine) between each hidden ``Linear`` and its ReLU."""
     layers: list[nn.Module] = []
@@ -78,10 +62,10 @@ def mlp(in_dim: int, hidden: Sequence[int], out_dim: int, layer_norm: bool = Fal
         layers.append(nn.Linear(last, width))
         if layer_norm:
             layers.append(nn.LayerNorm(width, elementwise_affine=False))
-        layers.append(nn.ReLU())
+        layers.append(nn.ReLU(inplace=True))  # on a fresh output (see the module docstring)
         last = width
     layers.append(nn.Linear(last, out_dim))
-    return MLP(*layers)
+    return nn.Sequential(*layers)
 
 
 # ---------------------------------------------------------------------------------------
@@ -122,19 +106,48 @@ class IPAPRec(nn.Module):
         return torch.cat([head, rec, tail], dim=-1)
 
 
+class EnsembleConv1d(nn.Module):
+    """``n`` independent 1-D convolutions (no padding), their weights stacked ``(n, c_out, c_in, k)``.
+
+    Member m convolves its own input with ``weight[m]`` and ``bias[m]``: (B, c_in, L) →
+    (B, c_out, (L - k) // stride + 1). Initialised as ``nn.Conv1d`` initialises each member,
+    drawn over the members together (all weights of the layer, then all biases).
+    """
+
+    def __init__(self, n: int, c_in: int, c_out: int, kernel: int, stride: int) -> None:
+        super().__init__()
+        self.stride = stride
+        self.weight = nn.Parameter(torch.empty(n, c_out, c_in, kernel))
+        self.bias = nn.Parameter(torch.empty(n, c_out))
+        nn.init.kaiming_uniform_(self.weight.view(n * c_out, c_in, kernel), a=math.sqrt(5))
+        bound = 1.0 / math.sqrt(c_in * kernel)  # 1/sqrt(fan_in), as nn.Conv1d
+        nn.init.uniform_(self.bias, -bound, bound)
+        self.register_load_state_dict_pre_hook(_ungroup_conv_state)  # type: ignore[no-untyped-call]
+
+    def forward(self, xs: Sequence[Tensor]) -> list[Tensor]:
+        """One input per member, for the first ``len(xs)`` members."""
+        return [F.conv1d(x, self.weight[m], self.bias[m], self.stride) for m, x in enumerate(xs)]
+
+
+def _ungroup_conv_state(module: nn.Module, state: dict[str, Any], prefix: str, *_: Any) -> None:
+    """Checkpoints written before the members' weights were stacked hold each layer as one
+    grouped ``nn.Conv1d`` (``groups=n``): weight ``(n·c_out, c_in, k)`` and bias ``(n·c_out,)``,
+    member after member, so the same numbers in the same order; they load as views in the
+    stacked shape. A tensor of another size is left for ``load_state_dict`` to refuse."""
+    assert isinstance(module, EnsembleConv1d)
+    for name in ("weight", "bias"):
+        value, own = state.get(prefix + name), getattr(module, name)
+        if isinstance(value, Tensor) and value.dim() == own.dim() - 1 and value.numel() == own.numel():
+            state[prefix + name] = value.reshape(own.shape)
+
+
 class CLNEncoder(nn.Module):
     """Channel-based convolutional laser network (our documented reading of ITD3-CLN).
 
-    The LiDAR slice of the observation is a 1-channel signal; 1-D convolutions
-    (ReLU) turn it into ``channels[-1]`` feature maps, which are flattened and
-    concatenated with the rest of the observation.
-
-    The ``n`` member networks' weights are stored as one grouped convolution
-    (``groups=n``; the layout of every checkpoint), but each member runs its own
-    ``conv1d`` on slices of them: on this project's 2-core AMD EPYC, the TD3 update ran
-    1.12× faster so (``benchmarks/cln_grouped_vs_members.py``; docs/agents.md, ITD3-CLN,
-    where another CPU measured the opposite).
-    Both compute the same network; results agree to float32 rounding (tested).
+    The LiDAR slice of the observation is a 1-channel signal; 1-D convolutions (ReLU)
+    turn it into ``channels[-1]`` feature maps, which are flattened (channel-major) and
+    concatenated with the rest of the observation. Each of the ``n`` member networks has
+    its own convolutions (:class:`EnsembleConv1d`).
     """
 
     def __init__(
@@ -155,7 +168,7 @@ class CLNEncoder(nn.Module):
         length, c_in = hi - lo, 1
         for c_out in channels:
             k = min(kernel, length)  # a kernel longer than the signal would leave nothing
-            self.convs.append(nn.Conv1d(n_members * c_in, n_members * c_out, k, stride, groups=n_members))
+            self.convs.append(EnsembleConv1d(n_members, c_in, c_out, k, stride))
             length = (length - k) // stride + 1
             c_in = c_out
         self.feature_dim = c_in * length
@@ -164,16 +177,12 @@ class CLNEncoder(nn.Module):
     def forward(self, obs: Tensor, members: int | None = None) -> Tensor:
         n, B = members or self.n, obs.shape[0]
         signal = obs[:, self.lo : self.hi].unsqueeze(1)  # (B, 1, L): the same input for every member
-        feats = []
-        for m in range(n):
-            x = signal
-            for conv in self.convs:
-                assert isinstance(conv, nn.Conv1d) and conv.bias is not None
-                rows = slice(m * conv.out_channels // self.n, (m + 1) * conv.out_channels // self.n)
-                x = F.relu(F.conv1d(x, conv.weight[rows], conv.bias[rows], conv.stride), inplace=True)
-            feats.append(x.flatten(1))  # (B, C*L'), channel-major as the grouped layout
+        xs = [signal] * n
+        for conv in self.convs:
+            xs = [F.relu(x, inplace=True) for x in conv(xs)]
+        features = torch.stack([x.flatten(1) for x in xs])  # (n, B, C·L')
         rest = torch.cat([obs[:, : self.lo], obs[:, self.hi :]], dim=1).unsqueeze(0).expand(n, B, -1)
-        return torch.cat([torch.stack(feats), rest], dim=-1)
+        return torch.cat([features, rest], dim=-1)
 
 
 Encoder = IPAPRec | CLNEncoder

@@ -129,64 +129,17 @@ class SAC:
         return self.update(buffer.sample(self.config.batch_size), update_index)
 
     def update(self, batch: ReplayBatch, update_index: int) -> dict[str, Tensor]:
-        c = self.config
-        B = batch.obs.shape[0]
+        """One gradient update (the module docstring's steps 1-4); returns its metrics."""
         metrics: dict[str, Tensor] = {}
         reward = batch.rewards
-
-        if self.icm is not None and self.icm_opt is not None and isinstance(c, IRSACConfig):
-            k = min(c.icm_batch_size or B, B)
-            if k == B:  # one pass: the detached forward error of the loss pass is r_in / λ
-                terms = self.icm.terms(batch.obs, batch.actions, batch.next_obs)
-                r_in = intrinsic_reward(terms, c.icm_lambda)  # from the ICM before its step
-            else:  # r_in for every row; the losses on the first k rows (ICM.split_terms)
-                terms, forward_error = self.icm.split_terms(batch.obs, batch.actions, batch.next_obs, k)
-                r_in = c.icm_lambda * forward_error
-            loss_icm, l_fm, l_im = icm_loss(terms, c.icm_sigma)
-            check_finite("losses/icm", loss_icm, update_index)
-            self.icm_opt.zero_grad(set_to_none=True)
-            loss_icm.backward()  # type: ignore[no-untyped-call]
-            self.icm_opt.step()
+        if self.icm is not None:
+            r_in, metrics = self._icm_step(batch, update_index)
             reward = reward + r_in  # r_t = r_in + r_ex enters the critic target
-            metrics |= {
-                "losses/icm": loss_icm.detach(),
-                "losses/icm_forward": l_fm.detach(),
-                "losses/icm_inverse": l_im.detach(),
-                "charts/intrinsic_reward": r_in.mean(),
-            }
-
         alpha = self.log_alpha.detach().exp()
-        with torch.no_grad():
-            next_action, next_log_prob = self.actor(batch.next_obs, self._noise(B))
-            q_next = self.critic_target(batch.next_obs, next_action)
-            target = sac_critic_target(
-                reward, batch.terminated, batch.discounts, q_next, next_log_prob, alpha
-            )
-
-        q = self.critic(batch.obs, batch.actions)
-        loss_q = sac_critic_loss(q, target)
-        check_finite("losses/qf", loss_q, update_index)
-        self.critic_opt.zero_grad(set_to_none=True)
-        loss_q.backward()  # type: ignore[no-untyped-call]
-        self.critic_opt.step()
-
-        action, log_prob = self.actor(batch.obs, self._noise(B))
-        with frozen(self.critic):  # the loss reaches the action only: no critic weight gradients
-            min_q_pi = self.critic(batch.obs, action).min(dim=0).values
-        loss_pi = sac_actor_loss(log_prob, min_q_pi, alpha)
-        check_finite("losses/actor", loss_pi, update_index)
-        loss = loss_pi
-        if c.autotune_alpha:
-            loss_alpha = sac_alpha_loss(self.log_alpha, log_prob, self.target_entropy)
-            check_finite("losses/alpha", loss_alpha, update_index)
-            loss = loss + loss_alpha
-            metrics["losses/alpha"] = loss_alpha.detach()
-        self.actor_opt.zero_grad(set_to_none=True)
-        loss.backward()  # type: ignore[no-untyped-call]
-        self.actor_opt.step()
-
-        polyak_update(self.critic_target, self.critic, c.tau)
-
+        q, loss_q = self._critic_step(batch, reward, alpha, update_index)
+        loss_pi, log_prob, alpha_metrics = self._actor_step(batch, alpha, update_index)
+        polyak_update(self.critic_target, self.critic, self.config.tau)
+        metrics |= alpha_metrics
         metrics |= {
             "losses/qf": loss_q.detach(),
             "losses/actor": loss_pi.detach(),
@@ -195,6 +148,69 @@ class SAC:
             "charts/entropy": -log_prob.detach().mean(),
         }
         return metrics
+
+    def _icm_step(self, batch: ReplayBatch, update_index: int) -> tuple[Tensor, dict[str, Tensor]]:
+        """Step 1: r_in from the ICM before its step (eq. 22), then one ICM step (eq. 23)."""
+        c, icm, opt = self.config, self.icm, self.icm_opt
+        assert isinstance(c, IRSACConfig) and icm is not None and opt is not None
+        B = batch.obs.shape[0]
+        k = min(c.icm_batch_size or B, B)
+        if k == B:  # one pass: the detached forward error of the loss pass is r_in / λ
+            terms = icm.terms(batch.obs, batch.actions, batch.next_obs)
+            r_in = intrinsic_reward(terms, c.icm_lambda)
+        else:  # r_in for every row; the losses on the first k rows (ICM.split_terms)
+            terms, forward_error = icm.split_terms(batch.obs, batch.actions, batch.next_obs, k)
+            r_in = c.icm_lambda * forward_error
+        loss_icm, l_fm, l_im = icm_loss(terms, c.icm_sigma)
+        check_finite("losses/icm", loss_icm, update_index)
+        opt.zero_grad(set_to_none=True)
+        loss_icm.backward()  # type: ignore[no-untyped-call]
+        opt.step()
+        return r_in, {
+            "losses/icm": loss_icm.detach(),
+            "losses/icm_forward": l_fm.detach(),
+            "losses/icm_inverse": l_im.detach(),
+            "charts/intrinsic_reward": r_in.mean(),
+        }
+
+    def _critic_step(
+        self, batch: ReplayBatch, reward: Tensor, alpha: Tensor, update_index: int
+    ) -> tuple[Tensor, Tensor]:
+        """Step 2: the soft target (eq. 6) and one step on the critics' loss (eq. 5)."""
+        with torch.no_grad():
+            next_action, next_log_prob = self.actor(batch.next_obs, self._noise(batch.obs.shape[0]))
+            q_next = self.critic_target(batch.next_obs, next_action)
+            target = sac_critic_target(
+                reward, batch.terminated, batch.discounts, q_next, next_log_prob, alpha
+            )
+        q = self.critic(batch.obs, batch.actions)
+        loss_q = sac_critic_loss(q, target)
+        check_finite("losses/qf", loss_q, update_index)
+        self.critic_opt.zero_grad(set_to_none=True)
+        loss_q.backward()  # type: ignore[no-untyped-call]
+        self.critic_opt.step()
+        return q, loss_q
+
+    def _actor_step(
+        self, batch: ReplayBatch, alpha: Tensor, update_index: int
+    ) -> tuple[Tensor, Tensor, dict[str, Tensor]]:
+        """Step 3: one step on the actor's loss (eq. 7) through the updated critics, and on
+        the temperature's (automatic entropy tuning) in the same optimizer step."""
+        action, log_prob = self.actor(batch.obs, self._noise(batch.obs.shape[0]))
+        with frozen(self.critic):  # the loss reaches the action only: no critic weight gradients
+            min_q_pi = self.critic(batch.obs, action).min(dim=0).values
+        loss_pi = sac_actor_loss(log_prob, min_q_pi, alpha)
+        check_finite("losses/actor", loss_pi, update_index)
+        loss, metrics = loss_pi, {}
+        if self.config.autotune_alpha:
+            loss_alpha = sac_alpha_loss(self.log_alpha, log_prob, self.target_entropy)
+            check_finite("losses/alpha", loss_alpha, update_index)
+            loss = loss + loss_alpha
+            metrics["losses/alpha"] = loss_alpha.detach()
+        self.actor_opt.zero_grad(set_to_none=True)
+        loss.backward()  # type: ignore[no-untyped-call]
+        self.actor_opt.step()
+        return loss_pi, log_prob, metrics
 
     # ---- checkpointing ---------------------------------------------------------------
 

@@ -1,13 +1,14 @@
 """TD3 (Fujimoto et al. 2018) with the ITD3-CLN options: the channel-based convolutional
 laser network (``cln``), n-step returns and prioritized replay (the buffer's job).
 
-One gradient update:
+One gradient update, in order (as in CleanRL's ``td3_continuous_action.py``):
 
-1. target-policy smoothing: ã' = clip(μ̄(s') + clip(ε, -c, c), -1, 1), ε ~ N(0, σ̃²);
-2. critics: y = r + (1 - d)·γ^k·min_i Q̄_i(s', ã'); loss Σ_i ½·mean_B w·(Q_i - y)²
-   (w: importance weights, 1 without prioritized replay); new priorities |δ|;
-3. every ``policy_delay`` updates: actor loss -mean Q_1(s, μ(s)), then Polyak targets
-   of actor and critics.
+1. target-policy smoothing: ã' = clip(μ̄(s') + clip(σ̃·ε, -c, c), -1, 1), ε ~ N(0, 1);
+2. critics: y = r + (1 - d)·γ^k·min_i Q̄_i(s', ã') (clipped double Q); loss
+   Σ_i ½·mean_B w·(Q_i - y)² (w: importance weights, 1 without prioritized replay);
+   new priorities |δ|, averaged over the critics;
+3. every ``policy_delay`` updates: actor loss -mean_B Q_1(s, μ(s)) (+ an optional penalty on
+   the pre-tanh action), then Polyak targets of critics and actor.
 """
 
 from __future__ import annotations
@@ -30,7 +31,9 @@ from prsa_cli.agents.buffer import (
 )
 from prsa_cli.agents.config import TD3Config
 from prsa_cli.agents.networks import DeterministicActor, EnsembleCritic, frozen, make_encoder
-from prsa_cli.agents.optim import adam
+from prsa_cli.agents.optim import adam, load_adam_state
+
+# ---- the losses, as pure functions (unit-tested against hand computations) --------------
 
 
 def td3_smoothed_action(next_mean: Tensor, eps: Tensor, noise_std: float, noise_clip: float) -> Tensor:
@@ -40,8 +43,25 @@ def td3_smoothed_action(next_mean: Tensor, eps: Tensor, noise_std: float, noise_
 
 
 def td3_target(reward: Tensor, terminated: Tensor, discount: Tensor, q_next: Tensor) -> Tensor:
-    """y = r + (1 - d)·γ^k·min_i Q̄_i(s', ã'); ``q_next`` is (n, B)."""
+    """y = r + (1 - d)·γ^k·min_i Q̄_i(s', ã'), clipped double Q-learning (TD3 section 4.2);
+    ``q_next`` is (n, B)."""
     return reward + (1.0 - terminated) * discount * q_next.min(dim=0).values
+
+
+def td3_critic_loss(q: Tensor, target: Tensor, weights: Tensor) -> tuple[Tensor, Tensor]:
+    """(Σ_i ½·mean_B w·(Q_i(s, a) - y)², δ = Q - y): ``q`` is (n, B), ``weights`` the
+    importance weights w of prioritized replay (all 1 for uniform replay)."""
+    td = q - target.unsqueeze(0)
+    return 0.5 * (weights * td.pow(2)).mean(dim=1).sum(), td
+
+
+def td3_actor_loss(q1_pi: Tensor, preact: Tensor, preact_penalty: float) -> Tensor:
+    """-mean_B Q_1(s, μ(s)) (TD3's deterministic policy gradient), plus c·mean u² on the
+    pre-tanh action u when c > 0: it keeps tanh out of saturation, where its gradient dies."""
+    loss = -q1_pi.mean()
+    if preact_penalty > 0:
+        loss = loss + preact_penalty * preact.pow(2).mean()
+    return loss
 
 
 class TD3:
@@ -116,31 +136,27 @@ class TD3:
             target = td3_target(batch.rewards, batch.terminated, batch.discounts, q_next)
 
         q = self.critic(batch.obs, batch.actions)
-        td = q - target.unsqueeze(0)  # (2, B)
-        loss_q = 0.5 * (batch.weights * td.pow(2)).mean(dim=1).sum()
+        loss_q, td = td3_critic_loss(q, target, batch.weights)
         check_finite("losses/qf", loss_q, update_index)
         self.critic_opt.zero_grad(set_to_none=True)
-        loss_q.backward()
+        loss_q.backward()  # type: ignore[no-untyped-call]
         self.critic_opt.step()
         metrics: dict[str, Tensor] = {"losses/qf": loss_q.detach(), "charts/q_mean": q.detach().mean()}
-        td_abs = td.detach().abs().mean(dim=0)
 
         self.updates_done += 1
-        if self.updates_done % c.policy_delay == 0:
+        if self.updates_done % c.policy_delay == 0:  # delayed policy updates
             preact = self.actor.preactivation(batch.obs)
             with frozen(self.critic):  # Q_1 alone (TD3), and no critic weight gradients
-                q1_pi = self.critic(batch.obs, torch.tanh(preact), members=1)
-            loss_pi = -q1_pi[0].mean()
-            if c.actor_preact_penalty > 0:  # keeps tanh out of saturation, where its gradient dies
-                loss_pi = loss_pi + c.actor_preact_penalty * preact.pow(2).mean()
+                q1_pi = self.critic(batch.obs, torch.tanh(preact), members=1)[0]
+            loss_pi = td3_actor_loss(q1_pi, preact, c.actor_preact_penalty)
             check_finite("losses/actor", loss_pi, update_index)
             self.actor_opt.zero_grad(set_to_none=True)
-            loss_pi.backward()
+            loss_pi.backward()  # type: ignore[no-untyped-call]
             self.actor_opt.step()
             polyak_update(self.critic_target, self.critic, c.tau)
             polyak_update(self.actor_target, self.actor, c.tau)
             metrics["losses/actor"] = loss_pi.detach()
-        return metrics, td_abs
+        return metrics, td.detach().abs().mean(dim=0)
 
     @property
     def modules(self) -> dict[str, nn.Module]:
@@ -165,8 +181,8 @@ class TD3:
     def load_state_dict(self, state: dict[str, Any]) -> None:
         for name, module in self.modules.items():
             module.load_state_dict(state[name])
-        self.actor_opt.load_state_dict(state["actor_opt"])
-        self.critic_opt.load_state_dict(state["critic_opt"])
+        load_adam_state(self.actor_opt, state["actor_opt"])
+        load_adam_state(self.critic_opt, state["critic_opt"])
         self.generator.set_state(state["generator"])
         set_rng_state(self.noise_rng, state["noise_rng"])
         self.updates_done = int(state["updates_done"])

@@ -10,14 +10,12 @@ second env step, see ``docs/learning.md``):
 Exact resume. Periodic checkpoints are taken only at episode boundaries, after an
 episode ends and before the env is reset. At that point the whole state of the run is
 the agent, the buffer, the counters and the RNG states (Python, numpy, torch, the
-agent's generators and the env's ``np_random``), all of which the checkpoint holds, so
-a run split N + N equals an uninterrupted 2N run bit for bit (same machine, same
-``threads``). An env whose next episode depends on more than ``np_random`` (other
-generators, counters, a curriculum) exposes ``get_checkpoint_state() -> dict`` and
-``set_checkpoint_state(dict)`` on its unwrapped env (plain data: tensors, numbers, str). A
-checkpoint written mid-episode (a graceful stop, or the last step of a run that ends
-mid-episode) is marked ``exact=False``: resuming it abandons the running episode (its
-transitions stay in the buffer, not terminal) and starts a new one.
+agent's generators and the env's ``np_random``; :mod:`prsa_cli.agents.resume`), all of
+which the checkpoint holds, so a run split N + N equals an uninterrupted 2N run bit for bit
+(same machine, same ``threads``). A checkpoint written mid-episode (a graceful stop, or
+the last step of a run that ends mid-episode) is marked ``exact=False``: resuming it
+abandons the running episode (its transitions stay in the buffer, not terminal) and starts
+a new one.
 
 Agents act on [-1, 1]^A; the trainer maps actions affinely to the env's bounds.
 """
@@ -41,8 +39,9 @@ from numpy.typing import NDArray
 from torch import Tensor
 
 from prsa_cli.agents import checkpoint as ckpt
+from prsa_cli.agents import resume
 from prsa_cli.agents.base import Agent, flush_denormals
-from prsa_cli.agents.buffer import ReplayBuffer, rng_state, set_rng_state
+from prsa_cli.agents.buffer import ReplayBuffer
 from prsa_cli.agents.config import AnyAgentConfig, stored_config
 from prsa_cli.agents.factory import build_agent
 from prsa_cli.errors import CheckpointError, InputError, TrainingError
@@ -181,24 +180,6 @@ def load_policy(path: str | Path, env: gym.Env[Any, Any]) -> AgentPolicy:
     else:
         agent.load_state_dict(state)
     return AgentPolicy(agent, act_space)
-
-
-def _env_rng_state(env: gym.Env[Any, Any]) -> dict[str, Any]:
-    base = env.unwrapped
-    getter = getattr(base, "get_checkpoint_state", None)
-    if callable(getter):
-        return {"custom": getter()}
-    return {"np_random": rng_state(base.np_random)}
-
-
-def _set_env_rng_state(env: gym.Env[Any, Any], state: Mapping[str, Any]) -> None:
-    base = env.unwrapped
-    if "custom" in state:
-        base.set_checkpoint_state(state["custom"])  # type: ignore[attr-defined]
-        return
-    gen = np.random.Generator(np.random.PCG64())
-    set_rng_state(gen, dict(state["np_random"]))
-    base.np_random = gen
 
 
 # ---- the trainer ----------------------------------------------------------------------------
@@ -430,12 +411,7 @@ class Trainer:
         return {
             **policy,
             "buffer": self.buffer.state_dict(),
-            "rng": {
-                "python": random.getstate(),
-                "numpy_trainer": rng_state(self.rng),
-                "torch": torch.get_rng_state(),
-                "env": _env_rng_state(self.env),
-            },
+            "rng": resume.rng_states(self.rng, self.env),
             "trainer": {
                 "exact": self._obs is None,
                 "episode_log": [list(e) for e in self.episode_log],
@@ -490,17 +466,12 @@ class Trainer:
         if tuple(payload["dims"]) != (self.obs_dim, self.act_dim):
             raise ValueError(f"(obs, act) dims {tuple(payload['dims'])} != {(self.obs_dim, self.act_dim)}")
         self.agent.load_state_dict(payload["agent"])
-        buf = {k: (ckpt.to_numpy(v) if isinstance(v, Tensor) else v) for k, v in payload["buffer"].items()}
-        self.buffer.load_state_dict(buf)
+        resume.restore_buffer(self.buffer, payload["buffer"])
         c = payload["counters"]
         self.global_step, self.n_updates = int(c["global_step"]), int(c["n_updates"])
         self.n_episodes, self.n_resets = int(c["n_episodes"]), int(c["n_resets"])
         self._next_checkpoint = int(c["next_checkpoint"])
-        r = payload["rng"]
-        random.setstate(_as_tuple(r["python"]))
-        set_rng_state(self.rng, dict(r["numpy_trainer"]))
-        torch.set_rng_state(r["torch"])
-        _set_env_rng_state(self.env, r["env"])
+        resume.restore_rng_states(payload["rng"], self.rng, self.env)
         t = payload["trainer"]
         self.episode_log = [(int(s), float(ret), int(n)) for s, ret, n in t["episode_log"]]
         self._obs = None  # exact: at a boundary anyway; inexact: abandon the running episode
@@ -509,10 +480,3 @@ class Trainer:
             values={k: list(v.unbind(0)) for k, v in t["metric_window"].items()},
             n_updates=int(t["metric_window_updates"]),
         )
-
-
-def _as_tuple(x: Any) -> Any:
-    """Python's random state back to nested tuples (containers may come back as lists)."""
-    if isinstance(x, list | tuple):
-        return tuple(_as_tuple(v) for v in x)
-    return x

@@ -17,16 +17,14 @@ The agents:
 * ``sbx_sac``: SBX's SAC (Stable-Baselines in JAX) with its own defaults.
 
 For each (agent, seed) the result holds the env steps and training minutes at which the
-success rate first reached 0.8 and 0.9, and the final success rate. Per agent, the
-summary holds the median and the worst seed's minutes to 0.9; the ratios compare a
-peer's *median* time to 0.9 with our agent's *worst* seed (so one lucky seed cannot
-make the claim).
+success rate first reached 0.8 and 0.9, and the final success rate; per agent, the median
+and the worst seed's minutes to 0.9, and the ratios to the peers
+(:mod:`prsa_cli.bench.learn_summary`).
 """
 
 from __future__ import annotations
 
 import os
-import statistics
 import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
@@ -35,6 +33,15 @@ from typing import Any, Protocol
 
 from pydantic import BaseModel, Field
 
+from prsa_cli.bench.learn_summary import (
+    THRESHOLDS,
+    AgentSummary,
+    EvalPoint,
+    LearnRun,
+    PeerRatio,
+    first_crossing,
+    summarize,
+)
 from prsa_cli.tracking.provenance import cpu_model, git_state
 
 OURS: dict[str, tuple[str, str]] = {
@@ -46,9 +53,6 @@ PEERS: dict[str, str] = {"sb3_sac": "stable_baselines3", "sbx_sac": "sbx"}
 AGENTS: tuple[str, ...] = (*OURS, *PEERS)
 DEFAULT_AGENTS: tuple[str, ...] = ("irsac", "sac", "sb3_sac", "sbx_sac")
 PEER_ENV = OURS["irsac"]  # the peers train on the paper's configuration's env
-THRESHOLDS: tuple[float, ...] = (0.8, 0.9)
-# issue 12: our worst seed's time to SR 0.9 at most 1/target of SBX's median
-TARGETS: dict[str, dict[str, float]] = {"irsac": {"sbx_sac": 2.0}, "sac": {"sbx_sac": 4.0}}
 SMOKE = {"steps": 600, "eval_every": 300, "eval_episodes": 3, "learning_starts": 200}
 
 
@@ -64,46 +68,6 @@ class LearnJob(BaseModel):
     overrides: list[str] = Field(default_factory=list)  # --set KEY=VALUE for our agents
     train_every: int = Field(gt=0)  # the peers' train_freq: the same update frequency as ours
     learning_starts: int | None = None  # None: each agent's own default
-
-
-class EvalPoint(BaseModel):
-    step: int
-    train_s: float  # training wall time up to this step, evaluations excluded
-    sr: float
-    cr: float
-    lr: float
-
-
-class LearnRun(BaseModel):
-    agent: str
-    seed: int
-    steps: int
-    points: list[EvalPoint]
-    steps_to: dict[str, int | None]  # threshold ("0.8") -> first env step with SR ≥ it
-    minutes_to: dict[str, float | None]
-    final_sr: float
-    train_minutes: float
-    eval_seconds: float  # time spent evaluating, off the clock
-
-
-class AgentSummary(BaseModel):
-    agent: str
-    seeds: list[int]
-    minutes_to_09: list[float | None]
-    median_minutes_to_09: float | None  # None when a seed never reached 0.9
-    worst_minutes_to_09: float | None
-    final_sr: list[float]
-    final_all_ge_09: bool
-
-
-class PeerRatio(BaseModel):
-    agent: str
-    peer: str
-    peer_median_minutes: float | None
-    agent_worst_minutes: float | None
-    ratio: float | None  # peer median / agent worst: > 1 means our worst seed was faster
-    target: float | None
-    met: bool | None
 
 
 class LearnBenchResult(BaseModel):
@@ -139,7 +103,7 @@ class Learner(Protocol):
 class _OurLearner:
     def __init__(self, config: Any, seed: int, steps: int) -> None:
         from prsa_cli.agents.trainer import AgentPolicy, Trainer
-        from prsa_cli.experiments.evaluation import make_env
+        from prsa_cli.evaluation.episodes import make_env
         from prsa_cli.simulator.catalog import load_world
 
         env = make_env(config, load_world(config.env.world.ref), seed=seed)
@@ -159,7 +123,7 @@ class _PeerLearner:
     def __init__(
         self, agent: str, config: Any, seed: int, train_every: int, learning_starts: int | None
     ) -> None:
-        from prsa_cli.experiments.evaluation import make_env
+        from prsa_cli.evaluation.episodes import make_env
         from prsa_cli.simulator.catalog import load_world
 
         if agent == "sbx_sac":
@@ -233,11 +197,6 @@ def env_label(jobs: Sequence[LearnJob]) -> str:
     return "prsa/MaplessNav-v0 (" + "; ".join(labels.values()) + ")"
 
 
-def first_crossing(points: Sequence[EvalPoint], threshold: float) -> EvalPoint | None:
-    """The first evaluation whose SR is ≥ ``threshold`` (None: never)."""
-    return next((p for p in points if p.sr >= threshold - 1e-12), None)
-
-
 class _LearnerPolicy:
     """A learner as a ``NavigationPolicy`` (what ``run_tasks`` drives): memoryless."""
 
@@ -253,8 +212,8 @@ class _LearnerPolicy:
 
 def evaluate(learner: Learner, env: Any, tasks: Sequence[Any]) -> tuple[float, float, float]:
     """(SR, CR, LR) of the deterministic policy on the fixed tasks, through the project's one
-    evaluation path (:func:`prsa_cli.experiments.evaluation.run_tasks`)."""
-    from prsa_cli.experiments.evaluation import run_tasks
+    evaluation path (:func:`prsa_cli.evaluation.episodes.run_tasks`)."""
+    from prsa_cli.evaluation.episodes import run_tasks
 
     outcomes = [e.record.outcome for e in run_tasks(env, _LearnerPolicy(learner), tasks, trajectories=False)]
     n = max(len(outcomes), 1)
@@ -264,7 +223,7 @@ def evaluate(learner: Learner, env: Any, tasks: Sequence[Any]) -> tuple[float, f
 def run_job(job: LearnJob, report: Callable[[str], None] | None = None) -> LearnRun:
     """Train one agent to ``job.steps``, evaluating every ``job.eval_every`` steps."""
     pin_one_thread()
-    from prsa_cli.experiments.evaluation import fixed_tasks, make_env
+    from prsa_cli.evaluation.episodes import fixed_tasks, make_env
     from prsa_cli.simulator.catalog import load_world
 
     exp, name = OURS.get(job.agent, PEER_ENV)
@@ -335,55 +294,6 @@ def _init_worker(reports: Any, driver_pid: int) -> None:
 
 def _run_job_reporting(job: LearnJob) -> LearnRun:
     return run_job(job, report=_REPORTS.put)
-
-
-# ---- the summary -------------------------------------------------------------------------
-
-
-def summarize(runs: Sequence[LearnRun]) -> tuple[list[AgentSummary], list[PeerRatio]]:
-    """Per-agent medians and worst seeds, and the peer ratios (median peer / worst ours)."""
-    by_agent: dict[str, list[LearnRun]] = {}
-    for run in runs:
-        by_agent.setdefault(run.agent, []).append(run)
-    summaries: list[AgentSummary] = []
-    for agent, agent_runs in by_agent.items():
-        agent_runs.sort(key=lambda r: r.seed)
-        times = [r.minutes_to["0.9"] for r in agent_runs]
-        reached = [t for t in times if t is not None]
-        all_reached = len(reached) == len(times)
-        summaries.append(
-            AgentSummary(
-                agent=agent,
-                seeds=[r.seed for r in agent_runs],
-                minutes_to_09=times,
-                median_minutes_to_09=round(statistics.median(reached), 3) if all_reached else None,
-                worst_minutes_to_09=round(max(reached), 3) if all_reached else None,
-                final_sr=[r.final_sr for r in agent_runs],
-                final_all_ge_09=all(r.final_sr >= 0.9 - 1e-12 for r in agent_runs),
-            )
-        )
-    ratios: list[PeerRatio] = []
-    by_name = {s.agent: s for s in summaries}
-    for agent in (a for a in OURS if a in by_name):
-        for peer in (p for p in PEERS if p in by_name):
-            peer_median, ours_worst = by_name[peer].median_minutes_to_09, by_name[agent].worst_minutes_to_09
-            ratio = None if peer_median is None or ours_worst is None else round(peer_median / ours_worst, 3)
-            target = TARGETS.get(agent, {}).get(peer)
-            met = None
-            if target is not None:  # fast enough, and still ≥ 0.9 at the end, for every seed
-                met = ratio is not None and ratio >= target and by_name[agent].final_all_ge_09
-            ratios.append(
-                PeerRatio(
-                    agent=agent,
-                    peer=peer,
-                    peer_median_minutes=peer_median,
-                    agent_worst_minutes=ours_worst,
-                    ratio=ratio,
-                    target=target,
-                    met=met,
-                )
-            )
-    return summaries, ratios
 
 
 # ---- the driver --------------------------------------------------------------------------
@@ -480,7 +390,7 @@ def bench_learn(
             runs.extend(f.result() for f in done)
     _drain(queue, progress)
     runs.sort(key=lambda r: (AGENTS.index(r.agent), r.seed))
-    summaries, ratios = summarize(runs)
+    summaries, ratios = summarize(runs, list(OURS), list(PEERS))
     first = jobs_to_run[0]
     return LearnBenchResult(
         env=env_label(jobs_to_run),

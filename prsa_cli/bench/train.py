@@ -33,7 +33,7 @@ if TYPE_CHECKING:
     from prsa_cli.agents.config import AnyAgentConfig
 
 AGENTS = ("sac", "irsac", "td3", "itd3", "sb3_sac")
-TARGETS = {"sac": 2.0, "irsac": 1.5}  # issue 4: at least this many times SB3's SAC
+TARGETS = {"sac": 2.0, "irsac": 1.5}  # the required rate: at least this many times SB3's SAC
 
 
 class TrainBenchRow(BaseModel):
@@ -62,7 +62,7 @@ class TrainBenchResult(BaseModel):
 
 
 # The env each agent kind is timed on: the navigation env (PRSA + R1, world ``train``); for
-# ``itd3`` the raw 190-beam scan and R3, the ITD3-CLN network issue 12's 3× target was set on
+# ``itd3`` the raw 190-beam scan and R3, the reference ITD3-CLN network its speed was measured on
 # (Fig. 10 now trains a narrower one over the 38 LN sectors, docs/tuning/itd3-cln.md).
 _BENCH_ENVS: dict[str, tuple[dict[str, Any], str]] = {
     "sac": ({}, "prsa/MaplessNav-v0 (world train, prsa, r1)"),
@@ -134,7 +134,7 @@ def bench_agent_config(kind: str, hidden: int, threads: int, warmup: int) -> Any
 
     itd3 = (
         {"cln": True, "lidar_slice": (0, 190), "n_step": 3, "prioritized": True} if kind == "itd3" else {}
-    )  # the reference ITD3-CLN network of issue 12 (CLN 16/32 over the raw scan), kept fixed
+    )  # the reference ITD3-CLN network (CLN 16/32 over the raw scan), kept fixed across versions
     return config_from_dict(
         {
             **itd3,
@@ -232,42 +232,10 @@ def bench_train(
     rows: list[TrainBenchRow] = []
     peaks: dict[int, float] = {}
     for hidden in hidden_sizes:
-        runners: dict[str, Runner] = {}
-        for kind in agents:
-            if kind == "sb3_sac":
-                runners[kind] = _sb3(hidden, warmup, seed)
-                torch.set_num_threads(n_threads)  # SB3 may touch the setting
-            else:
-                runners[kind] = _ours(kind, hidden, n_threads, warmup, seed)
-        measured: dict[str, list[float]] = {k: [] for k in runners}
-        names = list(runners)
-        for r in range(rounds):
-            for kind in names[r % len(names) :] + names[: r % len(names)]:
-                measured[kind].append(runners[kind].timed(steps))
-                if progress is not None:
-                    progress(
-                        f"hidden {hidden} round {r + 1}/{rounds}: {kind} {measured[kind][-1]:.1f} steps/s"
-                    )
-        medians = {k: statistics.median(v) for k, v in measured.items()}
-        sb3 = medians.get("sb3_sac")
+        runners = _runners(agents, hidden, n_threads, warmup, seed)
+        measured = _timed_rounds(runners, hidden, rounds, steps, progress)
         peak = peaks[hidden] = round(matmul_peak_gflop_s(hidden), 2)
-        for kind in names:
-            work = runners[kind].gflop()
-            floor = peak / work
-            rows.append(
-                TrainBenchRow(
-                    agent=kind,
-                    hidden=hidden,
-                    steps_per_s=round(medians[kind], 2),
-                    rounds=[round(x, 2) for x in measured[kind]],
-                    ratio_vs_sb3=None if sb3 is None else round(medians[kind] / sb3, 3),
-                    target_ratio=TARGETS.get(kind),
-                    gflop_per_update=_significant(work),
-                    attained_gflop_s=_significant(work * medians[kind]),
-                    floor_steps_per_s=_significant(floor),
-                    max_ratio_vs_sb3=None if sb3 is None else round(floor / sb3, 3),
-                )
-            )
+        rows += _rows(runners, measured, hidden, peak)
     return TrainBenchResult(
         env=env_name,
         threads=n_threads,
@@ -279,6 +247,61 @@ def bench_train(
         load_average_1min_after=round(os.getloadavg()[0], 2),
         results=rows,
     )
+
+
+def _runners(agents: Sequence[str], hidden: int, threads: int, warmup: int, seed: int) -> dict[str, Runner]:
+    """Each agent built and warmed up (its buffer filled, its first updates taken)."""
+    import torch
+
+    runners: dict[str, Runner] = {}
+    for kind in agents:
+        if kind == "sb3_sac":
+            runners[kind] = _sb3(hidden, warmup, seed)
+            torch.set_num_threads(threads)  # SB3 may touch the setting
+        else:
+            runners[kind] = _ours(kind, hidden, threads, warmup, seed)
+    return runners
+
+
+def _timed_rounds(
+    runners: dict[str, Runner], hidden: int, rounds: int, steps: int, progress: Callable[[str], None] | None
+) -> dict[str, list[float]]:
+    """Steps/s of each agent per round; the order of the agents rotates from round to round."""
+    measured: dict[str, list[float]] = {k: [] for k in runners}
+    names = list(runners)
+    for r in range(rounds):
+        for kind in names[r % len(names) :] + names[: r % len(names)]:
+            measured[kind].append(runners[kind].timed(steps))
+            if progress is not None:
+                progress(f"hidden {hidden} round {r + 1}/{rounds}: {kind} {measured[kind][-1]:.1f} steps/s")
+    return measured
+
+
+def _rows(
+    runners: dict[str, Runner], measured: dict[str, list[float]], hidden: int, peak: float
+) -> list[TrainBenchRow]:
+    """One row per agent: the median rate, its ratio to SB3's, and the roofline figures."""
+    medians = {k: statistics.median(v) for k, v in measured.items()}
+    sb3 = medians.get("sb3_sac")
+    rows: list[TrainBenchRow] = []
+    for kind, runner in runners.items():
+        work = runner.gflop()
+        floor = peak / work
+        rows.append(
+            TrainBenchRow(
+                agent=kind,
+                hidden=hidden,
+                steps_per_s=round(medians[kind], 2),
+                rounds=[round(x, 2) for x in measured[kind]],
+                ratio_vs_sb3=None if sb3 is None else round(medians[kind] / sb3, 3),
+                target_ratio=TARGETS.get(kind),
+                gflop_per_update=_significant(work),
+                attained_gflop_s=_significant(work * medians[kind]),
+                floor_steps_per_s=_significant(floor),
+                max_ratio_vs_sb3=None if sb3 is None else round(floor / sb3, 3),
+            )
+        )
+    return rows
 
 
 def _significant(x: float, digits: int = 4) -> float:

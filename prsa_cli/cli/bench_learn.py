@@ -63,18 +63,11 @@ def bench_learn_command(
     as_json: Annotated[bool, typer.Option("--json", help="Print JSON instead of tables.")] = False,
 ) -> None:
     """Train each agent per seed, evaluate every N steps on `train`, report time to SR 0.8 / 0.9."""
-    from prsa_cli.bench.learn import OURS, SMOKE, bench_learn, plan_jobs
+    from prsa_cli.bench.learn import SMOKE, bench_learn, plan_jobs
 
     chosen = _agents(agents)
     seed_list = sorted(set(int_list(seeds, "--seeds", minimum=0, example="0,1,2")))
-    extra = list(overrides or [])
-    if extra and not any(a in OURS for a in chosen):
-        raise input_error(
-            None,
-            "--set",
-            "--set changes our agents' configuration, and --agents names none of them",
-            "add irsac, sac or itd3 to --agents, or drop --set (the peers keep their own defaults)",
-        )
+    extra = _overrides(overrides, chosen)
     if smoke:
         steps, peer_steps = SMOKE["steps"], SMOKE["steps"]
         eval_every, episodes = SMOKE["eval_every"], SMOKE["eval_episodes"]
@@ -91,6 +84,26 @@ def bench_learn_command(
         learning_starts=SMOKE["learning_starts"] if smoke else None,
     )
     result = bench_learn(planned, jobs=jobs, progress=lambda line: typer.echo(line, err=True))
+    _report(result, smoke=smoke, out=out, as_json=as_json)
+
+
+def _overrides(overrides: list[str] | None, agents: list[str]) -> list[str]:
+    """The --set options, which only our agents take."""
+    from prsa_cli.bench.learn import OURS
+
+    extra = list(overrides or [])
+    if extra and not any(a in OURS for a in agents):
+        raise input_error(
+            None,
+            "--set",
+            "--set changes our agents' configuration, and --agents names none of them",
+            "add irsac, sac or itd3 to --agents, or drop --set (the peers keep their own defaults)",
+        )
+    return extra
+
+
+def _report(result: LearnBenchResult, *, smoke: bool, out: Path | None, as_json: bool) -> None:
+    """The JSON document to ``out`` (atomically), and JSON or tables to stdout."""
     doc = {"benchmark": "learn", "smoke": smoke, **result.model_dump()}
     if out is not None:
         from prsa_cli.fileio import atomic_write

@@ -8,7 +8,8 @@ from pathlib import Path
 import pytest
 from typer.testing import CliRunner
 
-from prsa_cli.bench.learn import EvalPoint, LearnRun, first_crossing, plan_jobs, summarize
+from prsa_cli.bench.learn import OURS, PEERS, plan_jobs
+from prsa_cli.bench.learn_summary import EvalPoint, LearnRun, first_crossing, summarize
 from prsa_cli.cli.app import app
 from prsa_cli.errors import InputError
 
@@ -56,7 +57,7 @@ def test_summary_compares_the_peer_median_with_our_worst_seed() -> None:
         _run("sac", 0, [(10, 30, 0.95)]),
         _run("sac", 1, [(10, 30, 0.85)]),
     ]
-    summaries, ratios = summarize(runs)
+    summaries, ratios = summarize(runs, list(OURS), list(PEERS))
     by = {s.agent: s for s in summaries}
     assert by["irsac"].minutes_to_09 == [1.0, 2.0, 1.5]
     assert by["irsac"].worst_minutes_to_09 == 2.0 and by["irsac"].median_minutes_to_09 == 1.5
@@ -70,7 +71,7 @@ def test_summary_compares_the_peer_median_with_our_worst_seed() -> None:
 
 def test_a_seed_that_falls_back_below_the_bar_fails_the_end_condition() -> None:
     runs = [_run("irsac", 0, [(10, 60, 0.95), (20, 120, 0.85)]), _run("sbx_sac", 0, [(10, 600, 0.9)])]
-    summaries, ratios = summarize(runs)
+    summaries, ratios = summarize(runs, list(OURS), list(PEERS))
     assert {s.agent: s for s in summaries}["irsac"].final_all_ge_09 is False
     (q,) = ratios
     assert q.ratio == 10.0 and q.met is False  # fast to 0.9, but not still there at the end

@@ -11,7 +11,7 @@ from prsa_cli.agents import checkpoint as ckpt
 from prsa_cli.agents.config import IRSACConfig, stored_config
 from prsa_cli.agents.trainer import load_policy
 from prsa_cli.env.nav_env import MaplessNavEnv
-from prsa_cli.experiments.evaluation import fixed_tasks, run_tasks
+from prsa_cli.evaluation.episodes import fixed_tasks, run_tasks
 from prsa_cli.simulator.catalog import load_world
 
 MODELS = Path(__file__).resolve().parents[2] / "docs" / "models"

@@ -1,9 +1,10 @@
-"""Networks and configs: IPAPRec, CLN, the fused ensemble; config validation."""
+"""Networks and configs: IPAPRec, CLN, the ensembles, the MLP; config validation."""
 
 from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 import torch
 import torch.nn.functional as F  # noqa: N812
@@ -13,6 +14,7 @@ from prsa_cli.agents.config import AgentConfig, IRSACConfig, SACConfig, TD3Confi
 from prsa_cli.agents.networks import (
     IPAPREC_ALPHA_MIN,
     CLNEncoder,
+    EnsembleConv1d,
     EnsembleCritic,
     EnsembleLinear,
     IPAPRec,
@@ -20,6 +22,7 @@ from prsa_cli.agents.networks import (
     mlp,
     squashed_gaussian,
 )
+from tests.agents.reference import mlp_np, np_params
 
 ALPHA_MIN_F32 = float(torch.tensor(IPAPREC_ALPHA_MIN))  # the bound as float32 represents it
 
@@ -46,10 +49,10 @@ def test_ipaprec_alpha_is_learnable_and_bounded_below() -> None:
     assert math.isclose(float(layer.alpha().detach()[0]), 2.0, rel_tol=1e-6)
 
 
-def test_cln_members_equal_the_grouped_convolution_they_are_stored_as() -> None:
-    """The encoder runs its members one by one; torch's grouped convolution over the stored
-    weights is the reference, forward and weight gradients (equal to float32 rounding: the
-    two paths may pick different oneDNN kernels)."""
+def test_cln_members_equal_one_grouped_convolution_over_their_stacked_weights() -> None:
+    """The encoder runs its members one by one; torch's grouped convolution over the stacked
+    weights (member m's channels in group m) is the reference, forward and weight gradients
+    (equal to float32 rounding: the two paths may pick different oneDNN kernels)."""
     torch.manual_seed(0)
     enc = CLNEncoder(n_members=2, obs_dim=12, lidar_slice=(0, 10), channels=(3, 4), kernel=3, stride=2)
     obs = torch.randn(5, 12)
@@ -57,8 +60,8 @@ def test_cln_members_equal_the_grouped_convolution_they_are_stored_as() -> None:
     assert out.shape == (2, 5, enc.out_dim) and enc.out_dim == 4 * 1 + 2  # L: 10 → 4 → 1
     x = obs[:, None, :10].expand(5, 2, 10)
     for conv in enc.convs:
-        assert isinstance(conv, torch.nn.Conv1d)
-        x = F.relu(F.conv1d(x, conv.weight, conv.bias, stride=2, groups=2))
+        assert isinstance(conv, EnsembleConv1d)
+        x = F.relu(F.conv1d(x, conv.weight.flatten(0, 1), conv.bias.flatten(), stride=2, groups=2))
     ref = torch.cat([x.reshape(5, 2, -1).transpose(0, 1), obs[:, 10:].expand(2, 5, 2)], dim=-1)
     torch.testing.assert_close(out, ref)
     grads = torch.autograd.grad(out.square().sum(), list(enc.parameters()))
@@ -67,6 +70,43 @@ def test_cln_members_equal_the_grouped_convolution_they_are_stored_as() -> None:
         torch.testing.assert_close(g, g_ref)
     # the first member alone is the first slice of the full ensemble
     torch.testing.assert_close(enc(obs, members=1), out[:1], rtol=0, atol=0)
+
+
+def _grouped_convs(n: int, channels: tuple[int, ...], kernel: int, stride: int) -> torch.nn.ModuleList:
+    """The CLN's layers as checkpoints before the stacked layout held them: one nn.Conv1d per
+    layer with groups=n (``tests/agents/data/td3_cln_grouped_60.pt`` is a real one)."""
+    convs, c_in = torch.nn.ModuleList(), 1
+    for c_out in channels:
+        convs.append(torch.nn.Conv1d(n * c_in, n * c_out, kernel, stride, groups=n))
+        c_in = c_out
+    return convs
+
+
+def test_cln_draws_the_initial_weights_of_the_grouped_layout() -> None:
+    """The same seed gives the same initial networks, and leaves torch's RNG where the grouped
+    nn.Conv1d layers left it, so seeded runs train what they trained before the change."""
+    torch.manual_seed(5)
+    grouped, after_grouped = _grouped_convs(2, (3, 4), 3, 2), torch.rand(4)
+    torch.manual_seed(5)
+    stacked, after_stacked = CLNEncoder(2, 12, (0, 10), (3, 4), 3, 2).convs, torch.rand(4)
+    assert torch.equal(after_grouped, after_stacked)
+    for old, new in zip(grouped.parameters(), stacked.parameters(), strict=True):
+        assert new.shape[0] == 2 and torch.equal(old.flatten(), new.flatten())
+
+
+def test_cln_loads_a_grouped_layout_state_dict_and_computes_its_convolution() -> None:
+    torch.manual_seed(6)
+    grouped = _grouped_convs(2, (3, 4), 3, 2)
+    enc = CLNEncoder(2, 12, (0, 10), (3, 4), 3, 2)
+    enc.load_state_dict({f"convs.{k}": v for k, v in grouped.state_dict().items()})
+    obs = torch.randn(5, 12)
+    x = obs[:, None, :10].expand(5, 2, 10)
+    for conv in grouped:
+        x = F.relu(conv(x))
+    torch.testing.assert_close(enc(obs)[..., :4], x.reshape(5, 2, -1).transpose(0, 1))
+    too_small = {k: v[:2] for k, v in grouped.state_dict().items()}
+    with pytest.raises(RuntimeError, match="size mismatch"):
+        enc.load_state_dict({f"convs.{k}": v for k, v in too_small.items()})
 
 
 def test_critic_first_member_alone_equals_the_ensembles_first_row() -> None:
@@ -80,20 +120,28 @@ def test_critic_first_member_alone_equals_the_ensembles_first_row() -> None:
 
 
 @pytest.mark.parametrize("layer_norm", [False, True])
-def test_mlp_computes_what_nn_sequential_computes_bit_for_bit(layer_norm: bool) -> None:
-    """MLP's functional forward against nn.Sequential's module calls over the same layers:
-    the same outputs, input and weight gradients, and state-dict keys, exactly."""
+def test_mlp_is_the_layer_stack_of_its_numpy_reference_and_its_relus_run_in_place_exactly(
+    layer_norm: bool,
+) -> None:
+    """Linear (LayerNorm) ReLU ... Linear, as ``reference.mlp_np`` computes it in float64; the
+    in-place ReLUs give the bits of out-of-place ones (the same layers), outputs and gradients."""
     torch.manual_seed(2)
     net = mlp(7, (16, 16), 3, layer_norm)
-    ref = torch.nn.Sequential(*net)  # the same layer objects, run by nn.Sequential.forward
-    assert type(net).forward is not torch.nn.Sequential.forward
+    kinds = [type(layer).__name__ for layer in net]
+    hidden = ["Linear", "LayerNorm", "ReLU"] if layer_norm else ["Linear", "ReLU"]
+    assert kinds == [*hidden, *hidden, "Linear"]
     x = torch.randn(9, 7, requires_grad=True)
-    out, out_ref = net(x), ref(x)
+    out = net(x)
+    ref = mlp_np(np_params(net), "", x.detach().double().numpy(), 3, layer_norm)
+    np.testing.assert_allclose(out.detach().double().numpy(), ref, rtol=1e-5, atol=1e-5)
+    out_of_place = torch.nn.Sequential(
+        *(torch.nn.ReLU() if isinstance(layer, torch.nn.ReLU) else layer for layer in net)
+    )
+    out_ref = out_of_place(x)
     assert torch.equal(out, out_ref)
     grads = torch.autograd.grad(out.square().sum(), [x, *net.parameters()])
-    grads_ref = torch.autograd.grad(out_ref.square().sum(), [x, *ref.parameters()])
+    grads_ref = torch.autograd.grad(out_ref.square().sum(), [x, *out_of_place.parameters()])
     assert all(torch.equal(g, r) for g, r in zip(grads, grads_ref, strict=True))
-    assert list(net.state_dict()) == list(ref.state_dict())
 
 
 def test_actor_sample_action_is_the_action_of_its_forward_exactly() -> None:

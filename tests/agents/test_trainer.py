@@ -97,6 +97,30 @@ def test_resume_n_plus_n_equals_2n_bit_for_bit(tmp_path: Path, name: str) -> Non
     assert rec_full.metrics == rec_split.metrics and rec_full.metrics
 
 
+GROUPED_CLN_CHECKPOINT = Path(__file__).parent / "data" / "td3_cln_grouped_60.pt"
+
+
+def test_a_checkpoint_of_the_grouped_cln_layout_resumes_as_the_uninterrupted_run() -> None:
+    """``data/td3_cln_grouped_60.pt`` was written by the code before the CLN's weights were
+    stacked per member (80ee8f5: each layer one grouped nn.Conv1d, weight (n·c_out, c_in, k)),
+    after 60 steps of td3-cln-nstep-per, seed 0. Resumed here to 120 steps, it must equal a
+    120-step run of today's code bit for bit: the weights, the Adam moments, the buffer."""
+    payload = ckpt.load_checkpoint(GROUPED_CLN_CHECKPOINT)
+    assert payload["agent"]["critic"]["encoder.convs.0.weight"].shape == (2 * 2, 1, 3)  # grouped
+    cfg = CONFIGS["td3-cln-nstep-per"]
+    full = _trainer(cfg, 120)
+    full.run()
+    resumed = _trainer(cfg, 120)
+    assert resumed.load_checkpoint(GROUPED_CLN_CHECKPOINT) is True
+    assert resumed.agent.modules["critic"].state_dict()["encoder.convs.0.weight"].shape == (2, 2, 1, 3)
+    resumed.run()
+    _assert_same_state(full, resumed)
+    for opt in ("actor_opt", "critic_opt"):
+        for pid, state in resumed.agent.state_dict()[opt]["state"].items():
+            param = [p for g in getattr(resumed.agent, opt).param_groups for p in g["params"]][pid]
+            assert state["exp_avg"].shape == param.shape, f"{opt} {pid}"
+
+
 @pytest.mark.parametrize("name", ["irsac", "irsac-icm-subbatch"])
 def test_same_seed_same_losses_and_returns_other_seed_differs(name: str) -> None:
     cfg = CONFIGS[name]
@@ -114,7 +138,7 @@ class _PeriodicEval(Callback):
     through :func:`run_tasks` with the deterministic policy."""
 
     def __init__(self, every: int) -> None:
-        from prsa_cli.experiments.evaluation import fixed_tasks
+        from prsa_cli.evaluation.episodes import fixed_tasks
         from prsa_cli.simulator.catalog import load_world
 
         self.every, self.next = every, every
@@ -123,7 +147,7 @@ class _PeriodicEval(Callback):
         self.results: list[tuple[int, list[str]]] = []
 
     def evaluate(self) -> list[str]:
-        from prsa_cli.experiments.evaluation import run_tasks
+        from prsa_cli.evaluation.episodes import run_tasks
 
         assert self.trainer is not None
         policy = AgentPolicy(self.trainer.agent, self.env.action_space)
