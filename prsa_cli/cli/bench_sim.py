@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 
@@ -34,19 +34,30 @@ def sim(
 ) -> None:
     """Time the full simulator step and the LiDAR scan (numba, numpy, naive pymunk) in senv2 and denv0."""
     from prsa_cli.bench.sim import run
+
+    names = worlds or ["senv2", "denv0"]
+    _check_worlds(names)
+    result = run(names, steps=steps, reference_scans=reference_scans, seed=seed)
+    if json_out:
+        print_json(result)
+    else:
+        _print_table(result, steps)
+
+
+def _check_worlds(names: list[str]) -> None:
+    """Refuse, naming ``--world``, a name that is not a built-in world."""
     from prsa_cli.errors import input_error
     from prsa_cli.simulator.catalog import BUILTIN_WORLDS
 
-    names = worlds or ["senv2", "denv0"]
     for name in names:
         if name not in BUILTIN_WORLDS:
             raise input_error(
                 None, "--world", f"unknown world '{name}'", f"use one of {', '.join(BUILTIN_WORLDS)}"
             )
-    result = run(names, steps=steps, reference_scans=reference_scans, seed=seed)
-    if json_out:
-        print_json(result)
-        return
+
+
+def _print_table(result: dict[str, Any], steps: int) -> None:
+    """One row per world of :func:`prsa_cli.bench.sim.run`'s result, then what the columns time."""
     from rich.console import Console
     from rich.table import Table
 

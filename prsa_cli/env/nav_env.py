@@ -184,25 +184,15 @@ class MaplessNavEnv(gym.Env[ObsType, ActType]):
         v_cap: float | None = None,
         scan_beams: int | None = None,
     ) -> None:
-        self._check_arguments(max_episode_steps, lidar_noise, dynamic_speed, goal_radius, dt, risk_distance)
-        _check(
-            render_mode is None or render_mode in self.metadata["render_modes"],
-            "render_mode",
-            f"{render_mode!r} is not supported",
-            "use None or 'rgb_array'",
+        self._check_arguments(
+            max_episode_steps, lidar_noise, dynamic_speed, goal_radius, dt, risk_distance, render_mode
         )
         self.render_mode = render_mode
         self.world: WorldSpec = world if isinstance(world, WorldSpec) else load_world(world)
         self.robot = robot if robot is not None else RobotConfig()
         base_lidar = lidar if lidar is not None else LidarConfig()
         self.lidar = base_lidar.model_copy(update={"noise_std": lidar_noise}) if lidar_noise else base_lidar
-        _check(v_cap is None or v_cap > 0.0, "v_cap", f"must be > 0 m/s, got {v_cap}", "use e.g. 0.25")
-        _check(
-            scan_beams is None or scan_beams >= 1,
-            "scan_beams",
-            f"must be >= 1, got {scan_beams}",
-            "use e.g. 190",
-        )
+        self._check_sensor_arguments(v_cap, scan_beams)
         self.v_cap = None if v_cap is None else float(v_cap)  # [m/s] cap on the commanded linear speed
         # scan_beams: the observation sees the scan resampled (nearest bearing) to this many beams over
         # the same field of view, e.g. a Raw policy trained on 190 beams driving a 731-beam LiDAR
@@ -234,14 +224,16 @@ class MaplessNavEnv(gym.Env[ObsType, ActType]):
         self._risk_total = 0.0
         self._return = 0.0
 
-    @staticmethod
+    @classmethod
     def _check_arguments(
+        cls,
         max_episode_steps: int,
         lidar_noise: float,
         dynamic_speed: float | None,
         goal_radius: float,
         dt: float,
         risk_distance: float,
+        render_mode: str | None,
     ) -> None:
         """Refuse a bad constructor argument with an :class:`InputError` that names it."""
         _check(
@@ -276,6 +268,23 @@ class MaplessNavEnv(gym.Env[ObsType, ActType]):
             "risk_distance",
             f"must be > D_coll = {D_COLL} m (eq. 25), got {risk_distance!r}",
             "use e.g. 0.6",
+        )
+        _check(
+            render_mode is None or render_mode in cls.metadata["render_modes"],
+            "render_mode",
+            f"{render_mode!r} is not supported",
+            "use None or 'rgb_array'",
+        )
+
+    @staticmethod
+    def _check_sensor_arguments(v_cap: float | None, scan_beams: int | None) -> None:
+        """Refuse a non-positive speed cap or beam count (checked after the world is loaded)."""
+        _check(v_cap is None or v_cap > 0.0, "v_cap", f"must be > 0 m/s, got {v_cap}", "use e.g. 0.25")
+        _check(
+            scan_beams is None or scan_beams >= 1,
+            "scan_beams",
+            f"must be >= 1, got {scan_beams}",
+            "use e.g. 190",
         )
 
     # ----------------------------------------------------------------------- API

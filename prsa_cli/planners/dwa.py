@@ -186,6 +186,52 @@ def _lookup(grid: np.ndarray, x: float, y: float, ox: float, oy: float, res: flo
     return 0 <= r < grid.shape[0] and 0 <= c < grid.shape[1], r, c
 
 
+@numba.njit(cache=True, inline="always")  # inlined into _score_samples: its speed is unchanged
+def _arc_chord(
+    v: float, w: float, sim_time: float, sim_granularity: float, angular_sim_granularity: float
+) -> tuple[int, float, float, float, float]:
+    """The forward simulation of (v [m/s], w [rad/s]) for ``sim_time`` [s]: its number of
+    points and the one identical chord between them, on the exact unicycle arc: advance
+    (fwd, left) [m] in the heading frame, then turn the heading by (cos, sin) of w * step."""
+    n = math.ceil(max(abs(v) * sim_time / sim_granularity, abs(w) * sim_time / angular_sim_granularity))
+    n = max(n, 1)
+    step = sim_time / n  # [s]
+    dth = w * step
+    if abs(dth) > 1e-9:
+        fwd, left = v / w * math.sin(dth), v / w * (1.0 - math.cos(dth))
+    else:
+        fwd, left = v * step, 0.5 * v * step * dth
+    return n, fwd, left, math.cos(dth), math.sin(dth)
+
+
+@numba.njit(cache=True, inline="always")  # as _arc_chord
+def _critics(
+    r: int,
+    c: int,
+    nose: tuple[float, float],
+    max_cost: float,
+    path_dist: np.ndarray,
+    goal_dist: np.ndarray,
+    front_dist: np.ndarray,
+    grid: tuple[float, float, float],
+    scales: tuple[float, float, float, float],
+) -> float:
+    """The weighted critics of a valid arc ending in cell (r, c) with its nose point at
+    ``nose`` [m] (module docstring); -4 when the nose point is off the map."""
+    path_scale, align_scale, goal_scale, occ_scale = scales
+    # path_dist has the costmap's shape (and a star-unpacked grid is 20 % slower in numba)
+    nose_in, nr, nc = _lookup(path_dist, nose[0], nose[1], grid[0], grid[1], grid[2])
+    if not nose_in:
+        return -4.0
+    total: float = (
+        path_scale * path_dist[r, c]
+        + align_scale * path_dist[nr, nc]
+        + goal_scale * (goal_dist[r, c] + front_dist[nr, nc])
+        + occ_scale * max_cost
+    )
+    return total
+
+
 @numba.njit(cache=True)
 def _score_samples(
     samples: np.ndarray,
@@ -204,7 +250,6 @@ def _score_samples(
 ) -> np.ndarray:
     """Cost of each (v, w) sample; negative codes mark rejected samples (see the module docstring)."""
     ox, oy, res = grid
-    path_scale, align_scale, goal_scale, occ_scale = scales
     size = float(cost.size)  # obstacleCosts; size + 1 is unreachableCellCosts
     out = np.empty(samples.shape[0])
     for i in range(samples.shape[0]):
@@ -212,17 +257,8 @@ def _score_samples(
         if (rot_only > 0 and w < 0.0) or (rot_only < 0 and w > 0.0):
             out[i] = -5.0  # oscillation critic
             continue
-        n = math.ceil(max(abs(v) * sim_time / sim_granularity, abs(w) * sim_time / angular_sim_granularity))
-        n = max(n, 1)
-        step = sim_time / n  # [s]
-        # Exact unicycle arc, one identical chord per step: advance (fwd, left) in the heading
-        # frame, then turn the heading (hx, hy) by dth -- no trigonometry inside the loop.
-        dth = w * step
-        if abs(dth) > 1e-9:
-            fwd, left = v / w * math.sin(dth), v / w * (1.0 - math.cos(dth))
-        else:
-            fwd, left = v * step, 0.5 * v * step * dth
-        cr, sr = math.cos(dth), math.sin(dth)
+        n, fwd, left, cr, sr = _arc_chord(v, w, sim_time, sim_granularity, angular_sim_granularity)
+        # walk the arc chord by chord, turning the heading (hx, hy): no trigonometry in the loop
         x, y = pose[0], pose[1]
         hx, hy = math.cos(pose[2]), math.sin(pose[2])
         max_cost = 0.0
@@ -246,18 +282,8 @@ def _score_samples(
         if result < 0.0:
             out[i] = result
             continue
-        nose_in, nr, nc = _lookup(
-            cost, x + forward_point_distance * hx, y + forward_point_distance * hy, ox, oy, res
-        )
-        if not nose_in:
-            out[i] = -4.0
-            continue
-        out[i] = (
-            path_scale * path_dist[r, c]
-            + align_scale * path_dist[nr, nc]
-            + goal_scale * (goal_dist[r, c] + front_dist[nr, nc])
-            + occ_scale * max_cost
-        )
+        nose = (x + forward_point_distance * hx, y + forward_point_distance * hy)
+        out[i] = _critics(r, c, nose, max_cost, path_dist, goal_dist, front_dist, grid, scales)
     return out
 
 

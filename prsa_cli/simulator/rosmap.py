@@ -90,10 +90,18 @@ def _yaml_error(path: Path, exc: ValidationError) -> InputError:
 
 def read_ros_map(path: str | Path) -> RosMap:
     """Read and classify a map_server map; raises :class:`InputError` for a bad file."""
-    import yaml
-    from PIL import UnidentifiedImageError
-
     path = Path(path)
+    meta = _read_yaml(path)
+    arr, alpha = _read_image(path, meta)
+    occupied, free = _classify(arr, alpha, meta)
+    # image row 0 is the top of the map; grid row 0 is the bottom
+    return RosMap(np.flipud(occupied).copy(), np.flipud(free).copy(), meta.resolution, meta.origin, path)
+
+
+def _read_yaml(path: Path) -> RosMapYaml:
+    """The map's YAML document, validated; a rotated origin is refused."""
+    import yaml
+
     try:
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
@@ -125,6 +133,12 @@ def read_ros_map(path: str | Path) -> RosMap:
             f"a rotated map (yaw = {meta.origin[2]:g} rad) is not supported",
             "rotate the image instead and set the yaw to 0 (map_server users mostly ignore yaw too)",
         )
+    return meta
+
+
+def _read_image(path: Path, meta: RosMapYaml) -> tuple[NDArray[np.float64], NDArray[np.float64] | None]:
+    """The grey values (RGB averaged) and the alpha channel, if any, of the map's image."""
+    from PIL import UnidentifiedImageError
 
     image_path = (path.parent / meta.image) if not Path(meta.image).is_absolute() else Path(meta.image)
     if not image_path.is_file():
@@ -144,21 +158,26 @@ def read_ros_map(path: str | Path) -> RosMap:
         ) from None
     if arr.size == 0:
         raise input_error(path, "image", f"'{meta.image}' has no pixels", "use a non-empty image")
+    return arr, alpha
 
+
+def _classify(
+    arr: NDArray[np.float64], alpha: NDArray[np.float64] | None, meta: RosMapYaml
+) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
+    """The occupied and the free pixels, by map_server's rules for ``meta.mode`` (module docstring)."""
     if meta.mode == "raw":
         occupied = arr > 100.0 * meta.occupied_thresh
         free = arr < 100.0 * meta.free_thresh
         occupied &= arr <= 100.0
-    else:
-        p = arr / 255.0 if meta.negate else (255.0 - arr) / 255.0
-        occupied = p > meta.occupied_thresh
-        free = p < meta.free_thresh
-        if meta.mode == "scale" and alpha is not None:
-            transparent = alpha < 255
-            occupied &= ~transparent
-            free &= ~transparent
-    # image row 0 is the top of the map; grid row 0 is the bottom
-    return RosMap(np.flipud(occupied).copy(), np.flipud(free).copy(), meta.resolution, meta.origin, path)
+        return occupied, free
+    p = arr / 255.0 if meta.negate else (255.0 - arr) / 255.0
+    occupied = p > meta.occupied_thresh
+    free = p < meta.free_thresh
+    if meta.mode == "scale" and alpha is not None:
+        transparent = alpha < 255
+        occupied &= ~transparent
+        free &= ~transparent
+    return occupied, free
 
 
 def _open_image(path: Path, name: str, image_path: Path) -> Any:

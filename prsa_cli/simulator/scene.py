@@ -17,11 +17,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
 
 from prsa_cli.simulator.geometry import Box, Circle, DynamicObstacle, Polygon, Segment, StaticShape, Vec2
+
+if TYPE_CHECKING:  # lidar.py imports this module
+    from prsa_cli.simulator.lidar import LidarConfig
+    from prsa_cli.simulator.robot import RobotConfig
 
 F64 = NDArray[np.float64]
 I64 = NDArray[np.int64]
@@ -216,6 +221,25 @@ def compile_dynamic(obstacles: tuple[DynamicObstacle, ...], paths: list[PathArra
         path_len=np.array(path_len, dtype=np.float64),
         s0=np.array(s0, dtype=np.float64),
     )
+
+
+def kernel_params(robot: RobotConfig, lidar: LidarConfig, dt: float, a0: float, da: float) -> F64:
+    """The kernels' scalar parameters (the ``P_*`` layout above): LiDAR range [m], first beam
+    and spacing [rad], ``dt`` [s], footprint [m], velocity limits, and acceleration limits
+    (``inf``: none)."""
+    params = np.zeros(N_PARAMS)
+    params[P_RANGE_MIN] = lidar.range_min
+    params[P_RANGE_MAX] = lidar.range_max
+    params[P_A0] = a0
+    params[P_DA] = da
+    params[P_DT] = dt
+    params[P_RADIUS] = robot.radius
+    params[P_VMIN] = robot.v_min
+    params[P_VMAX] = robot.v_max
+    params[P_WMAX] = robot.w_max
+    params[P_ACC_LIN] = math.inf if robot.accel_lin is None else robot.accel_lin
+    params[P_ACC_ANG] = math.inf if robot.accel_ang is None else robot.accel_ang
+    return params
 
 
 def pack(

@@ -43,18 +43,6 @@ from prsa_cli.simulator.scene import (
     INFO_D,
     INFO_D_STATIC,
     INFO_SIZE,
-    N_PARAMS,
-    P_A0,
-    P_ACC_ANG,
-    P_ACC_LIN,
-    P_DA,
-    P_DT,
-    P_RADIUS,
-    P_RANGE_MAX,
-    P_RANGE_MIN,
-    P_VMAX,
-    P_VMIN,
-    P_WMAX,
     S_T,
     S_TH,
     S_VCMD,
@@ -66,6 +54,7 @@ from prsa_cli.simulator.scene import (
     StaticArrays,
     compile_dynamic,
     compile_static,
+    kernel_params,
     pack,
 )
 
@@ -100,6 +89,16 @@ def _load_kernels() -> Any | None:
     return _kernels
 
 
+def _check_arguments(dt: float, dynamic_speed: float | None, backend: str) -> None:
+    """Refuse a non-positive ``dt``, a negative ``dynamic_speed`` or an unknown backend."""
+    if not (math.isfinite(dt) and dt > 0.0):
+        raise ValueError(f"dt must be a positive number of seconds, got {dt}")
+    if dynamic_speed is not None and not (math.isfinite(dynamic_speed) and dynamic_speed >= 0.0):
+        raise ValueError(f"dynamic_speed must be >= 0 m/s, got {dynamic_speed}")
+    if backend not in ("numba", "numpy"):
+        raise ValueError(f"backend must be 'numba' or 'numpy', got {backend!r}")
+
+
 class Simulator:
     """Differential-drive robot, LiDAR and (dynamic) obstacles; see the module docstring.
 
@@ -123,12 +122,7 @@ class Simulator:
         *,
         backend: Backend = "numba",
     ) -> None:
-        if not (math.isfinite(dt) and dt > 0.0):
-            raise ValueError(f"dt must be a positive number of seconds, got {dt}")
-        if dynamic_speed is not None and not (math.isfinite(dynamic_speed) and dynamic_speed >= 0.0):
-            raise ValueError(f"dynamic_speed must be >= 0 m/s, got {dynamic_speed}")
-        if backend not in ("numba", "numpy"):
-            raise ValueError(f"backend must be 'numba' or 'numpy', got {backend!r}")
+        _check_arguments(dt, dynamic_speed, backend)
         self.world = world
         self.robot = robot if robot is not None else RobotConfig()
         self.lidar = lidar if lidar is not None else LidarConfig()
@@ -154,18 +148,7 @@ class Simulator:
         self._pos = np.zeros((n_dyn, 2))
         self._vel = np.zeros((n_dyn, 2))
         self._info = np.zeros(INFO_SIZE)
-        params = np.zeros(N_PARAMS)
-        params[P_RANGE_MIN] = self.lidar.range_min
-        params[P_RANGE_MAX] = self.lidar.range_max
-        params[P_A0] = self._a0
-        params[P_DA] = self._da
-        params[P_DT] = self.dt
-        params[P_RADIUS] = self.robot.radius
-        params[P_VMIN] = self.robot.v_min
-        params[P_VMAX] = self.robot.v_max
-        params[P_WMAX] = self.robot.w_max
-        params[P_ACC_LIN] = math.inf if self.robot.accel_lin is None else self.robot.accel_lin
-        params[P_ACC_ANG] = math.inf if self.robot.accel_ang is None else self.robot.accel_ang
+        params = kernel_params(self.robot, self.lidar, self.dt, self._a0, self._da)
         self._fbuf, self._ibuf = pack(self._static, self._dyn, self._speed, self._ux, self._uy, params)
         self._state = np.zeros(STATE_SIZE)  # the numba kernels' in/out state
         self._numpy = NumpyScanner(self._static, self._dyn, self._speed, self.lidar)

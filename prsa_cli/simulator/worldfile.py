@@ -241,78 +241,93 @@ def _region(source: Path, field: str, rect: Rect, bounds: Rect) -> Region:
 
 def build_world(spec: WorldFile, path: Path) -> WorldSpec:
     """Turn a schema-valid world file into a :class:`WorldSpec`, checking its geometry."""
-    from prsa_cli.simulator.dynamics import PathError, compute_paths
-
-    base: WorldSpec | None = None
-    if spec.map is not None:
-        from prsa_cli.simulator.rosmap import load_ros_map
-
-        map_path = Path(spec.map) if Path(spec.map).is_absolute() else path.parent / spec.map
-        if not map_path.is_file():
-            raise input_error(
-                path,
-                "map",
-                f"the map '{spec.map}' does not exist (looked for {map_path})",
-                "fix the path; it is relative to the world file",
-            )
-        base = load_ros_map(map_path, unknown_is_free=spec.unknown_is_free)
-    if spec.bounds is not None:
-        bounds = spec.bounds
-    elif spec.size is not None:
-        w, h = spec.size
-        bounds = (-0.5 * w, -0.5 * h, 0.5 * w, 0.5 * h)
-    else:
-        assert base is not None
-        bounds = base.bounds
-
+    base = _base_map(spec, path)
+    bounds = _bounds(spec, base)
     obstacles: list[StaticShape] = list(base.obstacles) if base is not None else []
     obstacles += [_shape(path, f"obstacles[{i}]", m) for i, m in enumerate(spec.obstacles)]
-    dynamic: list[DynamicObstacle] = []
-    for i, d in enumerate(spec.dynamic):
-        shape: Box | Circle
-        try:
-            if isinstance(d, DynamicBoxModel):
-                shape = Box(d.center, d.size, math.radians(d.angle_deg))
-            else:
-                shape = Circle(d.center, d.radius)
-            direction = d.direction
-            if d.direction_deg is not None:
-                a = math.radians(d.direction_deg)
-                direction = (math.cos(a), math.sin(a))
-            waypoints = tuple(d.waypoints) if d.waypoints is not None else None
-            dynamic.append(DynamicObstacle(shape, d.speed, direction, waypoints))
-        except ValueError as exc:
-            raise input_error(path, f"dynamic[{i}]", str(exc), "fix the dynamic obstacle") from None
+    dynamic = tuple(_dynamic(path, f"dynamic[{i}]", d) for i, d in enumerate(spec.dynamic))
     spawn = tuple(_region(path, f"spawn_regions[{i}]", r, bounds) for i, r in enumerate(spec.spawn_regions))
     goal = tuple(_region(path, f"goal_regions[{i}]", r, bounds) for i, r in enumerate(spec.goal_regions))
     tasks = tuple(
         Task(Pose(t.start[0], t.start[1], wrap_angle(math.radians(t.heading_deg))), t.goal)
         for t in spec.tasks
     )
-    walls = spec.walls
     world = WorldSpec(
         name=spec.name or path.stem,
         bounds=bounds,
-        walls=walls,
+        walls=spec.walls,
         obstacles=tuple(obstacles),
-        dynamic=tuple(dynamic),
+        dynamic=dynamic,
         spawn_regions=spawn,
         goal_regions=goal,
         source=str(path),
         tasks=tasks,
         description=spec.description or (base.description if base is not None else ""),
     )
-    try:
-        compute_paths(world)
-    except PathError as exc:
-        raise input_error(
-            path,
-            f"dynamic[{exc.index}].{exc.field}",
-            str(exc),
-            "move the obstacle or its waypoints into free space inside the bounds",
-        ) from None
+    _check_paths(world, path)
     if tasks:
         from prsa_cli.simulator.tasks import check_fixed_tasks
 
         check_fixed_tasks(world)
     return world
+
+
+def _base_map(spec: WorldFile, path: Path) -> WorldSpec | None:
+    """The ROS map the world file builds on (``map``, relative to the file), or ``None``."""
+    if spec.map is None:
+        return None
+    from prsa_cli.simulator.rosmap import load_ros_map
+
+    map_path = Path(spec.map) if Path(spec.map).is_absolute() else path.parent / spec.map
+    if not map_path.is_file():
+        raise input_error(
+            path,
+            "map",
+            f"the map '{spec.map}' does not exist (looked for {map_path})",
+            "fix the path; it is relative to the world file",
+        )
+    return load_ros_map(map_path, unknown_is_free=spec.unknown_is_free)
+
+
+def _bounds(spec: WorldFile, base: WorldSpec | None) -> Rect:
+    """``bounds`` as written, else ``size`` centred on the origin, else the map's bounds [m]."""
+    if spec.bounds is not None:
+        return spec.bounds
+    if spec.size is not None:
+        w, h = spec.size
+        return (-0.5 * w, -0.5 * h, 0.5 * w, 0.5 * h)
+    assert base is not None  # WorldFile._extent: no bounds and no size means a map
+    return base.bounds
+
+
+def _dynamic(source: Path, field: str, model: DynamicBoxModel | DynamicCircleModel) -> DynamicObstacle:
+    """One moving obstacle; its direction from ``direction``, ``direction_deg`` or its waypoints."""
+    shape: Box | Circle
+    try:
+        if isinstance(model, DynamicBoxModel):
+            shape = Box(model.center, model.size, math.radians(model.angle_deg))
+        else:
+            shape = Circle(model.center, model.radius)
+        direction = model.direction
+        if model.direction_deg is not None:
+            a = math.radians(model.direction_deg)
+            direction = (math.cos(a), math.sin(a))
+        waypoints = tuple(model.waypoints) if model.waypoints is not None else None
+        return DynamicObstacle(shape, model.speed, direction, waypoints)
+    except ValueError as exc:
+        raise input_error(source, field, str(exc), "fix the dynamic obstacle") from None
+
+
+def _check_paths(world: WorldSpec, source: Path) -> None:
+    """Refuse a moving obstacle whose path leaves the free space, naming its field."""
+    from prsa_cli.simulator.dynamics import PathError, compute_paths
+
+    try:
+        compute_paths(world)
+    except PathError as exc:
+        raise input_error(
+            source,
+            f"dynamic[{exc.index}].{exc.field}",
+            str(exc),
+            "move the obstacle or its waypoints into free space inside the bounds",
+        ) from None
