@@ -49,7 +49,7 @@ def _require_onnx() -> None:
 def robot_limits(policy: PolicyFile) -> tuple[list[float], list[float]]:
     """([v_min, -w_max], [v_max, w_max]) of the robot the policy was trained on: eq. (13)
     maps the policy's action a ∈ [-1, 1]² to low + (a + 1)/2 · (high − low)."""
-    from prsa_cli.experiments.evaluation import make_env
+    from prsa_cli.evaluation.episodes import make_env
     from prsa_cli.experiments.spec import RunSpec
 
     config = RunSpec.model_validate(policy.run_spec).configuration
@@ -99,7 +99,7 @@ def deterministic_module(
 
 def describe(policy: PolicyFile) -> dict[str, Any]:
     """The ``policy.json`` document of ``policy`` (see the module docstring)."""
-    from prsa_cli.experiments.evaluation import make_env
+    from prsa_cli.evaluation.episodes import make_env
     from prsa_cli.experiments.spec import RunSpec
     from prsa_cli.tracking.provenance import package_versions
 
@@ -107,7 +107,6 @@ def describe(policy: PolicyFile) -> dict[str, Any]:
     config = spec.configuration
     env = make_env(config, config.env.world.ref)
     obs, lidar, robot = env.obs_strategy, env.lidar, env.robot
-    space = obs.space()
     doc = {
         "format": POLICY_JSON_FORMAT,
         "version": POLICY_JSON_VERSION,
@@ -121,17 +120,7 @@ def describe(policy: PolicyFile) -> dict[str, Any]:
             "high": [float(robot.v_max), float(robot.w_max)],
             "mapping": "v = v_min + (1 + a_v)(v_max - v_min)/2, w = w_max a_w; a: the actor's tanh (eq. 13)",
         },
-        "observation": {
-            "kind": config.observation.kind,
-            "config": config.observation.model_dump(mode="json"),
-            "size": obs.size,
-            "scan_features": obs.scan_size,
-            "layout": {name: [s.start, s.stop] for name, s in obs.layout.items()},
-            "low": [float(x) for x in space.low],
-            "high": [float(x) for x in space.high],
-            "windows": [[int(a), int(b)] for a, b in _windows(obs)],
-            "beam_weights": [float(x) for x in obs.beam_weights],
-        },
+        "observation": _observation_doc(config.observation, obs),
         "sensor": {
             "n_beams": obs.n_beams,
             "fov_deg": float(lidar.fov_deg),
@@ -159,6 +148,23 @@ def describe(policy: PolicyFile) -> dict[str, Any]:
     }
     env.close()
     return doc
+
+
+def _observation_doc(observation_config: Any, obs: Any) -> dict[str, Any]:
+    """``policy.json``'s ``observation``: the strategy's config, layout, bounds, pooling windows
+    and per-beam weights, as the training env computed them."""
+    space = obs.space()
+    return {
+        "kind": observation_config.kind,
+        "config": observation_config.model_dump(mode="json"),
+        "size": obs.size,
+        "scan_features": obs.scan_size,
+        "layout": {name: [s.start, s.stop] for name, s in obs.layout.items()},
+        "low": [float(x) for x in space.low],
+        "high": [float(x) for x in space.high],
+        "windows": [[int(a), int(b)] for a, b in _windows(obs)],
+        "beam_weights": [float(x) for x in obs.beam_weights],
+    }
 
 
 def _shield_doc() -> dict[str, Any]:

@@ -17,8 +17,9 @@ uneven windows instead.
 The hot path: pooling boundaries, weights and normalisation constants are computed at
 construction, and one compiled call (:mod:`prsa_cli.env._kernels`) fills an
 observation; the numpy methods here are the reference and the fallback without numba.
-One ``observe`` allocates only the returned array. The configs import only pydantic
-and numpy, so experiment specs can compose them cheaply.
+One ``observe`` allocates only the returned array. The configs live in
+:mod:`prsa_cli.env.observation_configs` (re-exported here), which imports only pydantic,
+so experiment specs can compose them cheaply.
 """
 
 from __future__ import annotations
@@ -29,26 +30,62 @@ import warnings
 from abc import ABC, abstractmethod
 from collections.abc import Mapping
 from dataclasses import dataclass
-from pathlib import Path
-from typing import TYPE_CHECKING, Annotated, Any, ClassVar, Literal, Protocol
+from typing import TYPE_CHECKING, Any, ClassVar, Literal, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
-from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, model_validator
+from pydantic import BaseModel
 
-from prsa_cli.env.configs import parse_config
+from prsa_cli.env.observation_configs import (
+    ETA_PAPER,
+    OBSERVATION_CONFIGS,
+    IPAPRecConfig,
+    LNConfig,
+    ObservationConfig,
+    PooledConfig,
+    PRSAConfig,
+    RawConfig,
+    RecConfig,
+    parse_observation_config,
+)
 from prsa_cli.env.observation_modes import MAX_THREAT, MIN_RECIPROCAL, MIN_SCALED
 from prsa_cli.errors import input_error
 
 if TYPE_CHECKING:
     from gymnasium import spaces
 
+__all__ = [  # with the configs, re-exported from observation_configs
+    "ETA_PAPER",
+    "LN",
+    "OBSERVATION_CONFIGS",
+    "PRSA",
+    "IPAPRec",
+    "IPAPRecConfig",
+    "LNConfig",
+    "Observation",
+    "ObservationConfig",
+    "PRSAConfig",
+    "PooledConfig",
+    "Raw",
+    "RawConfig",
+    "Rec",
+    "RecConfig",
+    "RobotLimits",
+    "ScanGeometry",
+    "ScanSpec",
+    "VelocityLimits",
+    "beam_angles",
+    "bearing_weight",
+    "make_observation",
+    "parse_observation_config",
+    "pool_starts",
+    "prsa_weights",
+]
+
 FloatArray = NDArray[np.float64]
 ObsArray = NDArray[np.float32]
 
 INV_PI = 1.0 / math.pi
-
-ETA_PAPER = math.exp(-1.0)  # [-] distance-processing parameter η of eq. (8), section 4.2.1
 
 
 class ScanGeometry(Protocol):
@@ -130,90 +167,6 @@ def pool_starts(n_beams: int, sectors: int) -> NDArray[np.intp]:
     """
     s = np.arange(sectors, dtype=np.int64)
     return ((2 * s * n_beams + sectors) // (2 * sectors)).astype(np.intp)
-
-
-# ---------------------------------------------------------------------------- configs
-
-
-class _ObservationConfig(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
-
-    goal_distance_max: float = Field(
-        10.0, gt=0.0, description="[m] d_g is divided by this and clipped to 1 (must be > 0)"
-    )
-    obstacle_state: bool = Field(
-        False, description="append the nearest scan return (d_o, φ_o); the paper does so for PRSA only"
-    )
-
-
-class _PooledConfig(_ObservationConfig):
-    k: int = Field(5, ge=1, description="pooling window size in beams, eq. (2)/(10) (must be >= 1)")
-    sectors: int | None = Field(
-        None, ge=1, description="number of pooled values m; default ⌈n_beams / k⌉ (must be >= 1)"
-    )
-    strict_pooling: bool = Field(
-        False,
-        description="refuse beam counts that the window does not divide instead of using uneven windows",
-    )
-
-    @model_validator(mode="after")
-    def _k_or_sectors(self) -> _PooledConfig:
-        if self.sectors is not None and "k" in self.model_fields_set:
-            raise ValueError("set either 'k' (window size) or 'sectors' (output size), not both")
-        return self
-
-
-class RawConfig(_ObservationConfig):
-    """``raw``: all n ranges divided by L_max, plus goal and velocity."""
-
-    kind: Literal["raw"] = "raw"
-
-
-class LNConfig(_PooledConfig):
-    """``ln``: min-pooled ranges (eq. 2) divided by L_max, plus goal and velocity."""
-
-    kind: Literal["ln"] = "ln"
-
-
-class RecConfig(_PooledConfig):
-    """``rec``: min-pooled ranges through 1/(y − j), eq. (3), plus goal and velocity."""
-
-    kind: Literal["rec"] = "rec"
-    j: float = Field(0.0, description="[m] offset of eq. (3); must be < L_min of the LiDAR")
-
-
-class IPAPRecConfig(_PooledConfig):
-    """``ipaprec``: min-pooled ranges in metres; the learnable 1/(y − j) lives in the agent."""
-
-    kind: Literal["ipaprec"] = "ipaprec"
-
-
-class PRSAConfig(_PooledConfig):
-    """``prsa``: max-pooled h_i = sin(β·θ_i)·η^{l_i} (eqs. 8–10), goal, nearest obstacle, velocity."""
-
-    kind: Literal["prsa"] = "prsa"
-    eta: float = Field(ETA_PAPER, gt=0.0, lt=1.0, description="[1/m as a base] η of eq. (8), in (0, 1)")
-    obstacle_state: bool = True
-
-
-ObservationConfig = Annotated[
-    RawConfig | LNConfig | RecConfig | IPAPRecConfig | PRSAConfig, Field(discriminator="kind")
-]
-OBSERVATION_CONFIGS: dict[str, type[BaseModel]] = {
-    "raw": RawConfig,
-    "ln": LNConfig,
-    "rec": RecConfig,
-    "ipaprec": IPAPRecConfig,
-    "prsa": PRSAConfig,
-}
-_ADAPTER: TypeAdapter[ObservationConfig] = TypeAdapter(ObservationConfig)
-
-
-def parse_observation_config(
-    value: str | Mapping[str, Any] | BaseModel, source: str | Path | None = None
-) -> ObservationConfig:
-    """A name, a mapping with ``kind`` or a config model -> validated config (else ``InputError``)."""
-    return parse_config(value, _ADAPTER, OBSERVATION_CONFIGS, "observation", source)
 
 
 # -------------------------------------------------------------------------- strategies
@@ -373,7 +326,7 @@ class _Pooled(Observation):
 
     def _scan_size(self) -> int:
         cfg = self.config
-        assert isinstance(cfg, _PooledConfig)
+        assert isinstance(cfg, PooledConfig)
         n = self.n_beams
         if cfg.sectors is not None:
             m, field, what = cfg.sectors, "observation.sectors", f"sectors={cfg.sectors}"
