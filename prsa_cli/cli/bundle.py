@@ -89,7 +89,7 @@ def import_(
     version, an unsafe path, a symlink, a pickle, an oversized member) is refused with
     exit 2 and nothing is written. Runs already in the store are not imported again.
     """
-    from prsa_cli.tracking.bundle import describe, import_bundles
+    from prsa_cli.tracking.bundle_import import describe, import_bundles
 
     reports = import_bundles(bundles)
     if json_:

@@ -1,4 +1,4 @@
-"""``prsa export`` and ``prsa import``: tracked runs as a file that travels with the repository.
+"""``prsa export``: tracked runs as a file that travels with the repository.
 
 Export reads one MLflow experiment (or some of its configurations or runs) and writes
 a bundle (:mod:`.bundle_format`): every selected run with its parents (configuration
@@ -9,53 +9,36 @@ optimizers), the milestone policies, the newest local checkpoint with its replay
 buffer (so an imported run can also be resumed) and the evaluation figures (PNG),
 which are otherwise left out: ``prsa figure`` draws them again from the trajectories.
 
-Import writes the runs of one or more bundles into the current store (the embedded
-one or an ``mlflow server``). MLflow gives every created run a new id, so each
-imported run records the id it had where it was first trained
-(``prsa.bundle.origin_run``), and the links between runs (parent, evaluated run) are
-rewritten to the new ids. A run whose origin is already in the store -- imported
-before, or the original itself -- is not imported again, and a configuration run
-joins an existing one with the same configuration hash, so importing twice creates
-no duplicates. Every bundle is checked whole before the first write; if a write fails
-half-way, the runs created so far are deleted again.
+``prsa import`` (:mod:`.bundle_import`) writes them into another store, checked whole first.
 """
 
 from __future__ import annotations
 
-import contextlib
-import json
-import shutil
 import tempfile
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
-from prsa_cli.errors import InputError
-from prsa_cli.tracking import runs as tags
+from prsa_cli.errors import InputError, input_error
+from prsa_cli.tracking import runs as run_queries
+from prsa_cli.tracking import tags
+from prsa_cli.tracking.bundle_checks import experiment_name_problem
 from prsa_cli.tracking.bundle_format import (
     TENSOR_SUFFIX,
-    Bundle,
     BundleRun,
     BundleWriter,
     metrics_doc,
     pack_trajectories,
-    read_bundle,
-    read_metrics,
-    read_tensor_file,
     run_member,
     tensor_file_bytes,
-    unpack_trajectories,
 )
+from prsa_cli.tracking.records import EvalRun, TrainRun, record_of
 from prsa_cli.tracking.store import Store, local_dir
+from prsa_cli.tracking.tags import TERMINAL, RunType
 
 if TYPE_CHECKING:
     from mlflow.entities import Run
-
-TERMINAL = ("FINISHED", "KILLED", "FAILED")
-_METRIC_BATCH = 1000  # MLflow's limit of metrics per log_batch
-_PARAM_BATCH = 100  # and of params
-_TAG_BATCH = 100
 
 
 @dataclass
@@ -65,14 +48,6 @@ class ExportReport:
     runs: dict[str, int]  # run type -> count
     skipped_unfinished: list[str]
     bytes: int
-
-
-@dataclass
-class ImportReport:
-    bundle: Path
-    imported: dict[str, int] = field(default_factory=dict)  # run type -> runs created
-    already_there: int = 0
-    id_map: dict[str, str] = field(default_factory=dict)  # bundle run id -> run id in this store
 
 
 # =========================================================================== export
@@ -89,6 +64,14 @@ def export_runs(
 
     ``newest_evals`` keeps only the evaluation runs the tables read (:func:`newest_evaluations`);
     the superseded ones stay behind."""
+    problem = experiment_name_problem(experiment)
+    if problem:
+        raise input_error(
+            "--exp",
+            None,
+            f"the experiment name {experiment[:80]!r} {problem}",
+            "name an experiment of prsa runs",
+        )
     store = Store.open(create=False)
     exp = store.experiment(experiment)
     if exp is None:
@@ -105,7 +88,9 @@ def export_runs(
     chosen = {k: r for k, r in chosen.items() if _ancestors_present(r, chosen)}
     if newest_evals:
         keep = newest_evaluations(chosen.values())
-        chosen = {k: r for k, r in chosen.items() if r.data.tags.get(tags.RUN_TYPE) != "eval" or k in keep}
+        chosen = {
+            k: r for k, r in chosen.items() if r.data.tags.get(tags.RUN_TYPE) != RunType.EVAL or k in keep
+        }
     if not chosen:
         raise InputError(
             f"--exp {experiment}: no finished run to export"
@@ -166,13 +151,13 @@ def _select(
             k: r for k, r in everything.items() if r.data.tags.get(tags.CONFIGURATION) in configurations
         }
     for raw in run_ids:
-        run = tags.get_run(store, raw)
-        if run.info.run_id not in everything:
+        found = run_queries.get_run(store, raw)
+        if found.run_id not in everything:
             raise InputError(
-                f"--run {raw}: run {run.info.run_id} belongs to another experiment, not {experiment}. "
+                f"--run {raw}: run {found.run_id} belongs to another experiment, not {experiment}. "
                 "Fix: export it with that experiment's --exp."
             )
-        chosen[run.info.run_id] = run
+        chosen[found.run_id] = everything[found.run_id]
     if not configurations and not run_ids:
         chosen = dict(everything)
     for run in list(chosen.values()):  # ancestors
@@ -193,23 +178,23 @@ def _select(
 def newest_evaluations(runs: Iterable[Run]) -> set[str]:
     """The ids of the evaluation runs among ``runs`` that some table reads.
 
-    As :func:`prsa_cli.experiments.tables.collect_eval_sets` reads them: of each training run's
+    As :func:`prsa_cli.reporting.eval_sets.collect_eval_sets` reads them: of each training run's
     :func:`~prsa_cli.tracking.runs.deployed_evaluations`, each one that is the newest to cover
     some env. Older evaluations of the same envs,
     killed ones and those of another deployment (``prsa eval --shield on`` of a plain
     configuration) are what a table never shows.
     """
-    runs = list(runs)
-    evals = [r for r in runs if r.data.tags.get(tags.RUN_TYPE) == "eval"]
+    records = [record_of(r) for r in runs]
+    evals = [r for r in records if isinstance(r, EvalRun)]
     keep: set[str] = set()
-    for train in runs:
-        if train.data.tags.get(tags.RUN_TYPE) != "train":
+    for train in records:
+        if not isinstance(train, TrainRun):
             continue
         covered: set[str] = set()
-        for ev in tags.deployed_evaluations(train, evals):
-            envs = set(json.loads(ev.data.tags.get(tags.ENVS, "[]")))
+        for ev in run_queries.deployed_evaluations(train, evals):
+            envs = set(ev.env_labels)
             if envs - covered:
-                keep.add(ev.info.run_id)
+                keep.add(ev.run_id)
                 covered |= envs
     return keep
 
@@ -254,7 +239,7 @@ def _add_run(
             writer.add(run_member(run_id, "artifacts", rel), path.read_bytes())
             files.append(rel)
     local = []
-    if full and run.data.tags.get(tags.RUN_TYPE) == "train":
+    if full and run.data.tags.get(tags.RUN_TYPE) == RunType.TRAIN:
         newest = ckpt.latest_checkpoint(local_dir(native) / "checkpoints")
         if newest is not None:
             writer.add(
@@ -307,144 +292,3 @@ def _artifact_root(store: Store, run: Run, scratch: Path) -> Path | None:
         return Path(str(store.client.download_artifacts(run.info.run_id, "", str(scratch))))
     except Exception:  # a run without artifacts
         return None
-
-
-# =========================================================================== import
-def import_bundles(paths: Sequence[Path]) -> list[ImportReport]:
-    """Import every bundle of ``paths`` into the current store; all are checked before any write."""
-    with tempfile.TemporaryDirectory(prefix="prsa-import-") as tmp:
-        bundles = [read_bundle(p, Path(tmp) / str(i)) for i, p in enumerate(paths)]
-        for bundle in bundles:  # decode every tensor file now: a bad one refuses before a write
-            for run in bundle.runs.values():
-                for member in _tensor_members(run):
-                    read_tensor_file(bundle.member(member), f"{bundle.path}: {member}")
-                for rel in run.packed_artifacts:
-                    member = run_member(run.run_id, "packed", rel + TENSOR_SUFFIX)
-                    unpack_trajectories(bundle.member(member).read_bytes(), f"{bundle.path}: {member}")
-        store = Store.open(create=True)
-        return [_import_one(store, bundle) for bundle in bundles]
-
-
-def _tensor_members(run: BundleRun) -> list[str]:
-    return [run_member(run.run_id, "tensors", a + TENSOR_SUFFIX) for a in run.tensor_artifacts] + [
-        run_member(run.run_id, "local", c + TENSOR_SUFFIX) for c in run.local_checkpoints
-    ]
-
-
-def _import_one(store: Store, bundle: Bundle) -> ImportReport:
-    report = ImportReport(bundle.path)
-    created: list[str] = []
-    try:
-        for run in _parents_first(bundle.runs.values()):
-            exp_id = store.ensure_experiment(run.experiment)
-            existing = _already_there(store, exp_id, run)
-            if existing is not None:
-                report.id_map[run.run_id] = existing
-                report.already_there += 1
-                continue
-            new_id = _create_run(store, exp_id, bundle, run, report.id_map, created)
-            report.id_map[run.run_id] = new_id
-            kind = run.tags.get(tags.RUN_TYPE, "other")
-            report.imported[kind] = report.imported.get(kind, 0) + 1
-    except BaseException:
-        for run_id in created:  # no half-imported bundle stays behind
-            with contextlib.suppress(Exception):
-                store.client.delete_run(run_id)
-            shutil.rmtree(local_dir(run_id), ignore_errors=True)
-        raise
-    return report
-
-
-def _parents_first(runs: Iterable[BundleRun]) -> list[BundleRun]:
-    by_id = {r.run_id: r for r in runs}
-
-    def depth(run: BundleRun) -> int:
-        n, parent = 0, run.tags.get(tags.PARENT)
-        while parent in by_id and n < len(by_id):
-            n, parent = n + 1, by_id[parent].tags.get(tags.PARENT)
-        return n
-
-    return sorted(by_id.values(), key=lambda r: (depth(r), r.start_time or 0, r.run_id))
-
-
-def origin_of(run: BundleRun) -> str:
-    return run.tags.get(tags.BUNDLE_ORIGIN, run.run_id)
-
-
-def _already_there(store: Store, exp_id: str, run: BundleRun) -> str | None:
-    origin = origin_of(run)
-    try:
-        same = store.client.get_run(origin)
-        if same.info.lifecycle_stage == "active" and same.info.experiment_id == exp_id:
-            return origin  # exported from this very store
-    except Exception:
-        pass
-    query = f"tags.`{tags.BUNDLE_ORIGIN}` = '{origin}'"
-    if run.tags.get(tags.RUN_TYPE) == "config" and run.tags.get(tags.CONFIG_HASH):
-        config_hash = run.tags[tags.CONFIG_HASH]
-        query = f"tags.`{tags.CONFIG_HASH}` = '{config_hash}' and tags.`{tags.RUN_TYPE}` = 'config'"
-    found = store.client.search_runs([exp_id], filter_string=query, max_results=1)
-    return str(found[0].info.run_id) if found else None
-
-
-def _create_run(
-    store: Store, exp_id: str, bundle: Bundle, run: BundleRun, id_map: dict[str, str], created: list[str]
-) -> str:
-    from mlflow.entities import Metric, Param, RunTag
-
-    from prsa_cli.agents import checkpoint as ckpt
-
-    run_tags = {k: v for k, v in run.tags.items() if k != tags.BUNDLE_ORIGIN}
-    for key in (tags.PARENT, tags.SOURCE_RUN):
-        if key in run_tags:
-            run_tags[key] = id_map[run_tags[key]]
-    new = store.client.create_run(exp_id, start_time=run.start_time, tags=run_tags)
-    new_id = str(new.info.run_id)
-    created.append(new_id)
-    params = [Param(k, v) for k, v in sorted(run.params.items())]
-    for start in range(0, len(params), _PARAM_BATCH):
-        store.client.log_batch(new_id, params=params[start : start + _PARAM_BATCH])
-    metrics = [
-        Metric(key, value, timestamp, step)
-        for key, points in read_metrics(bundle.root, run.run_id, str(bundle.path)).items()
-        for step, timestamp, value in points
-    ]
-    for start in range(0, len(metrics), _METRIC_BATCH):
-        store.client.log_batch(new_id, metrics=metrics[start : start + _METRIC_BATCH])
-    with tempfile.TemporaryDirectory(prefix="prsa-import-run-") as tmp:
-        staged = Path(tmp)
-        for rel in run.artifacts:
-            target = staged / rel
-            target.parent.mkdir(parents=True, exist_ok=True)
-            shutil.copyfile(bundle.member(run_member(run.run_id, "artifacts", rel)), target)
-        for rel in run.packed_artifacts:
-            member = run_member(run.run_id, "packed", rel + TENSOR_SUFFIX)
-            target = staged / rel
-            target.parent.mkdir(parents=True, exist_ok=True)
-            target.write_bytes(unpack_trajectories(bundle.member(member).read_bytes(), member))
-        for rel in run.tensor_artifacts:
-            member = run_member(run.run_id, "tensors", rel + TENSOR_SUFFIX)
-            ckpt.write_file(staged / rel, read_tensor_file(bundle.member(member), member))
-        if any(staged.iterdir()):
-            store.client.log_artifacts(new_id, str(staged))
-    for name in run.local_checkpoints:
-        member = run_member(run.run_id, "local", name + TENSOR_SUFFIX)
-        ckpt.write_file(
-            local_dir(new_id) / "checkpoints" / name, read_tensor_file(bundle.member(member), member)
-        )
-    store.client.set_terminated(new_id, run.status, end_time=run.end_time)
-    provenance = {
-        tags.BUNDLE_ORIGIN: origin_of(run),
-        tags.BUNDLE_SOURCE: f"{bundle.path.name} sha256:{bundle.sha256[:16]}",
-    }
-    store.client.log_batch(new_id, tags=[RunTag(k, v) for k, v in provenance.items()])  # last: marks it whole
-    return new_id
-
-
-def describe(report: ImportReport) -> dict[str, Any]:
-    return {
-        "bundle": str(report.bundle),
-        "imported": report.imported,
-        "already_there": report.already_there,
-        "id_map": report.id_map,
-    }
