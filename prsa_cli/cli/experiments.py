@@ -66,7 +66,7 @@ def train(
     if dry_run:
         _print_plan(console, resolved)
         return
-    from prsa_cli.experiments.runner import train_experiment
+    from prsa_cli.experiments.training import train_experiment
 
     results = train_experiment(resolved, force=force, console=console)
     _print_results(console, results)
@@ -193,7 +193,7 @@ def evaluate(
     With --model, evaluates a policy file instead, without any run (unless --log).
     """
     from prsa_cli.errors import InputError
-    from prsa_cli.experiments.evaluation import evaluate_runs
+    from prsa_cli.experiments.tracked_evaluation import evaluate_runs
 
     if model is not None:
         if run or exp:
@@ -255,11 +255,8 @@ def _evaluate_model(
     shield: bool,
     guide: bool,
 ) -> None:
-    from prsa_cli.experiments.model_eval import (
-        POLICIES_EXPERIMENT,
-        evaluate_policy_file,
-        log_policy_evaluation,
-    )
+    from prsa_cli.evaluation.policy_file import evaluate_policy_file
+    from prsa_cli.experiments.tracked_evaluation import POLICIES_EXPERIMENT, log_policy_evaluation
     from prsa_cli.policies import resolve
 
     policy = resolve(model)
@@ -333,7 +330,7 @@ def table(
     over seeds as mean ± std and IQM with a bootstrap 95% CI. Writes Markdown, CSV
     and LaTeX files.
     """
-    from prsa_cli.experiments.tables import make_table
+    from prsa_cli.reporting.tables import make_table
 
     result, written = make_table(which, spec_file=spec, out_dir=out)
     if json_:
@@ -419,8 +416,8 @@ def _metrics_text(metrics: dict[str, float]) -> str:
         if key.endswith("/SR") and key.count("/") <= 2:
             env = key.removeprefix("eval/").removesuffix("/SR")
             parts.append(f"SR({env}) {value * 100:.0f}%")
-    if "charts/steps_per_s" in metrics:
-        parts.append(f"{metrics['charts/steps_per_s']:,.0f} steps/s")
+    if "charts/SPS" in metrics:
+        parts.append(f"{metrics['charts/SPS']:,.0f} steps/s")
     return ", ".join(parts)
 
 
@@ -440,7 +437,7 @@ def cost(
     Training and evaluation are summed separately; a run that reused another run's policy
     (policy_from) took no training and is only counted.
     """
-    from prsa_cli.tracking.cost import cost_markdown, costs, totals
+    from prsa_cli.reporting.cost import cost_markdown, costs, totals
     from prsa_cli.tracking.store import Store
 
     rows = costs(Store.open(create=False), exp)
@@ -492,7 +489,7 @@ def claims(
     """Check the paper's claims against the tracked runs: each comparison with its 95 % CI
     over seeds, and a verdict (reproduced, not reproduced, mixed, or pending while runs are
     missing) by one rule for all claims (see prsa_cli/experiments/claims.py)."""
-    from prsa_cli.experiments.claims import check_claims, claims_markdown
+    from prsa_cli.reporting.claims import check_claims, claims_markdown
     from prsa_cli.tracking.store import Store
 
     results = check_claims(Store.open(create=False))
@@ -528,7 +525,7 @@ def resume(
     The checkpoints (with the replay buffer) are local: runs/local/RUN_ID/checkpoints.
     A truncated or corrupt newest checkpoint is refused; --checkpoint picks an older one.
     """
-    from prsa_cli.experiments.runner import resume_run
+    from prsa_cli.experiments.resume import resume_run
 
     console = _console()
     result = resume_run(run, checkpoint=checkpoint, console=console)

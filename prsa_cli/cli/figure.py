@@ -19,12 +19,12 @@ from prsa_cli.errors import input_error
 # figure number -> (module, function)
 FIGURES: dict[int, tuple[str, str]] = {
     2: ("prsa_cli.env.risk_figure", "draw_figure2"),
-    7: ("prsa_cli.experiments.figures", "draw_figure7"),
-    8: ("prsa_cli.experiments.figures", "draw_figure8"),
-    9: ("prsa_cli.experiments.figures", "draw_figure9"),
-    10: ("prsa_cli.experiments.figures", "draw_figure10"),
-    11: ("prsa_cli.experiments.figures", "draw_figure11"),
-    12: ("prsa_cli.experiments.figures", "draw_figure12"),
+    7: ("prsa_cli.reporting.figures", "draw_figure7"),
+    8: ("prsa_cli.reporting.trajectory_figures", "draw_figure8"),
+    9: ("prsa_cli.reporting.figures", "draw_figure9"),
+    10: ("prsa_cli.reporting.figures", "draw_figure10"),
+    11: ("prsa_cli.reporting.figures", "draw_figure11"),
+    12: ("prsa_cli.reporting.trajectory_figures", "draw_figure12"),
 }
 
 

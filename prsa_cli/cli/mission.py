@@ -44,14 +44,14 @@ def mission(
     """Visit the waypoints in order (and return to the start). A failed leg is recorded and the
     robot is placed at that waypoint to go on (a manual intervention, counted as a failure).
     Prints per-leg and total SR, CR, MND, MNT and MNS and writes a trajectory figure."""
-    from prsa_cli.experiments.legs import check_waypoints
-    from prsa_cli.experiments.mission import draw_mission, leg_row, parse_waypoints, run_mission
+    from prsa_cli.evaluation.legs import check_waypoints
+    from prsa_cli.evaluation.missions import draw_mission, leg_row, parse_waypoints, run_mission
     from prsa_cli.simulator.catalog import load_world
 
     points = parse_waypoints(waypoints, close_loop=not no_return)
     spec = load_world(world)
     check_waypoints(spec, points, f"--waypoints on {world}")
-    from prsa_cli.experiments.mission import PLANNERS
+    from prsa_cli.evaluation.missions import PLANNERS
     from prsa_cli.policies import resolve
 
     driver = policy if policy in PLANNERS else resolve(policy)

@@ -119,7 +119,7 @@ def sweep(
 
     from prsa_cli.experiments.spec import load_experiment
     from prsa_cli.experiments.sweep import run_sweep
-    from prsa_cli.experiments.sweep_jobs import SweepOptions
+    from prsa_cli.experiments.sweep.jobs import SweepOptions
 
     resolved = load_experiment(spec, exp, overrides=set_ or (), seeds=seed, configurations=config)
     options = SweepOptions(

@@ -1,7 +1,7 @@
 """Driving one waypoint after another: the legs of a mission, one env episode each.
 
 Shared by ``prsa mission`` (:mod:`.mission`) and the mission scenarios of ``prsa eval``
-(:func:`prsa_cli.experiments.evaluation.run_scenario`). A leg that fails (collision, or out
+(:func:`prsa_cli.evaluation.episodes.run_scenario`). A leg that fails (collision, or out
 of time) is followed by a manual intervention: the robot is placed at the leg's waypoint,
 facing the next one.
 """

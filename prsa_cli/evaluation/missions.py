@@ -29,7 +29,7 @@ if TYPE_CHECKING:
     from prsa_cli.experiments.spec import ConfigurationSpec
     from prsa_cli.simulator.geometry import WorldSpec
 
-from prsa_cli.experiments.legs import Leg, drive_legs
+from prsa_cli.evaluation.legs import Leg, drive_legs
 
 PLANNERS = ("apf", "movebase")
 
@@ -101,7 +101,8 @@ def run_mission(
     """Drive ``policy`` (a policy file, or ``"apf"`` / ``"movebase"``) through the waypoints in
     order; see the module docstring for failures."""
     from prsa_cli.env import metrics as m
-    from prsa_cli.experiments.evaluation import make_env, make_policy
+    from prsa_cli.evaluation.deployments import make_policy
+    from prsa_cli.evaluation.episodes import make_env
 
     if isinstance(policy, str):
         if policy not in PLANNERS:
@@ -148,10 +149,9 @@ def run_mission(
 def draw_mission(result: MissionResult, world: WorldSpec, out: Path) -> Path:
     """The mission's legs on the map: green succeeded, red collided, purple ran out of time;
     dashed black: the manual intervention after a failed leg."""
-    from prsa_cli.experiments.figures import _plt, _save, draw_world
+    from prsa_cli.evaluation.trajectory_figure import draw_world, pyplot, save_figure
 
-    plt = _plt()
-    fig, ax = plt.subplots(figsize=(6, 6))
+    fig, ax = pyplot().subplots(figsize=(6, 6))
     draw_world(ax, world)
     colors = {"success": "tab:green", "collision": "tab:red", "lost": "tab:purple"}
     for leg in result.legs:
@@ -169,7 +169,7 @@ def draw_mission(result: MissionResult, world: WorldSpec, out: Path) -> Path:
         fontsize=8,
     )
     rows = [leg_row(leg) for leg in result.legs]
-    return _save(fig, out, rows)
+    return save_figure(fig, out, rows)
 
 
 def _closed(result: MissionResult) -> bool:

@@ -1,42 +1,39 @@
-"""``prsa eval --model``: evaluate a policy file (or a shipped policy) without any MLflow run.
+"""``prsa eval --model``: evaluate a policy file (or a shipped policy) without any tracked run.
 
 The env is rebuilt from the training spec stored in the policy file (its observation,
 reward and T_max), on the scenarios asked for (``all`` = the spec's evaluation envs), each
 on its fixed, seeded task list, exactly as ``prsa eval`` runs a tracked run. ``--out DIR``
 writes the same per-scenario artifacts as an evaluation run (records, trajectories, a
-figure, a summary). ``--log`` records it in MLflow like any other evaluation: the policy
-becomes a run of experiment ``policies`` (once per policy file), which is then evaluated
-by the ordinary ``prsa eval`` path, so ``prsa table policies`` works on it.
+figure, a summary). ``--log`` records it like any other evaluation
+(:func:`prsa_cli.experiments.tracked_evaluation.log_policy_evaluation`).
 """
 
 from __future__ import annotations
 
 import functools
-import hashlib
 import json
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
-from prsa_cli.experiments.evaluation import (
+from prsa_cli.evaluation.artifacts import ARTIFACT_FOLDERS, rich_summary, write_scenario
+from prsa_cli.evaluation.deployments import ShieldStats, after_episode, deployed
+from prsa_cli.evaluation.episodes import (
     Episode,
     load_scenario_world,
     make_env,
     parse_envs,
-    rich_summary,
     run_scenario,
-    summary_metrics,
-    write_scenario,
 )
+from prsa_cli.evaluation.metrics import summary_metrics
 
 if TYPE_CHECKING:
     from rich.console import Console
     from rich.table import Table as RichTable
 
     from prsa_cli.agents.policy_file import PolicyFile
-
-POLICIES_EXPERIMENT = "policies"
+    from prsa_cli.experiments.spec import Scenario
+    from prsa_cli.simulator.geometry import WorldSpec
 
 
 @dataclass
@@ -81,105 +78,43 @@ def evaluate_policy_file(
     for scenario in scenarios:
         world = load_scenario_world(scenario)
         env = make_env(config, world, seed=seed, scenario=scenario)
-        agent: Any = load_policy_file(policy, env)
-        stats: list[dict[str, float]] = []
-        from prsa_cli.safety import shield_episode_stats, summarize_shield_stats
-
-        if guide:  # the map's global plan gives the sub-goals (docs/safety.md)
-            from prsa_cli.planners.map_guide import GuidedPolicy
-
-            agent = GuidedPolicy(agent)
-        if shield:
-            from prsa_cli.safety import ShieldedPolicy, shield_for
-
-            agent = ShieldedPolicy(agent, shield_for(env))
+        driver, stats = deployed(load_policy_file(policy, env), env, shield, guide)
         done = run_scenario(
-            env, agent, scenario, world, episodes=n, task_seed=seed, repeats=config.evaluation.repeats,
-            on_episode=functools.partial(shield_episode_stats, stats, agent) if shield else None,
+            env, driver, scenario, world, episodes=n, task_seed=seed, repeats=config.evaluation.repeats,
+            on_episode=functools.partial(after_episode, driver=driver, stats=stats, advance=_no_progress),
         )  # fmt: skip
         env.close()
         all_episodes[scenario.label] = done
         per_env[scenario.label] = summary_metrics([e.record for e in done])
-        if shield:
+        if stats is not None:
+            from prsa_cli.safety import summarize_shield_stats
+
             per_env[scenario.label].update(summarize_shield_stats(stats))
         if out is not None:
-            for folder in ("records", "trajectories", "figures"):
-                (out / folder).mkdir(parents=True, exist_ok=True)
-            write_scenario(out, policy.path.stem, spec.seed, scenario, world, done)
-            if shield:
-                from prsa_cli.fileio import atomic_write
-
-                atomic_write(out / "shield" / f"{scenario.label}.json", json.dumps(stats, indent=1) + "\n")
+            _write_scenario(out, policy, spec.seed, scenario, world, done, stats)
     pooled = summary_metrics([e.record for eps in all_episodes.values() for e in eps])
     table = rich_summary(policy.path.stem, spec.seed, f"none: {policy.path.name}", per_env, pooled)
     return ModelEvaluation(policy, per_env, pooled, table, all_episodes)
 
 
-def log_policy_evaluation(
+def _no_progress(n: int) -> None:
+    """``prsa eval --model`` draws no progress bar: its runs are short."""
+
+
+def _write_scenario(
+    out: Path,
     policy: PolicyFile,
-    *,
-    envs: str = "all",
-    map_file: Path | None = None,
-    episodes: int | None = None,
-    task_seed: int | None = None,
-    console: Console | None = None,
-) -> str:
-    """Record ``policy`` as a run of experiment ``policies`` (once per file content) and evaluate
-    it through ``prsa eval``; returns the evaluation run id."""
-    from prsa_cli.experiments.evaluation import evaluate_runs
+    seed: int,
+    scenario: Scenario,
+    world: WorldSpec,
+    done: list[Episode],
+    stats: ShieldStats | None,
+) -> None:
+    """``--out DIR``: the artifacts an evaluation run would log, and the shield's statistics."""
+    for folder in ARTIFACT_FOLDERS:
+        (out / folder).mkdir(parents=True, exist_ok=True)
+    write_scenario(out, policy.path.stem, seed, scenario, world, done)
+    if stats is not None:
+        from prsa_cli.fileio import atomic_write
 
-    run_id = _policy_run(policy)
-    return evaluate_runs(
-        run_ids=[run_id],
-        experiment=None,
-        envs=envs,
-        map_file=map_file,
-        episodes=episodes,
-        task_seed=task_seed,
-        console=console,
-    )[0].eval_run
-
-
-def _policy_run(policy: PolicyFile) -> str:
-    """The ``policies`` run of this policy file: found by its sha256, else created."""
-    import torch
-
-    from prsa_cli.agents import checkpoint as ckpt
-    from prsa_cli.experiments.runner import create_train_run, prepare
-    from prsa_cli.experiments.spec import ExperimentSpec, ReportSpec, RunSpec
-    from prsa_cli.tracking import runs as tags
-    from prsa_cli.tracking.store import Store
-
-    digest = hashlib.sha256(policy.path.read_bytes()).hexdigest()
-    store = Store.open(create=True)
-    original = RunSpec.model_validate(policy.run_spec)
-    config = original.configuration.model_copy(update={"name": policy.path.stem.replace(" ", "_")[:64]})
-    spec = ExperimentSpec(name=POLICIES_EXPERIMENT, seeds=[original.seed], configurations=[config])
-    plan = prepare(store, spec)
-    found = store.client.search_runs(
-        [plan.experiment_id], filter_string=f"tags.`{tags.POLICY_SHA}` = '{digest}'", max_results=1
-    )
-    if found:
-        return str(found[0].info.run_id)
-    run_spec = RunSpec(experiment=POLICIES_EXPERIMENT, seed=original.seed, configuration=config)
-    run_id = create_train_run(
-        store, run_spec, parent_id=plan.parents[config.name], report=ReportSpec(), config_index=0
-    )
-    payload = {
-        "spec_hash": policy.spec_hash,
-        "kind": policy.kind,
-        "agent_config": policy.agent_config,
-        "dims": list(policy.dims),
-        "seed": original.seed,
-        "threads": int(policy.agent_config.get("threads", 1)),
-        "counters": {},
-        "agent": {"actor": {k: torch.from_numpy(v.copy()) for k, v in policy.actor.items()}},
-    }
-    with tempfile.TemporaryDirectory(prefix="prsa-policy-") as tmp:
-        ckpt.write_file(Path(tmp) / "model" / "final.pt", payload)
-        store.client.log_artifacts(run_id, str(Path(tmp) / "model"), "model")
-    store.client.set_tag(run_id, tags.MODE, "shipped")
-    store.client.set_tag(run_id, tags.POLICY_SHA, digest)
-    store.client.set_tag(run_id, tags.POLICY_FROM, policy.source_run)
-    store.client.set_terminated(run_id, "FINISHED")
-    return run_id
+        atomic_write(out / "shield" / f"{scenario.label}.json", json.dumps(stats, indent=1) + "\n")

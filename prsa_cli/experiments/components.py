@@ -22,12 +22,14 @@ AlgorithmConfig = Annotated[
     SACConfig | IRSACConfig | TD3Config | APFConfig | MoveBaseConfig, Field(discriminator="kind")
 ]
 AnyAlgorithm = SACConfig | IRSACConfig | TD3Config | APFConfig | MoveBaseConfig
+LearnerConfig = SACConfig | IRSACConfig | TD3Config  # trained by prsa train
+PlannerConfig = APFConfig | MoveBaseConfig  # evaluation-only: nothing to train
 LEARNED_KINDS = ("sac", "irsac", "td3")
 PLANNER_KINDS = ("apf", "movebase")
 
 
 def is_planner(algorithm: Any) -> bool:
-    return getattr(algorithm, "kind", None) in PLANNER_KINDS
+    return isinstance(algorithm, APFConfig | MoveBaseConfig)
 
 
 # the paper's method, the default of every configuration
@@ -43,7 +45,9 @@ __all__ = [
     "PLANNER_KINDS",
     "AlgorithmConfig",
     "AnyAlgorithm",
+    "LearnerConfig",
     "ObservationConfig",
+    "PlannerConfig",
     "RewardConfig",
     "is_planner",
 ]

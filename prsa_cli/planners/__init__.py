@@ -6,7 +6,8 @@
 * :mod:`~prsa_cli.planners.global_planner` -- Dijkstra / A* on a costmap;
 * :mod:`~prsa_cli.planners.dwa` -- ``dwa_local_planner``-style DWA;
 * :mod:`~prsa_cli.planners.movebase` -- the stack with ``move_base``'s recovery behaviours;
-* :mod:`~prsa_cli.planners.policies` -- both behind the Policy contract (``reset(env)``, ``act(obs, env)``).
+* :mod:`~prsa_cli.planners.planner_policy` -- both as a ``NavigationPolicy`` (``reset(env)``,
+  ``act(obs, env)``, :mod:`prsa_cli.env.policy`).
 
 Importing this package stays light: numba kernels load only when a planner is built.
 """
@@ -18,14 +19,14 @@ from typing import TYPE_CHECKING
 from prsa_cli.planners.config import APFConfig, MoveBaseConfig, PlannerConfig, parse_planner_config
 
 if TYPE_CHECKING:
-    from prsa_cli.planners.policies import APFPolicy, MoveBasePolicy
+    from prsa_cli.planners.planner_policy import APFPolicy, MoveBasePolicy
 
 __all__ = ["APFConfig", "MoveBaseConfig", "PlannerConfig", "make_planner", "parse_planner_config"]
 
 
 def make_planner(config: PlannerConfig) -> APFPolicy | MoveBasePolicy:
     """The navigation policy for a planner config (``kind = "apf"`` or ``"movebase"``)."""
-    from prsa_cli.planners.policies import APFPolicy, MoveBasePolicy
+    from prsa_cli.planners.planner_policy import APFPolicy, MoveBasePolicy
 
     if isinstance(config, APFConfig):
         return APFPolicy(config)

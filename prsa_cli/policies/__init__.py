@@ -130,14 +130,15 @@ def policy_file_of_run(run_id: str, path: Path) -> tuple[RunSpec, str]:
     returns the run's spec and its origin id (the id it had where it was trained)."""
     from prsa_cli.agents import checkpoint as ckpt
     from prsa_cli.agents.policy_file import write_policy_file
-    from prsa_cli.experiments.evaluation import MODEL_ARTIFACT
     from prsa_cli.experiments.spec import load_run_spec
-    from prsa_cli.tracking import runs as tags
+    from prsa_cli.tracking import runs
+    from prsa_cli.tracking.records import TrainRun
     from prsa_cli.tracking.store import Store
+    from prsa_cli.tracking.tags import MODEL_ARTIFACT
 
     store = Store.open(create=False)
-    run = tags.get_run(store, run_id)
-    if not tags.is_complete(store, run) or run.data.tags.get(tags.RUN_TYPE) != "train":
+    run = runs.get_run(store, run_id)
+    if not isinstance(run, TrainRun) or not run.complete:
         raise NotFoundError(
             f"run {run_id} is not a finished training run with a final policy (see prsa runs)."
         )
@@ -147,12 +148,12 @@ def policy_file_of_run(run_id: str, path: Path) -> tuple[RunSpec, str]:
     run_spec = load_run_spec(spec_path.read_text(encoding="utf-8"), f"run {run_id}: spec.json")
     from gymnasium import spaces
 
-    from prsa_cli.experiments.evaluation import make_env
+    from prsa_cli.evaluation.episodes import make_env
 
     env = make_env(run_spec.configuration, run_spec.configuration.env.world.ref)
     box = env.action_space
     assert isinstance(box, spaces.Box)
-    origin = run.data.tags.get(tags.BUNDLE_ORIGIN, run.info.run_id)
+    origin = run.origin
     write_policy_file(
         path,
         ckpt.policy_only(ckpt.load_checkpoint(model)),
@@ -167,7 +168,7 @@ def policy_file_of_run(run_id: str, path: Path) -> tuple[RunSpec, str]:
 
 def evaluate_sr(policy: PolicyFile, label: str, console: Console | None = None) -> float:
     """SR of ``policy`` on scenario ``label``'s fixed tasks (its spec's episodes and task seed)."""
-    from prsa_cli.experiments.model_eval import evaluate_policy_file
+    from prsa_cli.evaluation.policy_file import evaluate_policy_file
 
     result = evaluate_policy_file(policy, envs=label, console=console)
     return float(result.per_env[label]["SR"])

@@ -27,7 +27,8 @@ from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 
-from prsa_cli.experiments.tables import METRICS, EvalSet, collect_eval_sets, metric_value
+from prsa_cli.evaluation.metrics import METRICS, metric_value
+from prsa_cli.reporting.eval_sets import EvalSet, collect_eval_sets
 
 if TYPE_CHECKING:
     from prsa_cli.tracking.store import Store

@@ -13,11 +13,11 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
-from prsa_cli.tracking import runs as tags
+from prsa_cli.tracking import runs, tags
+from prsa_cli.tracking.records import RunRecord
+from prsa_cli.tracking.tags import Mode, RunStatus, RunType
 
 if TYPE_CHECKING:
-    from mlflow.entities import Run
-
     from prsa_cli.tracking.store import Store
 
 
@@ -47,37 +47,36 @@ class ConfigurationCost:
         }
 
 
-def _duration_s(run: Run) -> float | None:
-    if run.info.status != "FINISHED" or not run.info.end_time:
+def _duration_s(run: RunRecord) -> float | None:
+    if run.status != RunStatus.FINISHED or not run.end_ms:
         return None
-    return float(run.info.end_time - run.info.start_time) / 1000.0
+    return float(run.end_ms - run.start_ms) / 1000.0
 
 
 def costs(store: Store, experiments: Sequence[str] | None = None) -> list[ConfigurationCost]:
     """One row per (experiment, configuration), in first-run order."""
-    everything = tags.all_runs(store, experiments=list(experiments) if experiments else None)
+    everything = runs.all_runs(store, experiments=list(experiments) if experiments else None)
     rows: dict[tuple[str, str], ConfigurationCost] = {}
-    for run in sorted(everything, key=lambda r: r.info.start_time):
-        t = run.data.tags
-        kind = t.get(tags.RUN_TYPE)
-        if kind not in ("train", "eval"):
+    for run in sorted(everything, key=lambda r: r.start_ms):
+        kind = run.run_type
+        if kind not in (RunType.TRAIN, RunType.EVAL):
             continue
-        key = (t.get(tags.EXPERIMENT, ""), t.get(tags.CONFIGURATION, ""))
+        key = (run.experiment, run.configuration)
         row = rows.setdefault(key, ConfigurationCost(*key))
         seconds = _duration_s(run)
-        if seconds is None:
+        if seconds is None or run.end_ms is None:
             continue
-        row.first_start = min(row.first_start or run.info.start_time / 1000, run.info.start_time / 1000)
-        row.last_end = max(row.last_end or 0.0, run.info.end_time / 1000)
-        if kind == "eval":
+        row.first_start = min(row.first_start or run.start_ms / 1000, run.start_ms / 1000)
+        row.last_end = max(row.last_end or 0.0, run.end_ms / 1000)
+        if kind == RunType.EVAL:
             row.evaluations += 1
             row.eval_s += seconds
-        elif t.get(tags.MODE) == "reused":
+        elif run.mode == Mode.REUSED:
             row.reused += 1
-        elif t.get(tags.MODE) == "trained":
+        elif run.mode == Mode.TRAINED:
             row.trained += 1
             row.train_s += seconds
-            row.train_cpu_s += seconds * int(t.get(tags.THREADS, "1") or 1)
+            row.train_cpu_s += seconds * int(run.tags.get(tags.THREADS, "1") or 1)
     return list(rows.values())
 
 

@@ -1,8 +1,8 @@
 """Tables of the paper, built only from tracked runs.
 
 ``prsa table N`` reads the per-episode records that ``prsa eval`` logged (artifact
-``records/<env>.json`` of each evaluation run), recomputes every metric with
-:mod:`prsa_cli.env.metrics`, and aggregates over seeds (:mod:`.stats`): mean ± std
+``records/<env>.json`` of each evaluation run, :mod:`.eval_sets`), recomputes every metric
+(:mod:`prsa_cli.evaluation.metrics`), and aggregates over seeds (:mod:`.statistics`): mean ± std
 of the per-seed values, and the IQM with a stratified-bootstrap CI. The layout (which
 metrics, one row per env or envs pooled) comes from the experiment's ``report``
 table; no number is ever typed in.
@@ -16,49 +16,26 @@ import csv
 import io
 import json
 import math
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from prsa_cli.env import metrics as m
-from prsa_cli.env.metrics import EpisodeRecord
 from prsa_cli.errors import NotFoundError
+from prsa_cli.evaluation.metrics import METRICS, metric_value
 from prsa_cli.experiments.spec import ReportSpec
-from prsa_cli.experiments.stats import Summary, summarize
 from prsa_cli.fileio import atomic_write
-from prsa_cli.tracking import runs as tags
+from prsa_cli.reporting.eval_sets import EvalSet, collect_eval_sets, report_of
+from prsa_cli.reporting.statistics import Summary, summarize
+from prsa_cli.tracking.runs import latest_train_runs
 
 if TYPE_CHECKING:
-    from mlflow.entities import Run
     from rich.table import Table as RichTable
 
     from prsa_cli.tracking.store import Store
 
-
-@dataclass(frozen=True)
-class MetricDef:
-    fn: Callable[[Sequence[EpisodeRecord]], float]
-    rate: bool  # shown in percent
-    higher_is_better: bool
-    unit: str = ""
-
-    def display(self, value: float) -> float:
-        return value * 100.0 if self.rate else value
-
-
-METRICS: dict[str, MetricDef] = {
-    "SR": MetricDef(m.success_rate, True, True, "%"),
-    "CR": MetricDef(m.collision_rate, True, False, "%"),
-    "LR": MetricDef(m.lost_rate, True, False, "%"),
-    "MNR": MetricDef(m.mean_navigation_risk, False, False),
-    "MNS": MetricDef(m.mean_navigation_score, False, True),
-    "R_Ae": MetricDef(m.mean_average_extrinsic_reward, False, True),
-    "MND": MetricDef(m.mean_navigation_distance, False, False, "m"),
-    "MNT": MetricDef(m.mean_navigation_time, False, False, "s"),
-}
 
 # ``prsa table N``: the paper's numbering → the experiment declared in experiments.toml
 TABLE_EXPERIMENTS = {
@@ -72,26 +49,6 @@ TABLE_EXPERIMENTS = {
     "11": "fig11",
     "12": "fig12",
 }
-
-
-def metric_value(name: str, records: Sequence[EpisodeRecord]) -> float:
-    """Metric ``name`` of ``records`` in display units (rates in %)."""
-    definition = METRICS[name]
-    return definition.display(definition.fn(records))
-
-
-@dataclass(frozen=True)
-class EvalSet:
-    """The records of one (configuration, seed, env) evaluation, with where they came from."""
-
-    configuration: str
-    label: str
-    order: int
-    seed: int
-    env: str
-    records: tuple[EpisodeRecord, ...]
-    train_run: str
-    eval_run: str
 
 
 @dataclass
@@ -311,102 +268,6 @@ def build_table(sets: Sequence[EvalSet], report: ReportSpec, *, title: str, expe
             if present:
                 rows.append(TableRow(label, group[0] if report.per_env else "all", cells, present))
     return Table(title, experiment, list(report.metrics), report.per_env, report.ci, rows, envs, list(sets))
-
-
-# =========================================================================== MLflow
-def latest_train_runs(store: Store, experiment: str) -> list[Run]:
-    """The newest FINISHED training run of each (configuration, seed) in ``experiment``."""
-    found = store.experiment(experiment)
-    if found is None:
-        raise NotFoundError(
-            f"no MLflow experiment '{experiment}' in {store.uri}. Fix: train it first "
-            f"(prsa train experiments.toml --exp {experiment}), or check MLFLOW_TRACKING_URI."
-        )
-    runs = tags.all_runs(store, run_type="train", experiments=[experiment])
-    best: dict[tuple[str, str], Run] = {}
-    for run in runs:  # newest first
-        if run.info.status != "FINISHED":
-            continue
-        key = (run.data.tags.get(tags.CONFIGURATION, ""), run.data.tags.get(tags.SEED, ""))
-        best.setdefault(key, run)
-    return list(best.values())
-
-
-def row_position(run: Run, positions: Mapping[str, int] | None = None) -> int:
-    """Where a training run's configuration goes in a table: its place in the spec when the spec
-    is known (``positions``), else the ``prsa.config_index`` it was trained with."""
-    t = run.data.tags
-    logged = int(t.get(tags.CONFIG_INDEX, "0") or 0)
-    if not positions:
-        return logged
-    return positions.get(t.get(tags.CONFIGURATION, ""), len(positions) + logged)
-
-
-def collect_eval_sets(
-    store: Store, experiment: str, positions: Mapping[str, int] | None = None
-) -> tuple[list[EvalSet], list[Run]]:
-    """Every (configuration, seed, env) record set of the latest evaluations in ``experiment``.
-
-    For each training run the newest FINISHED evaluation run that covers an env wins; only
-    evaluations of the deployment its configuration declares count (an evaluation with
-    ``prsa eval --shield on`` of a plain configuration stays out of its table).
-    Returns the sets and the training runs that had no evaluation at all, ordered by
-    :func:`row_position`.
-    """
-    trains = latest_train_runs(store, experiment)
-    evals = tags.all_runs(store, run_type="eval", experiments=[experiment])
-    sets: list[EvalSet] = []
-    missing: list[Run] = []
-    for run in trains:
-        rid = run.info.run_id
-        mine = tags.deployed_evaluations(run, evals)
-        covered: set[str] = set()
-        for ev in mine:  # newest first
-            for env in json.loads(ev.data.tags.get(tags.ENVS, "[]")):
-                if env in covered:
-                    continue
-                path = store.fetch_artifact(ev, f"records/{_safe(env)}.json")
-                if path is None:
-                    continue
-                covered.add(env)
-                sets.append(
-                    EvalSet(
-                        configuration=run.data.tags.get(tags.CONFIGURATION, ""),
-                        label=run.data.tags.get(tags.LABEL, run.data.tags.get(tags.CONFIGURATION, "")),
-                        order=row_position(run, positions),
-                        seed=int(run.data.tags.get(tags.SEED, "0") or 0),
-                        env=env,
-                        records=tuple(m.read_records_json(path)),
-                        train_run=rid,
-                        eval_run=ev.info.run_id,
-                    )
-                )
-        if not covered:
-            missing.append(run)
-    order = {e: i for i, e in enumerate(_spec_env_order(trains))}
-    sets.sort(key=lambda s: (s.order, s.label, s.seed, order.get(s.env, len(order))))
-    return sets, missing
-
-
-def _spec_env_order(trains: Sequence[Run]) -> list[str]:
-    for run in trains:
-        envs = run.data.tags.get(tags.EVAL_ENVS)
-        if envs:
-            return list(json.loads(envs))
-    return []
-
-
-def report_of(trains: Sequence[Run]) -> ReportSpec:
-    """The report layout logged with the newest training run (tag ``prsa.report``)."""
-    for run in sorted(trains, key=lambda r: -r.info.start_time):
-        text = run.data.tags.get(tags.REPORT)
-        if text:
-            return ReportSpec.model_validate_json(text)
-    return ReportSpec()
-
-
-def _safe(name: str) -> str:
-    return "".join(ch if ch.isalnum() or ch in "-_.@" else "_" for ch in name)
 
 
 @dataclass(frozen=True)

@@ -1,4 +1,4 @@
-"""The MLflow run layout of prsa, run lookup, and liveness ("stale" runs).
+"""The MLflow run layout of prsa, and every query of it. Queries return typed records.
 
 Layout: one MLflow experiment per paper experiment; in it, a parent run per
 configuration (``prsa.run_type = config``), a child run per seed
@@ -20,93 +20,87 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 from prsa_cli.errors import NotFoundError
+from prsa_cli.tracking import tags as t
+from prsa_cli.tracking.filters import tag_equals
 from prsa_cli.tracking.logger import HEARTBEAT_TAG
 from prsa_cli.tracking.provenance import hostname, process_alive
+from prsa_cli.tracking.records import EvalRun, RunRecord, TrainRun, record_of
+from prsa_cli.tracking.tags import Mode, RunStatus, RunType
 
 if TYPE_CHECKING:
     from mlflow.entities import Run
 
     from prsa_cli.tracking.store import Store
 
-# tag keys
-RUN_TYPE = "prsa.run_type"  # config | train | eval
-EXPERIMENT = "prsa.experiment"
-CONFIGURATION = "prsa.configuration"
-SEED = "prsa.seed"
-SPEC_HASH = "prsa.spec_hash"
-CONFIG_HASH = "prsa.config_hash"
-ALGORITHM = "prsa.algorithm"
-MODE = "prsa.mode"  # trained | evaluation-only | reused
-EVAL_VARIANT = (
-    "prsa.eval_variant"  # an evaluation with the shield and/or map guidance: 'shield', 'guide', ...
-)
-POLICY_FROM = "prsa.policy_from"  # a reused run: the training run whose policy and curves it took
-POLICY_SHA = "prsa.policy_sha256"  # a shipped-policy run (prsa eval --model --log): its policy file
-SOURCE_RUN = "prsa.source_run"  # eval run -> the train run it evaluated
-ENVS = "prsa.envs"  # eval run: comma-separated env labels
-HOST = "prsa.host"
-PID = "prsa.pid"
-PID_START = "prsa.pid_start"
-STEP = "prsa.step"
-CHECKPOINT = "prsa.checkpoint"  # local path of the latest checkpoint
-LABEL = "prsa.label"  # the configuration's display label (tables, figures)
-CONFIG_INDEX = "prsa.config_index"  # its position in the experiment (table row order)
-REPORT = "prsa.report"  # the experiment's report spec, as JSON
-EVAL_ENVS = "prsa.eval_envs"  # JSON list of the evaluation scenario labels
-GIT_COMMIT = "prsa.git_commit"
-GIT_DIRTY = "prsa.git_dirty"
-THREADS = "prsa.threads"
-VERSIONS = "prsa.versions"  # JSON {package: version}
-RESUMES = "prsa.resumes"  # how many times the run was resumed
-CHECKPOINT_STEP = "prsa.checkpoint_step"
-LAST_EVAL_SR = "prsa.last_eval_sr"  # SR of the latest periodic evaluation
-STOPPED_BY = "prsa.stopped_by"  # signals that stopped a run (KILLED: resumable)
-ERROR = "prsa.error"
-SWEEP_WORKER_DIED = "prsa.sweep.worker_died"  # on a run whose worker died: why
-SWEEP_ATTEMPTS = "prsa.sweep.attempts"  # on a sweep's run: attempts it took
-SWEEP_SUPERSEDED = "prsa.sweep.superseded"  # on a run that could not resume: why, and by which run
-BUNDLE_ORIGIN = "prsa.bundle.origin_run"  # an imported run: its id where it was first recorded
-BUNDLE_SOURCE = "prsa.bundle.source"  # an imported run: the bundle file and its sha256
-PARENT = "mlflow.parentRunId"
-RUN_NAME = "mlflow.runName"
-
-STALE_AFTER_ENV = "PRSA_STALE_AFTER_S"
-MODEL_ARTIFACT = "model/final.pt"  # the final policy: uploaded last, so also the "done" marker
-ATTEMPT_CLOCK_SLACK_S = 5.0  # [s] a run started this much before its attempt still belongs to it
-
 
 def stale_after_s() -> float:
     try:
-        return float(os.environ.get(STALE_AFTER_ENV, "90"))
+        return float(os.environ.get(t.STALE_AFTER_ENV, "90"))
     except ValueError:
         return 90.0
 
 
-def display_status(run: Run, now: float | None = None) -> str:
+def display_status(run: RunRecord, now: float | None = None) -> RunStatus:
     """MLflow's status, except that a RUNNING run with no live process reads ``stale``."""
-    status = str(run.info.status)
-    if status != "RUNNING":
-        return status
-    tags = run.data.tags
-    if tags.get(HOST) == hostname() and tags.get(PID, "").isdigit():
-        return "RUNNING" if process_alive(int(tags[PID]), tags.get(PID_START)) else "stale"
-    beat = tags.get(HEARTBEAT_TAG)
+    if run.status != RunStatus.RUNNING:
+        return run.status
+    if run.host == hostname() and run.pid.isdigit():
+        alive = process_alive(int(run.pid), run.tags.get(t.PID_START))
+        return RunStatus.RUNNING if alive else RunStatus.STALE
+    beat = run.tags.get(HEARTBEAT_TAG)
     try:
-        last = float(beat) if beat else run.info.start_time / 1000.0
+        last = float(beat) if beat else run.started_s
     except ValueError:
-        last = run.info.start_time / 1000.0
-    return "stale" if (now or time.time()) - last > stale_after_s() else "RUNNING"
+        last = run.started_s
+    return RunStatus.STALE if (now or time.time()) - last > stale_after_s() else RunStatus.RUNNING
 
 
-def get_run(store: Store, run_id: str) -> Run:
+def is_complete(store: Store, run: Run | RunRecord) -> bool:
+    """FINISHED with its final policy logged (the runner uploads it last, just before it marks
+    the run FINISHED); an evaluation-only run (a planner) has no policy and needs none."""
+    status = run.status if isinstance(run, RunRecord) else run.info.status
+    if status != RunStatus.FINISHED:
+        return False
+    mode = run.mode if isinstance(run, RunRecord) else run.data.tags.get(t.MODE)
+    if mode == Mode.EVALUATION_ONLY:
+        return True
+    return t.MODEL_ARTIFACT in store.list_artifacts(run, t.MODEL_ARTIFACT.rsplit("/", 1)[0])
+
+
+def _record(store: Store, run: Run) -> RunRecord:
+    """The record of ``run``; a training run's completeness is looked up (one folder listing)."""
+    if run.data.tags.get(t.RUN_TYPE) == RunType.TRAIN:
+        return record_of(run, complete=is_complete(store, run))
+    return record_of(run)
+
+
+def _search(store: Store, experiment_ids: list[str], filter_string: str, limit: int = 1000) -> list[Run]:
+    """Every run matching ``filter_string``, newest first, over all result pages."""
+    runs: list[Run] = []
+    token: str | None = None
+    while True:
+        page = store.client.search_runs(
+            experiment_ids,
+            filter_string=filter_string,
+            max_results=min(limit, 1000),
+            order_by=["attributes.start_time DESC"],
+            page_token=token,
+        )
+        runs.extend(page)
+        token = page.token
+        if not token or len(runs) >= limit:
+            return runs[:limit]
+
+
+def get_run(store: Store, run_id: str) -> RunRecord:
     """The run with id ``run_id`` (a unique prefix of at least 6 characters also works)."""
     run_id = run_id.strip()
     try:
-        return store.client.get_run(run_id)
+        return _record(store, store.client.get_run(run_id))
     except Exception:  # MlflowException(RESOURCE_DOES_NOT_EXIST) or a malformed id
         pass
     if len(run_id) >= 6:
-        matches = [r for r in all_runs(store) if r.info.run_id.startswith(run_id)]
+        matches = [r for r in all_runs(store) if r.run_id.startswith(run_id)]
         if len(matches) == 1:
             return matches[0]
         if len(matches) > 1:
@@ -120,28 +114,27 @@ def get_run(store: Store, run_id: str) -> Run:
     )
 
 
-def all_runs(store: Store, run_type: str | None = None, experiments: list[str] | None = None) -> list[Run]:
+def all_runs(
+    store: Store, run_type: RunType | None = None, experiments: list[str] | None = None
+) -> list[RunRecord]:
     """Every prsa run (of the named experiments, if given), newest first."""
     exps = store.prsa_experiments()
     if experiments is not None:
         exps = [e for e in exps if e.name in experiments]
     if not exps:
         return []
-    filt = f"tags.`{RUN_TYPE}` = '{run_type}'" if run_type else ""
-    runs: list[Run] = []
-    token: str | None = None
-    while True:
-        page = store.client.search_runs(
-            [e.experiment_id for e in exps],
-            filter_string=filt,
-            max_results=1000,
-            order_by=["attributes.start_time DESC"],
-            page_token=token,
-        )
-        runs.extend(page)
-        token = page.token
-        if not token:
-            return runs
+    filt = tag_equals(t.RUN_TYPE, run_type) if run_type else ""
+    return [_record(store, r) for r in _search(store, [e.experiment_id for e in exps], filt, 10**9)]
+
+
+def train_runs(store: Store, experiments: list[str] | None = None) -> list[TrainRun]:
+    """Every training run (of the named experiments, if given), newest first."""
+    return [r for r in all_runs(store, RunType.TRAIN, experiments) if isinstance(r, TrainRun)]
+
+
+def eval_runs(store: Store, experiments: list[str] | None = None) -> list[EvalRun]:
+    """Every evaluation run (of the named experiments, if given), newest first."""
+    return [r for r in all_runs(store, RunType.EVAL, experiments) if isinstance(r, EvalRun)]
 
 
 @dataclass(frozen=True)
@@ -180,54 +173,110 @@ class RunRow:
         }
 
 
-def deployed_evaluations(train: Run, evals: Iterable[Run]) -> list[Run]:
-    """The FINISHED evaluations of training run ``train`` in the deployment its configuration
-    declares (shield / guidance: an evaluation with ``prsa eval --shield on`` of a plain
-    configuration is not one of them), newest first: what a table reads, env by env."""
-    rid, variant = train.info.run_id, train.data.tags.get(EVAL_VARIANT, "")
-    mine = [
-        e
-        for e in evals
-        if e.data.tags.get(SOURCE_RUN) == rid
-        and e.info.status == "FINISHED"
-        and e.data.tags.get(EVAL_VARIANT, "") == variant
-    ]
-    return sorted(mine, key=lambda r: (-r.info.start_time, r.info.run_id))
-
-
-def run_row(run: Run, now: float | None = None) -> RunRow:
-    tags = run.data.tags
-    step = tags.get(STEP)
+def run_row(run: RunRecord, now: float | None = None) -> RunRow:
+    step = run.tags.get(t.STEP)
     return RunRow(
-        run_id=run.info.run_id,
-        status=display_status(run, now),
-        experiment=tags.get(EXPERIMENT, ""),
-        configuration=tags.get(CONFIGURATION, ""),
-        seed=tags.get(SEED, ""),
-        run_type=tags.get(RUN_TYPE, ""),
-        mode=tags.get(MODE, ""),
-        spec_hash=tags.get(SPEC_HASH, tags.get(CONFIG_HASH, "")),
+        run_id=run.run_id,
+        status=str(display_status(run, now)),
+        experiment=run.experiment,
+        configuration=run.configuration,
+        seed=run.seed_text,
+        run_type=run.run_type,
+        mode=run.mode,
+        spec_hash=run.tags.get(t.SPEC_HASH, run.tags.get(t.CONFIG_HASH, "")),
         step=int(step) if step and step.isdigit() else None,
-        started=run.info.start_time / 1000.0,
-        duration_s=(run.info.end_time - run.info.start_time) / 1000.0 if run.info.end_time else None,
-        metrics=dict(run.data.metrics),
-        parent=tags.get(PARENT),
+        started=run.started_s,
+        duration_s=run.duration_s,
+        metrics=dict(run.metrics),
+        parent=run.parent,
     )
 
 
 # ---- one definition of each run fact -------------------------------------------------------
 
 
-def training_runs(store: Store, experiment_id: str, spec_hash: str) -> list[Run]:
+def deployed_evaluations(train: TrainRun, evals: Iterable[EvalRun]) -> list[EvalRun]:
+    """The FINISHED evaluations of training run ``train`` in the deployment its configuration
+    declares (shield / guidance: an evaluation with ``prsa eval --shield on`` of a plain
+    configuration is not one of them), newest first: what a table reads, env by env."""
+    mine = [
+        e
+        for e in evals
+        if e.source_run == train.run_id and e.finished and e.eval_variant == train.eval_variant
+    ]
+    return sorted(mine, key=lambda r: (-r.started_s, r.run_id))
+
+
+def training_runs(store: Store, experiment_id: str, spec_hash: str) -> list[TrainRun]:
     """The training runs of one spec hash (one configuration at one seed), newest first."""
-    return list(
-        store.client.search_runs(
-            [experiment_id],
-            filter_string=f"tags.`{SPEC_HASH}` = '{spec_hash}' and tags.`{RUN_TYPE}` = 'train'",
-            order_by=["attributes.start_time DESC"],
-            max_results=1000,
-        )
+    filt = f"{tag_equals(t.SPEC_HASH, spec_hash)} and {tag_equals(t.RUN_TYPE, RunType.TRAIN)}"
+    return [
+        r
+        for r in (_record(store, x) for x in _search(store, [experiment_id], filt))
+        if isinstance(r, TrainRun)
+    ]
+
+
+def training_runs_of(store: Store, experiment_id: str, configuration: str, seed: int) -> list[TrainRun]:
+    """The training runs of one configuration at one seed (any spec hash), newest first."""
+    filt = (
+        f"{tag_equals(t.RUN_TYPE, RunType.TRAIN)} and {tag_equals(t.CONFIGURATION, configuration)} "
+        f"and {tag_equals(t.SEED, str(seed))}"
     )
+    return [
+        r
+        for r in (_record(store, x) for x in _search(store, [experiment_id], filt))
+        if isinstance(r, TrainRun)
+    ]
+
+
+def complete_training_run(store: Store, experiment_id: str, spec_hash: str) -> TrainRun | None:
+    """The newest complete training run of a spec hash: what `prsa train` and `prsa sweep` skip."""
+    return next((r for r in training_runs(store, experiment_id, spec_hash) if r.complete), None)
+
+
+def unfinished_training_runs(store: Store, experiment_id: str, spec_hash: str) -> list[TrainRun]:
+    """The training runs of a spec hash that did not finish (a sweep resumes the newest)."""
+    return [r for r in training_runs(store, experiment_id, spec_hash) if not r.finished]
+
+
+def latest_train_runs(store: Store, experiment: str) -> list[TrainRun]:
+    """The newest complete training run of each (configuration, seed) in ``experiment``."""
+    if store.experiment(experiment) is None:
+        raise NotFoundError(
+            f"no MLflow experiment '{experiment}' in {store.uri}. Fix: train it first "
+            f"(prsa train experiments.toml --exp {experiment}), or check MLFLOW_TRACKING_URI."
+        )
+    best: dict[tuple[str, str], TrainRun] = {}
+    for run in train_runs(store, [experiment]):  # newest first
+        if run.complete:
+            best.setdefault((run.configuration, run.seed_text), run)
+    return list(best.values())
+
+
+def complete_children(store: Store, config_run_id: str) -> list[TrainRun]:
+    """The complete training runs under a configuration run, newest first."""
+    return [r for r in train_runs(store) if r.parent == config_run_id and r.complete]
+
+
+def config_run(store: Store, experiment_id: str, config_hash: str) -> str | None:
+    """The id of the configuration run with ``config_hash``, if one exists."""
+    filt = f"{tag_equals(t.RUN_TYPE, RunType.CONFIG)} and {tag_equals(t.CONFIG_HASH, config_hash)}"
+    found = _search(store, [experiment_id], filt, limit=1)
+    return str(found[0].info.run_id) if found else None
+
+
+def shipped_policy_run(store: Store, experiment_id: str, policy_sha: str) -> str | None:
+    """The id of the run that records a shipped policy file (by its sha256), if one exists."""
+    filt = f"{tag_equals(t.POLICY_SHA, policy_sha)} and {tag_equals(t.RUN_TYPE, RunType.TRAIN)}"
+    found = _search(store, [experiment_id], filt, limit=1)
+    return str(found[0].info.run_id) if found else None
+
+
+def metric_history(store: Store, run_id: str, key: str) -> list[tuple[int, int, float]]:
+    """Every point of metric ``key``: (step, timestamp [ms], value), in step order."""
+    points = sorted(store.client.get_metric_history(run_id, key), key=lambda p: (p.step, p.timestamp))
+    return [(int(p.step), int(p.timestamp), float(p.value)) for p in points]
 
 
 def span_children(store: Store, run_id: str) -> None:
@@ -241,71 +290,43 @@ def span_children(store: Store, run_id: str) -> None:
     try:
         run = store.client.get_run(run_id)
         top = run
-        while top.data.tags.get(RUN_TYPE) != "config" and top.data.tags.get(PARENT):
-            top = store.client.get_run(top.data.tags[PARENT])
-        if top.data.tags.get(RUN_TYPE) != "config":
+        while top.data.tags.get(t.RUN_TYPE) != RunType.CONFIG and top.data.tags.get(t.PARENT):
+            top = store.client.get_run(top.data.tags[t.PARENT])
+        if top.data.tags.get(t.RUN_TYPE) != RunType.CONFIG:
             return
         exp = [top.info.experiment_id]
-        seeds = store.client.search_runs(
-            exp, filter_string=f"tags.`{PARENT}` = '{top.info.run_id}'", max_results=1000
-        )
+        seeds = _search(store, exp, tag_equals(t.PARENT, top.info.run_id))
         ends = [r.info.end_time for r in seeds if r.info.end_time]
         for seed_run in seeds:
-            below = store.client.search_runs(
-                exp, filter_string=f"tags.`{PARENT}` = '{seed_run.info.run_id}'", max_results=1000
-            )
+            below = _search(store, exp, tag_equals(t.PARENT, seed_run.info.run_id))
             ends += [r.info.end_time for r in below if r.info.end_time]
         if ends and (top.info.end_time or 0) < max(ends):
-            store.client.set_terminated(top.info.run_id, "FINISHED", end_time=max(ends))
+            store.client.set_terminated(top.info.run_id, RunStatus.FINISHED, end_time=max(ends))
     except Exception:  # bookkeeping for the UI only: never fail a run over it
         return
 
 
-def training_runs_of(store: Store, experiment_id: str, configuration: str, seed: int) -> list[Run]:
-    """The training runs of one configuration at one seed (any spec hash), newest first."""
-    return list(
-        store.client.search_runs(
-            [experiment_id],
-            filter_string=f"tags.`{RUN_TYPE}` = 'train' and tags.`{CONFIGURATION}` = '{configuration}' "
-            f"and tags.`{SEED}` = '{seed}'",
-            order_by=["attributes.start_time DESC"],
-            max_results=1000,
-        )
-    )
-
-
-def is_complete(store: Store, run: Run) -> bool:
-    """FINISHED with its final policy logged (the runner uploads it last, just before it marks
-    the run FINISHED); an evaluation-only run (a planner) has no policy and needs none."""
-    if run.info.status != "FINISHED":
-        return False
-    if run.data.tags.get(MODE) == "evaluation-only":
-        return True
-    return MODEL_ARTIFACT in store.list_artifacts(run, MODEL_ARTIFACT.rsplit("/", 1)[0])
-
-
-def complete_training_run(store: Store, experiment_id: str, spec_hash: str) -> Run | None:
-    """The newest complete training run of a spec hash: what `prsa train` and `prsa sweep` skip."""
-    return next((r for r in training_runs(store, experiment_id, spec_hash) if is_complete(store, r)), None)
-
-
-def belongs_to_attempt(run: Run, resumed_run_id: str | None, attempt_started_at: float) -> bool:
+def belongs_to_attempt(run: RunRecord, resumed_run_id: str | None, attempt_started_at: float) -> bool:
     """Whether ``run`` is an attempt's own: the run it resumed, or one it created (started no
     earlier than the attempt, give or take the store's clock: ``ATTEMPT_CLOCK_SLACK_S``)."""
-    if run.info.run_id == resumed_run_id:
+    if run.run_id == resumed_run_id:
         return True
-    return bool(run.info.start_time / 1000.0 >= attempt_started_at - ATTEMPT_CLOCK_SLACK_S)
+    return bool(run.started_s >= attempt_started_at - t.ATTEMPT_CLOCK_SLACK_S)
 
 
-@dataclass(frozen=True)
-class RunProgress:
-    """What a training run's tags say of its progress."""
+def running_training_runs(store: Store, experiment_id: str) -> list[TrainRun]:
+    """The training runs MLflow has as RUNNING (live or stale), newest first."""
+    filt = f"{tag_equals(t.RUN_TYPE, RunType.TRAIN)} and attributes.status = '{RunStatus.RUNNING}'"
+    return [
+        r for r in (record_of(x) for x in _search(store, [experiment_id], filt)) if isinstance(r, TrainRun)
+    ]
 
-    step: int  # env steps done
-    last_sr: float | None  # SR of the latest periodic evaluation
 
-
-def run_progress(run: Run) -> RunProgress:
-    step = run.data.tags.get(STEP, "0")
-    sr = run.data.tags.get(LAST_EVAL_SR)
-    return RunProgress(int(step) if step.isdigit() else 0, float(sr) if sr else None)
+def finished_evaluation_of(store: Store, experiment_id: str, run_id: str) -> str | None:
+    """The id of the newest FINISHED ``prsa eval`` run of training run ``run_id``, if any."""
+    filt = (
+        f"{tag_equals(t.SOURCE_RUN, run_id)} and {tag_equals(t.RUN_TYPE, RunType.EVAL)} "
+        f"and attributes.status = '{RunStatus.FINISHED}'"
+    )
+    found = _search(store, [experiment_id], filt, limit=1)
+    return str(found[0].info.run_id) if found else None

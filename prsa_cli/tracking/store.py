@@ -36,6 +36,8 @@ if TYPE_CHECKING:
     from mlflow.entities import Experiment, Run
     from mlflow.tracking import MlflowClient
 
+    from prsa_cli.tracking.records import RunRecord
+
 RUNS_DIR_ENV = "PRSA_RUNS_DIR"
 TRACKING_URI_ENV = "MLFLOW_TRACKING_URI"
 ARTIFACT_REL_TAG = "prsa.artifact_location_rel"
@@ -199,22 +201,22 @@ class Store:
         return [e for e in self.client.search_experiments() if PRSA_EXPERIMENT_TAG in e.tags]
 
     # ------------------------------------------------------------------ artifacts
-    def artifact_dir(self, run: Run) -> Path | None:
+    def artifact_dir(self, run: Run | RunRecord) -> Path | None:
         """Local folder of a run's artifacts, or ``None`` when they live on a server."""
-        uri = run.info.artifact_uri or ""
+        run_id, experiment_id, uri = _identity(run)
         parsed = urlparse(uri)
         if parsed.scheme not in ("", "file"):
             return None
         path = Path(unquote(parsed.path))
         if path.exists():
             return path
-        experiment = self.client.get_experiment(run.info.experiment_id)
+        experiment = self.client.get_experiment(experiment_id)
         rel = str(experiment.tags.get(ARTIFACT_REL_TAG, ""))
         if rel:  # the project moved: re-anchor on the runs folder
-            return runs_dir() / rel / str(run.info.run_id) / "artifacts"
+            return runs_dir() / rel / run_id / "artifacts"
         return path
 
-    def fetch_artifact(self, run: Run, rel_path: str, cache: Path | None = None) -> Path | None:
+    def fetch_artifact(self, run: Run | RunRecord, rel_path: str, cache: Path | None = None) -> Path | None:
         """A local path to artifact ``rel_path`` of ``run``, downloading it if needed; ``None`` if absent."""
         local = self.artifact_dir(run)
         if local is not None:
@@ -222,11 +224,11 @@ class Store:
             return target if target.exists() else None
         dst = cache or Path(tempfile.mkdtemp(prefix="prsa-artifacts-"))
         try:
-            return Path(str(self.client.download_artifacts(run.info.run_id, rel_path, str(dst))))
+            return Path(str(self.client.download_artifacts(_identity(run)[0], rel_path, str(dst))))
         except Exception:  # absent on the server
             return None
 
-    def list_artifacts(self, run: Run, rel_path: str | None = None) -> list[str]:
+    def list_artifacts(self, run: Run | RunRecord, rel_path: str | None = None) -> list[str]:
         """Paths of the files directly under ``rel_path`` (relative to the artifact root)."""
         local = self.artifact_dir(run)
         if local is not None:
@@ -235,9 +237,18 @@ class Store:
                 return []
             return sorted(str(p.relative_to(local).as_posix()) for p in base.iterdir())
         try:
-            return sorted(f.path for f in self.client.list_artifacts(run.info.run_id, rel_path))
+            return sorted(f.path for f in self.client.list_artifacts(_identity(run)[0], rel_path))
         except Exception:
             return []
+
+
+def _identity(run: Run | RunRecord) -> tuple[str, str, str]:
+    """(run id, experiment id, artifact URI) of an MLflow run or a prsa run record."""
+    from prsa_cli.tracking.records import RunRecord
+
+    if isinstance(run, RunRecord):
+        return run.run_id, run.experiment_id, run.artifact_uri
+    return str(run.info.run_id), str(run.info.experiment_id), str(run.info.artifact_uri or "")
 
 
 def _safe_name(name: str) -> str:

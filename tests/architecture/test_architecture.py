@@ -16,7 +16,7 @@ def test_cycles_finds_a_planted_cycle() -> None:
 def test_no_import_cycle_among_prsa_cli_modules() -> None:
     graph = import_graph()
     assert len(graph) > 80  # the whole package was read
-    assert "prsa_cli.experiments.sweep_jobs" in graph["prsa_cli.experiments.sweep_backends"]
+    assert "prsa_cli.experiments.sweep.jobs" in graph["prsa_cli.experiments.sweep.backends"]
     assert cycles(graph) == []
 
 

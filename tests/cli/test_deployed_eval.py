@@ -72,7 +72,7 @@ def test_shielded_evaluations_are_tagged_and_kept_to_their_configuration(
     with (out / "deployed.csv").open() as fh:
         used = {row["configuration"] for row in csv.DictReader(fh)}
     assert used == {"APF", "APF + shield"}
-    from prsa_cli.experiments.tables import collect_eval_sets
+    from prsa_cli.reporting.eval_sets import collect_eval_sets
     from prsa_cli.tracking.store import Store
 
     sets, _ = collect_eval_sets(Store.open(create=False), "deployed")

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from prsa_cli.experiments.mission import parse_waypoints
+from prsa_cli.evaluation.missions import parse_waypoints
 from tests.cli.conftest import invoke as _invoke
 
 pytestmark = pytest.mark.timeout(600)

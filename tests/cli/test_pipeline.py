@@ -132,11 +132,11 @@ def test_train_eval_table(seeded_store: Path, tiny_spec: Path, tmp_path: Path) -
     assert "train/SR" in ev.data.metrics and "all/SR" in ev.data.metrics
 
     # figures from the same runs
-    from prsa_cli.experiments import figures
+    from prsa_cli.reporting import figures, trajectory_figures
 
     for draw in (
         figures.draw_figure7,
-        figures.draw_figure8,
+        trajectory_figures.draw_figure8,
         figures.draw_figure9,
         figures.draw_figure10,
         figures.draw_figure11,

@@ -134,7 +134,7 @@ def _with_dims(source: Path, target: Path) -> Path:
 
 def test_the_shipped_policies_reload_with_their_measured_success_rate() -> None:
     """Every policy of prsa_cli/policies/shipped scores on `train` what its catalog says."""
-    from prsa_cli.experiments.model_eval import evaluate_policy_file
+    from prsa_cli.evaluation.policy_file import evaluate_policy_file
     from prsa_cli.policies import PACKAGE_DIR, catalog, resolve
 
     entries = catalog(PACKAGE_DIR / "catalog.json")

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from prsa_cli.env.nav_env import MaplessNavEnv, nearest_beams
-from prsa_cli.experiments.evaluation import make_env, run_scenario
+from prsa_cli.evaluation.episodes import make_env, run_scenario
 from prsa_cli.experiments.spec import BuiltinWorld, Scenario, load_experiment
 
 REPO = Path(__file__).resolve().parents[2]

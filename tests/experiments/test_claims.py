@@ -8,8 +8,8 @@ import math
 import pytest
 
 from prsa_cli.env.metrics import EpisodeRecord
-from prsa_cli.experiments import claims as c
-from prsa_cli.experiments.tables import EvalSet
+from prsa_cli.reporting import claims as c
+from prsa_cli.reporting.eval_sets import EvalSet
 
 
 def test_mean_ci_is_the_t_interval() -> None:
@@ -120,7 +120,7 @@ def test_every_paper_number_names_an_experiment_of_experiments_toml() -> None:
 
     from prsa_cli.cli.figure import FIGURES
     from prsa_cli.experiments.spec import experiment_names
-    from prsa_cli.experiments.tables import TABLE_EXPERIMENTS
+    from prsa_cli.reporting.tables import TABLE_EXPERIMENTS
 
     names = set(experiment_names(Path(__file__).resolve().parents[2] / "experiments.toml"))
     assert {str(n) for n in FIGURES if n != 2} <= set(TABLE_EXPERIMENTS)

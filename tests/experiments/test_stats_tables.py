@@ -5,15 +5,15 @@ from __future__ import annotations
 import csv
 import io
 import math
-from typing import Any
 
 import numpy as np
 import pytest
 
 from prsa_cli.env.metrics import EpisodeRecord
 from prsa_cli.experiments.spec import ReportSpec
-from prsa_cli.experiments.stats import bootstrap_iqm_ci, iqm, summarize
-from prsa_cli.experiments.tables import EvalSet, build_table
+from prsa_cli.reporting.eval_sets import EvalSet
+from prsa_cli.reporting.statistics import bootstrap_iqm_ci, iqm, summarize
+from prsa_cli.reporting.tables import build_table
 
 
 def test_iqm_by_hand() -> None:
@@ -135,13 +135,13 @@ def test_table_per_env_and_renderings() -> None:
 
 
 def test_rows_follow_the_spec_not_the_index_a_filtered_sweep_logged() -> None:
-    from types import SimpleNamespace
+    from prsa_cli.reporting.eval_sets import row_position
+    from prsa_cli.tracking.records import TrainRun
+    from prsa_cli.tracking.tags import RunStatus
 
-    from prsa_cli.experiments.tables import row_position
-
-    def run(config: str, logged: int) -> Any:
+    def run(config: str, logged: int) -> TrainRun:
         tags = {"prsa.configuration": config, "prsa.config_index": str(logged)}
-        return SimpleNamespace(data=SimpleNamespace(tags=tags))
+        return TrainRun(config, "0", RunStatus.FINISHED, 0, None, "", tags, {}, complete=True)
 
     # irsac-r3 was trained by `-c irsac-r3 -c sac-r3`: it logged index 0, as sac-r1 did
     runs = [run("sac-r1", 0), run("irsac-r3", 0), run("irsac-r1", 0), run("other", 1)]

@@ -8,16 +8,18 @@ import subprocess
 import sys
 import time
 from pathlib import Path
-from types import SimpleNamespace
 from typing import Any
 
 import pytest
 
 from prsa_cli.errors import NotFoundError
-from prsa_cli.tracking import runs as tags
+from prsa_cli.tracking import runs as run_queries
+from prsa_cli.tracking import tags
 from prsa_cli.tracking.logger import HEARTBEAT_TAG, RunLogger
 from prsa_cli.tracking.provenance import hostname, process_start_ticks
+from prsa_cli.tracking.records import TrainRun
 from prsa_cli.tracking.store import Store, runs_dir, sqlite_path, tracking_uri
+from prsa_cli.tracking.tags import RunStatus
 
 
 @pytest.fixture
@@ -93,10 +95,10 @@ def test_logger_batches_in_the_background() -> None:
     assert client.tags["prsa.step"] == "2499" and HEARTBEAT_TAG in client.tags
 
 
-def _fake_run(status: str, **run_tags: str) -> Any:
-    return SimpleNamespace(
-        info=SimpleNamespace(status=status, start_time=int(time.time() * 1000)),
-        data=SimpleNamespace(tags=run_tags),
+def _fake_run(status: str, **run_tags: str) -> TrainRun:
+    started = int(time.time() * 1000)
+    return TrainRun(
+        "r", "0", RunStatus(status), started, None, "", {"prsa.run_type": "train", **run_tags}, {}
     )
 
 
@@ -106,14 +108,16 @@ def test_stale_detection_same_host() -> None:
         "RUNNING",
         **{tags.HOST: hostname(), tags.PID: me, tags.PID_START: process_start_ticks(os.getpid()) or ""},
     )
-    assert tags.display_status(alive) == "RUNNING"
+    assert run_queries.display_status(alive) == "RUNNING"
     proc = subprocess.Popen([sys.executable, "-c", "pass"])
     proc.wait()
     dead = _fake_run("RUNNING", **{tags.HOST: hostname(), tags.PID: str(proc.pid), tags.PID_START: "1"})
-    assert tags.display_status(dead) == "stale"
+    assert run_queries.display_status(dead) == "stale"
     recycled = _fake_run("RUNNING", **{tags.HOST: hostname(), tags.PID: me, tags.PID_START: "12345"})
-    assert tags.display_status(recycled) == "stale"  # the pid lives, but it is another process
-    assert tags.display_status(_fake_run("KILLED", **{tags.HOST: hostname(), tags.PID: "1"})) == "KILLED"
+    assert run_queries.display_status(recycled) == "stale"  # the pid lives, but it is another process
+    assert (
+        run_queries.display_status(_fake_run("KILLED", **{tags.HOST: hostname(), tags.PID: "1"})) == "KILLED"
+    )
 
 
 def test_stale_detection_other_host_by_heartbeat(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -121,11 +125,11 @@ def test_stale_detection_other_host_by_heartbeat(monkeypatch: pytest.MonkeyPatch
     now = time.time()
     fresh = _fake_run("RUNNING", **{tags.HOST: "elsewhere", HEARTBEAT_TAG: f"{now - 5:.3f}"})
     old = _fake_run("RUNNING", **{tags.HOST: "elsewhere", HEARTBEAT_TAG: f"{now - 300:.3f}"})
-    assert tags.display_status(fresh, now) == "RUNNING"
-    assert tags.display_status(old, now) == "stale"
+    assert run_queries.display_status(fresh, now) == "RUNNING"
+    assert run_queries.display_status(old, now) == "stale"
 
 
 def test_unknown_run_id_is_a_clear_error(runs: Path) -> None:
     store = Store.open(create=True)
     with pytest.raises(NotFoundError, match="no run with id 'deadbeef'"):
-        tags.get_run(store, "deadbeef")
+        run_queries.get_run(store, "deadbeef")

@@ -64,7 +64,7 @@ def test_defaults_round_trip_and_the_bench_sample_counts():
 
 
 def test_make_planner_picks_the_policy_class():
-    from prsa_cli.planners.policies import APFPolicy, MoveBasePolicy
+    from prsa_cli.planners.planner_policy import APFPolicy, MoveBasePolicy
 
     assert isinstance(make_planner(APFConfig()), APFPolicy)
     assert isinstance(make_planner(MoveBaseConfig()), MoveBasePolicy)

@@ -18,7 +18,7 @@ import prsa_cli.simulator.geometry as geometry
 import prsa_cli.simulator.tasks as tasks_mod
 from prsa_cli.planners import make_planner
 from prsa_cli.planners.config import APFConfig, MoveBaseConfig
-from prsa_cli.planners.policies import APFPolicy, MoveBasePolicy
+from prsa_cli.planners.planner_policy import APFPolicy, MoveBasePolicy
 from prsa_cli.planners.rollout import Episode, rollout
 
 MaplessNavEnv = nav_env.MaplessNavEnv

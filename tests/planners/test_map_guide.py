@@ -156,7 +156,7 @@ def test_a_walled_world_is_planned_inside_its_walls() -> None:
     # denv0 is enclosed by walls: a path round the end of a partition must not leave the world
     from prsa_cli.planners.config import MoveBaseConfig
     from prsa_cli.planners.global_planner import plan
-    from prsa_cli.planners.policies import build_movebase
+    from prsa_cli.planners.planner_policy import build_movebase
     from prsa_cli.simulator.catalog import load_world
     from prsa_cli.simulator.robot import RobotConfig
 

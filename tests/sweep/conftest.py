@@ -107,16 +107,24 @@ def histories(store: Any, run_id: str) -> dict[str, dict[int, float]]:
 
 
 def train_runs(store: Any, experiment: str) -> list[Any]:
-    from prsa_cli.tracking.runs import all_runs
-
-    return all_runs(store, run_type="train", experiments=[experiment])
+    """The MLflow runs of ``experiment``'s training runs, newest first (read directly, as a peer
+    of prsa's own queries)."""
+    found = store.client.get_experiment_by_name(experiment)
+    return list(
+        store.client.search_runs(
+            [found.experiment_id],
+            filter_string="tags.`prsa.run_type` = 'train'",
+            order_by=["attributes.start_time DESC"],
+            max_results=1000,
+        )
+    )
 
 
 @pytest.fixture(scope="session")
 def reference(tmp_path_factory: pytest.TempPathFactory) -> dict[str, dict[int, float]]:
     """Metrics of job (r1, seed 0) trained by ``prsa train``'s function in this process."""
-    from prsa_cli.experiments.runner import train_experiment
     from prsa_cli.experiments.spec import load_experiment
+    from prsa_cli.experiments.training import train_experiment
 
     folder = tmp_path_factory.mktemp("reference")
     with pytest.MonkeyPatch.context() as mp:

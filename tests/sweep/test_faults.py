@@ -47,7 +47,7 @@ def env_restore_is_honoured() -> bool:
     import numpy as np
 
     from prsa_cli.env.nav_env import MaplessNavEnv
-    from prsa_cli.experiments.evaluation import make_env
+    from prsa_cli.evaluation.episodes import make_env
     from prsa_cli.experiments.spec import load_experiment
     from prsa_cli.simulator.catalog import load_world
 
@@ -72,12 +72,12 @@ def test_every_metric_up_to_a_checkpoint_is_stored_before_its_file_exists(
     import functools
 
     from prsa_cli.agents import checkpoint as ckpt
-    from prsa_cli.experiments import runner
-    from prsa_cli.experiments.runner import train_experiment
     from prsa_cli.experiments.spec import load_experiment
+    from prsa_cli.experiments.training import train_experiment
+    from prsa_cli.tracking import writes
     from prsa_cli.tracking.logger import RunLogger
 
-    monkeypatch.setattr(runner, "RunLogger", functools.partial(RunLogger, flush_s=1e9))
+    monkeypatch.setattr(writes, "RunLogger", functools.partial(RunLogger, flush_s=1e9))
     stored_at: dict[int, dict[str, dict[int, float]]] = {}
     save = ckpt.save_checkpoint
 
@@ -144,9 +144,9 @@ def test_resume_skips_finished_jobs_and_continues_unfinished_ones(store_dir: Pat
     """Seed 0 is trained first (by `prsa train`'s function); a sweep of seeds 0 and 1 skips it and
     is stopped (as by Ctrl-C) while seed 1 trains; `--resume` continues seed 1's run from its
     checkpoint and leaves seed 0 alone."""
-    from prsa_cli.experiments.runner import train_experiment
     from prsa_cli.experiments.spec import load_experiment
     from prsa_cli.experiments.sweep import SweepOptions, run_sweep
+    from prsa_cli.experiments.training import train_experiment
 
     # Long enough that the stop lands before seed 1 finishes on an idle machine too (the
     # driver notices the stop within its poll period, while a 300-step job can end first).

@@ -9,7 +9,7 @@ from rich.console import Console
 
 from prsa_cli.cli.sweep import live_view
 from prsa_cli.experiments.sweep import JobState, SweepResult
-from prsa_cli.experiments.sweep_jobs import Job
+from prsa_cli.experiments.sweep.jobs import Job
 
 
 def _job(seed: int, resume: str | None) -> JobState:

@@ -379,7 +379,7 @@ def _check_missions(
     spec: ExperimentSpec, file: str, origin_of: OriginOf, broken: set[str]
 ) -> Iterable[SpecProblem]:
     """Every mission waypoint inside its map and clear of obstacles (checked once per route)."""
-    from prsa_cli.experiments.legs import check_waypoints
+    from prsa_cli.evaluation.legs import check_waypoints
     from prsa_cli.simulator.catalog import load_world
 
     checked: set[tuple[str, tuple[tuple[float, float], ...]]] = set()

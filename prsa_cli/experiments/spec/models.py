@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, Literal, get_args
 
 from pydantic import (
     BaseModel,
@@ -24,19 +24,22 @@ from prsa_cli.experiments.components import (
     DEFAULT_OBSERVATION,
     DEFAULT_REWARD,
     AlgorithmConfig,
+    LearnerConfig,
     ObservationConfig,
+    PlannerConfig,
     RewardConfig,
     builtin_worlds,
     is_planner,
 )
+from prsa_cli.planners.config import APFConfig, MoveBaseConfig
 from prsa_cli.tracking.params import location_free, sha256_json, spec_hash
 
 SPEC_VERSION = 1
 CONFIG_KEYS = ("env", "observation", "reward", "algorithm", "training", "evaluation")
 STRATEGY_KEYS = ("observation", "reward", "algorithm")
 WORLD_SUFFIXES = (".toml", ".yaml", ".yml")
-METRICS = ("SR", "CR", "LR", "MNR", "MNS", "R_Ae", "MND", "MNT")
-MetricName = Literal["SR", "CR", "LR", "MNR", "MNS", "R_Ae", "MND", "MNT"]
+MetricName = Literal["SR", "CR", "LR", "MNR", "MNS", "R_Ae", "MND", "MNT"]  # evaluation.metrics.METRICS
+METRICS: tuple[str, ...] = get_args(MetricName)
 DEFAULT_METRICS: tuple[MetricName, ...] = ("SR", "CR", "LR", "MNR")
 NAME_RE = r"^[A-Za-z0-9][A-Za-z0-9_.+-]{0,63}$"
 POLICY_FROM_RE = r"^[A-Za-z0-9][A-Za-z0-9_.+-]{0,63}/[A-Za-z0-9][A-Za-z0-9_.+-]{0,63}$"
@@ -345,6 +348,27 @@ class ConfigurationSpec(_Strict):
     def evaluation_only(self) -> bool:
         """Classical planners are not trained: ``prsa train`` records an evaluation-only run."""
         return is_planner(self.algorithm)
+
+    @property
+    def learner(self) -> LearnerConfig:
+        """The learning agent's config; a planner configuration has none (ValueError)."""
+        algorithm = self.algorithm
+        if isinstance(algorithm, APFConfig | MoveBaseConfig):
+            raise ValueError(f"configuration {self.name} is a planner ({algorithm.kind}), not a learner")
+        return algorithm
+
+    @property
+    def planner(self) -> PlannerConfig:
+        """The planner's config; a learned configuration has none (ValueError)."""
+        algorithm = self.algorithm
+        if not isinstance(algorithm, APFConfig | MoveBaseConfig):
+            raise ValueError(f"configuration {self.name} is a learner ({algorithm.kind}), not a planner")
+        return algorithm
+
+    @property
+    def threads(self) -> int:
+        """torch intra-op threads of its agent (1 for a planner): part of the determinism key."""
+        return 1 if self.evaluation_only else self.learner.threads
 
 
 class ExperimentSpec(_Strict):

@@ -27,13 +27,14 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Protocol
 
 from prsa_cli.errors import InputError
-from prsa_cli.experiments.sweep_jobs import Job, JobOutcome, machine_cpus, run_job
+from prsa_cli.experiments.sweep.jobs import Job, JobOutcome, machine_cpus, run_job
+from prsa_cli.tracking.tags import RunStatus
 
 if TYPE_CHECKING:
     from multiprocessing.connection import Connection
     from multiprocessing.process import BaseProcess
 
-    from prsa_cli.experiments.sweep_jobs import SweepOptions
+    from prsa_cli.experiments.sweep.jobs import SweepOptions
 
 
 @dataclass(frozen=True)
@@ -335,7 +336,7 @@ class RayBackend:
                 events.append((ticket, Died(f"{type(err).__name__}: {str(err).strip().splitlines()[0]}")))
             except exc.RayError as err:  # e.g. prsa cannot be imported on that node: not worth a retry
                 last = (str(err).strip().splitlines() or [""])[-1]
-                failed = JobOutcome("", "FAILED", None, 0, None, f"{type(err).__name__}: {last}")
+                failed = JobOutcome("", RunStatus.FAILED, None, 0, None, f"{type(err).__name__}: {last}")
                 events.append((ticket, Finished(failed)))
         return events
 

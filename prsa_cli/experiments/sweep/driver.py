@@ -6,19 +6,19 @@ The driver (this module) does, in order:
    ``evaluate``, evaluated if it has no evaluation yet), *unfinished* (resumed from its
    checkpoint with ``resume``, else trained afresh, as ``prsa train`` would), or *live*
    (a RUNNING run whose process is alive: the sweep refuses to start a second copy);
-2. open the backend (:mod:`prsa_cli.experiments.sweep_backends`: a local pool of
+2. open the backend (:mod:`prsa_cli.experiments.sweep.backends`: a local pool of
    spawned processes, or a Ray cluster);
 3. create the MLflow experiment and one parent run per configuration with
-   :func:`~prsa_cli.experiments.runner.prepare`, before any job starts, so parallel
+   :func:`~prsa_cli.experiments.training.prepare`, before any job starts, so parallel
    workers never race on a fresh store;
 4. keep at most ``max_parallel`` jobs running, show one live view (queued, running,
    done, failed; each job's step and last evaluation SR, read from the runs' tags), and
    end with a summary.
 
 Every job runs :func:`run_job` in a worker. It calls the same functions as ``prsa train``
-and ``prsa resume`` (:func:`~prsa_cli.experiments.runner.train_run`,
-:func:`~prsa_cli.experiments.runner.resume_run`) and, with ``evaluate``, the one of
-``prsa eval`` (:func:`~prsa_cli.experiments.evaluation.evaluate_runs`); no training
+and ``prsa resume`` (:func:`~prsa_cli.experiments.training.train_run`,
+:func:`~prsa_cli.experiments.resume.resume_run`) and, with ``evaluate``, the one of
+``prsa eval`` (:func:`~prsa_cli.experiments.tracked_evaluation.evaluate_runs`); no training
 logic lives here. So the same spec, seed and thread count give the same metrics in
 ``prsa train``, on the pool and on Ray.
 
@@ -44,44 +44,26 @@ from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, Literal
 
 from prsa_cli.errors import InputError
-from prsa_cli.experiments.sweep_jobs import (
-    BackendName,
+from prsa_cli.experiments.sweep.jobs import (
     Job,
     JobOutcome,
     SweepOptions,
-    evaluation_of,
     machine_cpus,
-    run_job,
 )
-from prsa_cli.tracking import runs as tags
+from prsa_cli.tracking import runs, tags, writes
+from prsa_cli.tracking.records import TrainRun
+from prsa_cli.tracking.tags import RESUMABLE, RunStatus
 
 if TYPE_CHECKING:
-    from mlflow.entities import Run
-
-    from prsa_cli.experiments.runner import Outcome
+    from prsa_cli.experiments.run_result import Outcome
     from prsa_cli.experiments.spec import ExperimentSpec
-    from prsa_cli.experiments.sweep_backends import Backend
+    from prsa_cli.experiments.sweep.backends import Backend
     from prsa_cli.tracking.store import Store
 
-__all__ = [  # the driver, and the worker-side names it re-exports for existing imports
-    "BackendName",
-    "Job",
-    "JobOutcome",
-    "JobState",
-    "JobStatus",
-    "SweepOptions",
-    "SweepResult",
-    "check_options",
-    "evaluation_of",
-    "machine_cpus",
-    "plan_jobs",
-    "run_job",
-    "run_sweep",
-    "threads_of",
-    "worker_env",
-]
 
-JobStatus = Literal["queued", "running", "cancelled", "FINISHED", "skipped", "KILLED", "FAILED"]
+JobStatus = Literal[
+    "queued", "running", "cancelled", RunStatus.FINISHED, "skipped", RunStatus.KILLED, RunStatus.FAILED
+]
 """A job's one status: queued → running → an :data:`Outcome` (FINISHED, skipped, KILLED, FAILED),
 or cancelled (a queued job that a stop kept from starting)."""
 
@@ -118,12 +100,12 @@ class SweepResult:
 
     @property
     def failed(self) -> list[JobState]:
-        return [j for j in self.jobs if j.status == "FAILED"]
+        return [j for j in self.jobs if j.status == RunStatus.FAILED]
 
 
 def threads_of(spec: ExperimentSpec) -> int:
     """The torch threads of the experiment's most threaded configuration."""
-    return max(int(getattr(c.algorithm, "threads", 1)) for c in spec.configurations)
+    return max(c.threads for c in spec.configurations)
 
 
 def check_options(spec: ExperimentSpec, options: SweepOptions) -> int:
@@ -131,7 +113,7 @@ def check_options(spec: ExperimentSpec, options: SweepOptions) -> int:
     threads = threads_of(spec)
     cpus = options.cpus_per_job or threads
     if cpus < threads:
-        worst = max(spec.configurations, key=lambda c: int(getattr(c.algorithm, "threads", 1)))
+        worst = max(spec.configurations, key=lambda c: c.threads)
         raise InputError(
             f"--cpus-per-job {cpus} is fewer than the {threads} torch threads of configuration "
             f"'{worst.name}' (algorithm.threads): the jobs would oversubscribe the cores. Fix: "
@@ -178,38 +160,38 @@ def plan_jobs(store: Store | None, spec: ExperimentSpec, options: SweepOptions) 
         if store is None or found is None:
             continue
         exp_id = str(found.experiment_id)
-        runs = tags.training_runs(store, exp_id, job.spec_hash)
-        done = next((r for r in runs if tags.is_complete(store, r)), None)
+        trained = runs.training_runs(store, exp_id, job.spec_hash)
+        done = next((r for r in trained if r.complete), None)
         if done is not None:
             _adopt(state, done)
-            state.eval_run = evaluation_of(store, exp_id, state.run_id or "") if options.evaluate else None
+            state.eval_run = (
+                runs.finished_evaluation_of(store, exp_id, state.run_id or "") if options.evaluate else None
+            )
             if state.eval_run is not None or not options.evaluate:
                 state.status = "skipped"
-        elif runs:
-            newest = runs[0]
-            status = tags.display_status(newest)
-            if status == "RUNNING":
+        elif trained:
+            newest = trained[0]
+            status = runs.display_status(newest)
+            if status == RunStatus.RUNNING:
                 live.append(
-                    f"{job.name}: run {newest.info.run_id} (pid {newest.data.tags.get(tags.PID, '?')} on "
-                    f"{newest.data.tags.get(tags.HOST, '?')})"
+                    f"{job.name}: run {newest.run_id} (pid {newest.pid or '?'} on {newest.host or '?'})"
                 )
-            elif options.resume and status in ("KILLED", "FAILED", "stale"):
-                state.job = replace(job, resume_run_id=str(newest.info.run_id))
+            elif options.resume and status in RESUMABLE:
+                state.job = replace(job, resume_run_id=newest.run_id)
                 _adopt(state, newest)
     if live:
         raise InputError(
             "these jobs are being trained right now: "
             + "; ".join(live)
             + ". Fix: wait for them, or stop them first (a run whose process died shows as 'stale' in "
-            f"prsa runs after {tags.STALE_AFTER_ENV} = {tags.stale_after_s():.0f} s and is then resumed)."
+            f"prsa runs after {tags.STALE_AFTER_ENV} = {runs.stale_after_s():.0f} s and is then resumed)."
         )
     return states
 
 
-def _adopt(state: JobState, run: Run) -> None:
-    progress = tags.run_progress(run)
-    state.run_id = str(run.info.run_id)
-    state.steps, state.last_sr = progress.step, progress.last_sr
+def _adopt(state: JobState, run: TrainRun) -> None:
+    state.run_id = run.run_id
+    state.steps, state.last_sr = run.step, run.last_sr
 
 
 def worker_env(store: Store, options: SweepOptions) -> tuple[tuple[str, str], ...]:
@@ -241,8 +223,8 @@ def run_sweep(
     table); ``stop`` (set by the CLI on Ctrl-C) asks the running jobs to checkpoint and stop
     and starts no more; ``force_stop`` kills them.
     """
-    from prsa_cli.experiments.runner import prepare
-    from prsa_cli.experiments.sweep_backends import open_backend
+    from prsa_cli.experiments.sweep.backends import open_backend
+    from prsa_cli.experiments.training import prepare
     from prsa_cli.tracking.store import Store, sqlite_path, tracking_uri
 
     t0 = time.monotonic()
@@ -291,7 +273,7 @@ def _drive(
     force_stop: threading.Event,
     refresh: Callable[[], None],
 ) -> None:
-    from prsa_cli.experiments.sweep_backends import Cancelled, Died, Finished
+    from prsa_cli.experiments.sweep.backends import Cancelled, Died, Finished
 
     queue = list(todo)
     running: dict[int, JobState] = {}
@@ -324,23 +306,23 @@ def _drive(
             if isinstance(event, Finished):
                 _finish(s, event.outcome)
             elif isinstance(event, Cancelled):
-                _settle_from_store(store, experiment_id, s, "KILLED", event.reason)
+                _settle_from_store(store, experiment_id, s, RunStatus.KILLED, event.reason)
             elif isinstance(event, Died):
                 _bury(store, experiment_id, s, event.reason)
-                done = tags.complete_training_run(store, experiment_id, s.job.spec_hash)
+                done = runs.complete_training_run(store, experiment_id, s.job.spec_hash)
                 if done is not None and not s.job.evaluate:
                     _adopt(s, done)
-                    s.status = "FINISHED"
+                    s.status = RunStatus.FINISHED
                 elif s.attempts <= options.retries and not stopping:
-                    unfinished = tags.training_runs(store, experiment_id, s.job.spec_hash)
-                    resume_id = str(unfinished[0].info.run_id) if unfinished else None
+                    unfinished = runs.training_runs(store, experiment_id, s.job.spec_hash)
+                    resume_id = unfinished[0].run_id if unfinished else None
                     s.job = replace(s.job, resume_run_id=resume_id)
                     s.status, s.message = "queued", f"retry {s.attempts}: {event.reason}"
                     queue.insert(0, s)
                 elif stopping:  # killed on request (a second Ctrl-C): resumable like a stopped job
-                    s.status, s.message = "KILLED", event.reason
+                    s.status, s.message = RunStatus.KILLED, event.reason
                 else:
-                    s.status = "FAILED"
+                    s.status = RunStatus.FAILED
                     s.message = f"worker died {s.attempts} time(s); last: {event.reason}"
         now = time.monotonic()
         if running and now - last_progress >= PROGRESS_EVERY_S:
@@ -353,7 +335,7 @@ def _finish(s: JobState, outcome: JobOutcome) -> None:
     s.status, s.message, s.wall_s = outcome.status, outcome.message, outcome.wall_s
     if outcome.run_id is not None:
         s.run_id = outcome.run_id
-    if outcome.steps or outcome.status != "KILLED":
+    if outcome.steps or outcome.status != RunStatus.KILLED:
         s.steps = outcome.steps
     s.last_sr = outcome.last_sr if outcome.last_sr is not None else s.last_sr
     s.eval_run = outcome.eval_run
@@ -361,10 +343,10 @@ def _finish(s: JobState, outcome: JobOutcome) -> None:
 
 def _settle_from_store(store: Store, experiment_id: str, s: JobState, status: Outcome, reason: str) -> None:
     """A job whose result did not come back: its status is what its newest run says."""
-    runs = tags.training_runs(store, experiment_id, s.job.spec_hash)
-    if runs:
-        _adopt(s, runs[0])
-        status = "FINISHED" if tags.is_complete(store, runs[0]) else status
+    trained = runs.training_runs(store, experiment_id, s.job.spec_hash)
+    if trained:
+        _adopt(s, trained[0])
+        status = RunStatus.FINISHED if trained[0].complete else status
     s.status, s.message = status, reason
 
 
@@ -374,31 +356,25 @@ def _bury(store: Store, experiment_id: str, s: JobState, reason: str) -> None:
     Only runs of this attempt are touched: the one it resumed, or those created since it started
     (the driver refused to start a job that had a live run).
     """
-    from mlflow.entities import RunTag
-
-    for run in tags.training_runs(store, experiment_id, s.job.spec_hash):
-        if run.info.status == "RUNNING" and tags.belongs_to_attempt(run, s.job.resume_run_id, s.started_at):
-            store.client.set_terminated(run.info.run_id, "FAILED")
-            store.client.log_batch(run.info.run_id, tags=[RunTag(tags.SWEEP_WORKER_DIED, reason[:5000])])
+    for run in runs.training_runs(store, experiment_id, s.job.spec_hash):
+        if run.status == RunStatus.RUNNING and runs.belongs_to_attempt(
+            run, s.job.resume_run_id, s.started_at
+        ):
+            writes.mark_worker_died(store, run.run_id, reason)
 
 
 def _progress(store: Store, experiment_id: str, running: Iterable[JobState]) -> None:
     """Each running job's step and last SR, from the tags its run's logger refreshes."""
     jobs = {s.job.spec_hash: s for s in running}
     try:
-        found = store.client.search_runs(
-            [experiment_id],
-            filter_string=f"tags.`{tags.RUN_TYPE}` = 'train' and attributes.status = 'RUNNING'",
-            order_by=["attributes.start_time DESC"],
-            max_results=1000,
-        )
+        found = runs.running_training_runs(store, experiment_id)
     except Exception:  # a busy store: the view is refreshed next time
         return
     for run in found:
-        s = jobs.get(run.data.tags.get(tags.SPEC_HASH, ""))
+        s = jobs.get(run.spec_hash)
         if s is None:
             continue
-        if tags.belongs_to_attempt(run, s.job.resume_run_id, s.started_at):
+        if runs.belongs_to_attempt(run, s.job.resume_run_id, s.started_at):
             _adopt(s, run)
             jobs.pop(s.job.spec_hash)
 
@@ -407,4 +383,4 @@ def _tag_attempts(store: Store, states: Sequence[JobState]) -> None:
     for s in states:
         if s.run_id and s.attempts:
             with contextlib.suppress(Exception):  # a note only
-                store.client.set_tag(s.run_id, tags.SWEEP_ATTEMPTS, str(s.attempts))
+                writes.set_tags(store, s.run_id, {tags.SWEEP_ATTEMPTS: str(s.attempts)})

@@ -1,9 +1,9 @@
 """The worker side of ``prsa sweep``: a job as a worker receives it, what it reports back,
-and :func:`run_job`, the entry point every backend runs (see :mod:`prsa_cli.experiments.sweep`
+and :func:`run_job`, the entry point every backend runs (see :mod:`prsa_cli.experiments.sweep.driver`
 for the driver). Also the options that the driver and the backends both read.
 
 Every job calls the same functions as ``prsa train`` and ``prsa resume``
-(:func:`~prsa_cli.experiments.runner.train_run`, :func:`~prsa_cli.experiments.runner.resume_run`)
+(:func:`~prsa_cli.experiments.training.train_run`, :func:`~prsa_cli.experiments.resume.resume_run`)
 and, with ``evaluate``, the one of ``prsa eval``; no training logic lives here.
 """
 
@@ -17,12 +17,12 @@ from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING, Literal
 
 from prsa_cli.errors import CheckpointError, InputError, PrsaError
-from prsa_cli.tracking import runs as tags
+from prsa_cli.experiments.run_result import SKIPPED, Outcome, RunResult
+from prsa_cli.tracking import runs, writes
+from prsa_cli.tracking.records import TrainRun
+from prsa_cli.tracking.tags import RunStatus
 
 if TYPE_CHECKING:
-    from mlflow.entities import Run
-
-    from prsa_cli.experiments.runner import Outcome, RunResult
     from prsa_cli.experiments.spec import RunSpec
     from prsa_cli.tracking.store import Store
 
@@ -97,12 +97,14 @@ def run_job(job: Job, should_stop: Callable[[], bool] | None = None) -> JobOutco
     try:
         outcome = _run_job(job, should_stop or (lambda: False))
     except KeyboardInterrupt:  # Ray's cancel before the runner's signal handler is in place
-        outcome = JobOutcome(job.name, "KILLED", None, 0, None, "stopped before training started")
+        outcome = JobOutcome(job.name, RunStatus.KILLED, None, 0, None, "stopped before training started")
     except PrsaError as exc:
-        outcome = JobOutcome(job.name, "FAILED", None, 0, None, exc.message)
+        outcome = JobOutcome(job.name, RunStatus.FAILED, None, 0, None, exc.message)
     except Exception as exc:  # a bug or a library failure: report it, the driver decides
         tail = "".join(traceback.format_exception(exc)[-3:]).strip()
-        outcome = JobOutcome(job.name, "FAILED", None, 0, None, f"{type(exc).__name__}: {exc}\n{tail}")
+        outcome = JobOutcome(
+            job.name, RunStatus.FAILED, None, 0, None, f"{type(exc).__name__}: {exc}\n{tail}"
+        )
     return replace(outcome, wall_s=time.monotonic() - t0, host=hostname(), pid=os.getpid())
 
 
@@ -115,32 +117,34 @@ def _run_job(job: Job, should_stop: Callable[[], bool]) -> JobOutcome:
     if run_spec.spec_hash != job.spec_hash:
         raise InputError(f"sweep job {job.name}: its spec does not match its spec hash (prsa version skew?).")
     experiment_id = store.ensure_experiment(run_spec.experiment)
-    done = tags.complete_training_run(store, experiment_id, job.spec_hash)
+    done = runs.complete_training_run(store, experiment_id, job.spec_hash)
     result: RunResult
     if done is not None:  # finished by an earlier attempt whose worker died before reporting
-        result = _result_of(done, job, "skipped")
+        result = _result_of(done, job, SKIPPED)
     elif should_stop():
-        return JobOutcome(job.name, "KILLED", job.resume_run_id, 0, None, "stopped before training started")
+        return JobOutcome(
+            job.name, RunStatus.KILLED, job.resume_run_id, 0, None, "stopped before training started"
+        )
     elif job.resume_run_id is not None:
         result = _resume_or_retrain(store, job, run_spec)
     else:
         result = _train(store, job, run_spec)
     eval_run: str | None = None
-    if job.evaluate and result.status in ("FINISHED", "skipped"):
-        eval_run = evaluation_of(store, experiment_id, result.run_id)
+    if job.evaluate and result.status in (RunStatus.FINISHED, SKIPPED):
+        eval_run = runs.finished_evaluation_of(store, experiment_id, result.run_id)
         if eval_run is None:
-            from prsa_cli.experiments.evaluation import evaluate_runs
+            from prsa_cli.experiments.tracked_evaluation import evaluate_runs
 
             eval_run = evaluate_runs(run_ids=[result.run_id], experiment=None)[0].eval_run
     return JobOutcome(job.name, result.status, result.run_id, result.steps, result.last_sr, "", eval_run)
 
 
 def _train(store: Store, job: Job, run_spec: RunSpec) -> RunResult:
-    from prsa_cli.experiments import runner
+    from prsa_cli.experiments import training
     from prsa_cli.experiments.spec import ReportSpec
 
     report = ReportSpec.model_validate_json(job.report_json)
-    return runner.train_run(
+    return training.train_run(
         store, run_spec, parent_id=job.parent_id, report=report, config_index=job.config_index
     )
 
@@ -152,35 +156,16 @@ def _resume_or_retrain(store: Store, job: Job, run_spec: RunSpec) -> RunResult:
     lands on another node, or a worker that died before its first checkpoint, starts over in
     a new run; the old run is left FAILED with a tag that says why.
     """
-    from prsa_cli.experiments import runner
+    from prsa_cli.experiments.resume import resume_run
 
-    assert job.resume_run_id is not None
+    assert job.resume_run_id is not None, "only a job with a run to resume gets here"
     try:
-        return runner.resume_run(job.resume_run_id)
+        return resume_run(job.resume_run_id)
     except CheckpointError as exc:
         reason = exc.message
-    if store.client.get_run(job.resume_run_id).info.status != "FINISHED":
-        store.client.set_terminated(job.resume_run_id, "FAILED")
-    store.client.set_tag(
-        job.resume_run_id, tags.SWEEP_SUPERSEDED, f"trained again in a new run: {reason}"[:5000]
-    )
+    writes.mark_superseded(store, job.resume_run_id, reason)
     return _train(store, job, run_spec)
 
 
-def _result_of(run: Run, job: Job, status: Outcome) -> RunResult:
-    from prsa_cli.experiments.runner import RunResult
-
-    progress = tags.run_progress(run)
-    return RunResult(run.info.run_id, job.configuration, job.seed, status, progress.step, progress.last_sr)
-
-
-def evaluation_of(store: Store, experiment_id: str, run_id: str) -> str | None:
-    """The newest FINISHED ``prsa eval`` run of a training run, if any."""
-    found = store.client.search_runs(
-        [experiment_id],
-        filter_string=f"tags.`{tags.SOURCE_RUN}` = '{run_id}' and tags.`{tags.RUN_TYPE}` = 'eval' "
-        "and attributes.status = 'FINISHED'",
-        order_by=["attributes.start_time DESC"],
-        max_results=1,
-    )
-    return str(found[0].info.run_id) if found else None
+def _result_of(run: TrainRun, job: Job, status: Outcome) -> RunResult:
+    return RunResult(run.run_id, job.configuration, job.seed, status, run.step, run.last_sr)
