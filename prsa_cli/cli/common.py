@@ -11,11 +11,14 @@ import functools
 import json
 from collections.abc import Callable
 from pathlib import Path
-from typing import Annotated, Any, ParamSpec, TypeVar
+from typing import TYPE_CHECKING, Annotated, Any, ParamSpec, TypeVar
 
 import typer
 
 from prsa_cli.errors import PrsaError
+
+if TYPE_CHECKING:
+    from rich.console import Console
 
 P = ParamSpec("P")
 R = TypeVar("R")
@@ -87,3 +90,27 @@ SetOption = Annotated[
     list[str] | None,
     typer.Option("--set", help="Override a spec value: KEY.PATH=VALUE, VALUE in TOML syntax (repeatable)."),
 ]
+
+
+def make_console() -> Console:
+    """Rich output; when stdout is not a terminal (a pipe, a file, a test) tables are laid out 160 wide."""
+    import sys
+
+    from rich.console import Console
+
+    return Console(width=None if sys.stdout.isatty() else 160)
+
+
+def print_runs_page(out: Console, experiment: str) -> None:
+    """Where to browse the runs: MLflow's runs table (not its GenAI view) of ``experiment``."""
+    from prsa_cli.tracking.store import Store, is_embedded, runs_page_url, tracking_uri
+
+    found = Store.open(create=False).experiment(experiment)
+    if found is None:
+        return
+    hint = (
+        f" (start the UI first: mlflow ui --backend-store-uri {tracking_uri()} --host 127.0.0.1 --port 5000)"
+        if is_embedded(tracking_uri())
+        else ""
+    )
+    out.print(f"runs: {runs_page_url(found.experiment_id)}{hint}", highlight=False, soft_wrap=True)

@@ -1,4 +1,5 @@
-"""Top-level experiment commands: train, eval, table, runs, resume, schema and validate.
+"""Top-level experiment commands: train, runs, resume, schema and validate (and the registry of
+``eval``, ``table``, ``cost`` and ``claims``, which live in their own modules).
 
 Only typer is imported here; pydantic specs, torch, mlflow and the simulator are
 imported inside the command that needs them, so ``prsa --help`` stays fast.
@@ -18,22 +19,21 @@ from prsa_cli.cli.common import (
     SetOption,
     SpecArgument,
     friendly_errors,
+    make_console,
     print_json,
+    print_runs_page,
 )
+from prsa_cli.tracking.tags import Mode, RunStatus, RunType
 
 if TYPE_CHECKING:
-    from rich.console import Console
+    from collections.abc import Sequence
 
+    from rich.console import Console
+    from rich.table import Table
+
+    from prsa_cli.experiments.run_result import RunResult
     from prsa_cli.experiments.spec import ExperimentSpec
-
-
-def _console() -> Console:
-    """Rich output; when stdout is not a terminal (a pipe, a file, a test) tables are laid out 160 wide."""
-    import sys
-
-    from rich.console import Console
-
-    return Console(width=None if sys.stdout.isatty() else 160)
+    from prsa_cli.tracking.runs import RunRow
 
 
 # =========================================================================== train
@@ -62,7 +62,7 @@ def train(
     from prsa_cli.experiments.spec import load_experiment
 
     resolved = load_experiment(spec, exp, overrides=set_ or (), seeds=seed, configurations=config)
-    console = _console()
+    console = make_console()
     if dry_run:
         _print_plan(console, resolved)
         return
@@ -70,12 +70,8 @@ def train(
 
     results = train_experiment(resolved, force=force, console=console)
     _print_results(console, results)
-    _print_runs_page(console, resolved.tracking_name)
-    interrupted = [r for r in results if r.status == "KILLED"]
-    if interrupted:
-        raise typer.Exit(130)
-    if any(r.status == "FAILED" for r in results):
-        raise typer.Exit(1)
+    print_runs_page(console, resolved.tracking_name)
+    _exit_on_failure(results)
 
 
 def _print_plan(console: Console, spec: ExperimentSpec) -> None:
@@ -116,232 +112,6 @@ def _print_results(console: Console, results: list[Any]) -> None:
     console.print(table)
 
 
-# =========================================================================== eval
-ModelOption = Annotated[
-    str | None,
-    typer.Option(
-        "--model", "-m", help="Evaluate a shipped policy (prsa policies list) or a .safetensors policy file."
-    ),
-]
-ModelOutOption = Annotated[
-    Path | None,
-    typer.Option("--out", "-o", help="With --model: write records, trajectories and figures here."),
-]
-ShieldOption = Annotated[
-    str | None,
-    typer.Option(
-        "--shield",
-        help="on: pass every action through the safety shield (docs/safety.md); off: without it "
-        "(default: off for --model, the spec's evaluation.shield for runs).",
-    ),
-]
-GuideOption = Annotated[
-    str | None,
-    typer.Option(
-        "--guide",
-        help="map: a learned policy drives to sub-goals on the map's global plan (docs/safety.md); none: "
-        "it does not (default: none for --model, the spec's evaluation.guide for runs).",
-    ),
-]
-ModelLogOption = Annotated[
-    bool,
-    typer.Option("--log", help="With --model: also record the evaluation in MLflow (experiment 'policies')."),
-]
-
-
-@friendly_errors
-def evaluate(
-    run: Annotated[
-        list[str] | None,
-        typer.Option(
-            "--run",
-            "-r",
-            help="Run to evaluate (repeatable): a training run id (or unique prefix), a configuration run "
-            "(all its seeds), or 'latest' (every configuration and seed of the experiment trained last).",
-        ),
-    ] = None,
-    exp: Annotated[
-        str | None,
-        typer.Option("--exp", "-e", help="Evaluate the latest finished runs of this MLflow experiment."),
-    ] = None,
-    envs: Annotated[
-        str,
-        typer.Option(
-            "--envs", help="'all' (the spec's evaluation envs) or a comma list: train,senv1,denv0@0.2."
-        ),
-    ] = "all",
-    map_: Annotated[
-        Path | None,
-        typer.Option("--map", help="Evaluate on this ROS map (YAML) or world (TOML) file instead of --envs."),
-    ] = None,
-    episodes: Annotated[
-        int | None, typer.Option("--episodes", "-n", min=1, help="Tasks per env (default: the spec's).")
-    ] = None,
-    task_seed: Annotated[
-        int | None, typer.Option("--task-seed", min=0, help="Seed of the task lists (default: the spec's).")
-    ] = None,
-    model: ModelOption = None,
-    out: ModelOutOption = None,
-    log: ModelLogOption = False,
-    shield: ShieldOption = None,
-    guide: GuideOption = None,
-) -> None:
-    """Evaluate runs on each env's fixed task list with the deterministic policy.
-
-    Logs an evaluation run under each training run: per-episode records (CSV and
-    JSON), trajectories, summary metrics and tables (CSV, Markdown). Prints a table.
-    With --model, evaluates a policy file instead, without any run (unless --log).
-    """
-    from prsa_cli.errors import InputError
-    from prsa_cli.experiments.tracked_evaluation import evaluate_runs
-
-    if model is not None:
-        if run or exp:
-            raise InputError(
-                "--model evaluates a policy file; it does not take --run or --exp. Fix: drop one."
-            )
-        guided = guide_mode(guide or "none")
-        shielded = on_off(shield or "off", "--shield")
-        _evaluate_model(model, envs, map_, episodes, task_seed, out, log, shielded, guided)
-        return
-    if out is not None or log:
-        raise InputError("--out and --log go with --model. Fix: drop them, or give --model NAME.")
-    if not run and not exp:
-        raise InputError(
-            "give --run ID (repeatable), --exp NAME or --model NAME. Fix: see prsa runs for run ids."
-        )
-    console = _console()
-    results = evaluate_runs(
-        run_ids=run or [],
-        experiment=exp,
-        envs=envs,
-        map_file=map_,
-        episodes=episodes,
-        task_seed=task_seed,
-        console=console,
-        shield=None if shield is None else on_off(shield, "--shield"),
-        guide=None if guide is None else guide_mode(guide),
-    )
-    for result in results:
-        console.print(result.table)
-    for experiment in dict.fromkeys(r.experiment for r in results if r.experiment):
-        _print_runs_page(console, experiment)
-
-
-def on_off(value: str, option: str) -> bool:
-    from prsa_cli.errors import InputError
-
-    if value not in ("on", "off"):
-        raise InputError(f"{option} {value}: say on or off.")
-    return value == "on"
-
-
-def guide_mode(value: str) -> bool:
-    from prsa_cli.errors import InputError
-
-    if value not in ("map", "none"):
-        raise InputError(f"--guide {value}: say map (sub-goals on the map's global plan) or none.")
-    return value == "map"
-
-
-def _evaluate_model(
-    model: str,
-    envs: str,
-    map_: Path | None,
-    episodes: int | None,
-    task_seed: int | None,
-    out: Path | None,
-    log: bool,
-    shield: bool,
-    guide: bool,
-) -> None:
-    from prsa_cli.evaluation.policy_file import evaluate_policy_file
-    from prsa_cli.experiments.tracked_evaluation import POLICIES_EXPERIMENT, log_policy_evaluation
-    from prsa_cli.policies import resolve
-
-    policy = resolve(model)
-    console = _console()
-    if log and (shield or guide):
-        from prsa_cli.errors import InputError
-
-        raise InputError(
-            "--log records plain evaluations only, for now. Fix: drop --shield/--guide or --log."
-        )
-    if log:
-        eval_run = log_policy_evaluation(
-            policy, envs=envs, map_file=map_, episodes=episodes, task_seed=task_seed, console=console
-        )
-        console.print(
-            f"logged evaluation run {eval_run} in MLflow experiment '{POLICIES_EXPERIMENT}'", highlight=False
-        )
-        _print_runs_page(console, POLICIES_EXPERIMENT)
-        return
-    result = evaluate_policy_file(
-        policy, envs=envs, map_file=map_, episodes=episodes, task_seed=task_seed, out=out, console=console,
-        shield=shield, guide=guide,
-    )  # fmt: skip
-    console.print(result.table)
-    for label, values in result.per_env.items() if shield else ():
-        console.print(
-            f"shield on {label}: intervened on {100 * values['shield_rate']:.1f} % of the steps, "
-            f"mean change of action {values['shield_change']:.3f}",
-            highlight=False,
-        )
-    if out is not None:
-        console.print(f"wrote records, trajectories and figures under {out}", highlight=False)
-
-
-def _print_runs_page(console: Console, experiment: str) -> None:
-    """Where to browse the runs: MLflow's runs table (not its GenAI view) of ``experiment``."""
-    from prsa_cli.tracking.store import Store, is_embedded, runs_page_url, tracking_uri
-
-    found = Store.open(create=False).experiment(experiment)
-    if found is None:
-        return
-    hint = (
-        f" (start the UI first: mlflow ui --backend-store-uri {tracking_uri()} --host 127.0.0.1 --port 5000)"
-        if is_embedded(tracking_uri())
-        else ""
-    )
-    console.print(f"runs: {runs_page_url(found.experiment_id)}{hint}", highlight=False, soft_wrap=True)
-
-
-# =========================================================================== table
-@friendly_errors
-def table(
-    which: Annotated[str, typer.Argument(help="Paper table number (3, 4, 10, 11) or an experiment name.")],
-    spec: Annotated[
-        Path | None,
-        typer.Option(
-            "--spec", help="Spec file giving the table layout (default: ./experiments.toml if present)."
-        ),
-    ] = None,
-    out: Annotated[
-        Path | None,
-        typer.Option("--out", "-o", help="Folder for the .md, .csv and .tex files (default runs/reports)."),
-    ] = None,
-    json_: Annotated[
-        bool, typer.Option("--json", help="Print the table as JSON instead of a rich table.")
-    ] = False,
-) -> None:
-    """Build a table of the paper from the tracked evaluation runs.
-
-    Numbers come only from the per-episode records logged in MLflow, aggregated
-    over seeds as mean ± std and IQM with a bootstrap 95% CI. Writes Markdown, CSV
-    and LaTeX files.
-    """
-    from prsa_cli.reporting.tables import make_table
-
-    result, written = make_table(which, spec_file=spec, out_dir=out)
-    if json_:
-        print_json({**result.as_json(), "files": [str(p) for p in written]})
-        return
-    console = _console()
-    console.print(result.to_rich())
-    for path in written:
-        console.print(f"wrote {path}", highlight=False)
-
-
 # =========================================================================== runs
 @friendly_errors
 def runs(
@@ -364,49 +134,46 @@ def runs(
     store = Store.open(create=False)
     rows = [run_row(r) for r in all_runs(store, experiments=[exp] if exp else None)]
     if not all_:
-        rows = [r for r in rows if r.run_type == "train"]
+        rows = [r for r in rows if r.run_type == RunType.TRAIN]
     if json_:
         print_json([r.as_json() for r in rows])
         return
+    make_console().print(_runs_view(store.uri, rows))
+
+
+STATUS_STYLES: dict[str, str] = {
+    RunStatus.FINISHED: "green",
+    RunStatus.RUNNING: "cyan",
+    RunStatus.STALE: "bold yellow",
+    RunStatus.KILLED: "magenta",
+    RunStatus.FAILED: "red",
+}
+RUNS_COLUMNS = ("run id", "status", "experiment", "configuration", "seed", "type", "step", "wall time",
+                "spec hash", "metrics")  # fmt: skip
+
+
+def _runs_view(uri: str, rows: Sequence[RunRow]) -> Table:
+    """``prsa runs`` as a rich table, statuses coloured."""
     from rich.table import Table
 
-    styles = {
-        "FINISHED": "green",
-        "RUNNING": "cyan",
-        "stale": "bold yellow",
-        "KILLED": "magenta",
-        "FAILED": "red",
-    }
-    view = Table(title=f"runs in {store.uri}")
-    for col in (
-        "run id",
-        "status",
-        "experiment",
-        "configuration",
-        "seed",
-        "type",
-        "step",
-        "wall time",
-        "spec hash",
-        "metrics",
-    ):
+    view = Table(title=f"runs in {uri}")
+    for col in RUNS_COLUMNS:
         view.add_column(col, no_wrap=col in ("run id", "status"))
+    modes: dict[str, str] = {Mode.EVALUATION_ONLY: " (eval-only)", Mode.REUSED: " (reused)"}
     for r in rows:
-        kind = r.run_type + {"evaluation-only": " (eval-only)", "reused": " (reused)"}.get(r.mode, "")
-        step = "" if r.step is None else f"{r.step:,}"
         view.add_row(
             r.run_id,
-            f"[{styles.get(r.status, 'white')}]{r.status}[/]",
+            f"[{STATUS_STYLES.get(r.status, 'white')}]{r.status}[/]",
             r.experiment,
             r.configuration,
             r.seed,
-            kind,
-            step,
+            r.run_type + modes.get(r.mode, ""),
+            "" if r.step is None else f"{r.step:,}",
             "" if r.duration_s is None else f"{r.duration_s / 60:.1f} min",
             r.spec_hash[:12],
             _metrics_text(r.metrics),
         )
-    _console().print(view)
+    return view
 
 
 def _metrics_text(metrics: dict[str, float]) -> str:
@@ -419,92 +186,6 @@ def _metrics_text(metrics: dict[str, float]) -> str:
     if "charts/SPS" in metrics:
         parts.append(f"{metrics['charts/SPS']:,.0f} steps/s")
     return ", ".join(parts)
-
-
-# =========================================================================== cost
-@friendly_errors
-def cost(
-    exp: Annotated[
-        list[str] | None, typer.Option("--exp", "-e", help="Only these MLflow experiments (repeatable).")
-    ] = None,
-    out: Annotated[
-        Path | None, typer.Option("--out", "-o", help="Also write the table as Markdown here.")
-    ] = None,
-    json_: Annotated[bool, typer.Option("--json", help="Print JSON instead of a rich table.")] = False,
-) -> None:
-    """Wall time of the finished runs per configuration, from each run's own start and end times.
-
-    Training and evaluation are summed separately; a run that reused another run's policy
-    (policy_from) took no training and is only counted.
-    """
-    from prsa_cli.reporting.cost import cost_markdown, costs, totals
-    from prsa_cli.tracking.store import Store
-
-    rows = costs(Store.open(create=False), exp)
-    if out is not None:
-        from prsa_cli.fileio import atomic_write
-
-        atomic_write(out, cost_markdown(rows))
-    if json_:
-        print_json({"rows": [r.as_json() for r in rows], "total": totals(rows).as_json()})
-        return
-    from rich.table import Table
-
-    view = Table(title="wall time of the finished runs (minutes)")
-    for col in (
-        "experiment",
-        "configuration",
-        "trained",
-        "reused",
-        "train wall",
-        "train CPU",
-        "evals",
-        "eval wall",
-    ):
-        view.add_column(col, justify="left" if col in ("experiment", "configuration") else "right")
-    for r in [*rows, totals(rows)]:
-        view.add_row(
-            r.experiment,
-            r.configuration,
-            str(r.trained),
-            str(r.reused),
-            f"{r.train_s / 60:.1f}",
-            f"{r.train_cpu_s / 60:.1f}",
-            str(r.evaluations),
-            f"{r.eval_s / 60:.1f}",
-        )
-    _console().print(view)
-    if out is not None:
-        _console().print(f"wrote {out}", highlight=False)
-
-
-# =========================================================================== claims
-@friendly_errors
-def claims(
-    out: Annotated[
-        Path | None, typer.Option("--out", "-o", help="Also write the claims as Markdown here.")
-    ] = None,
-    json_: Annotated[bool, typer.Option("--json", help="Print JSON instead of a summary.")] = False,
-) -> None:
-    """Check the paper's claims against the tracked runs: each comparison with its 95 % CI
-    over seeds, and a verdict (reproduced, not reproduced, mixed, or pending while runs are
-    missing) by one rule for all claims (see prsa_cli/experiments/claims.py)."""
-    from prsa_cli.reporting.claims import check_claims, claims_markdown
-    from prsa_cli.tracking.store import Store
-
-    results = check_claims(Store.open(create=False))
-    if out is not None:
-        from prsa_cli.fileio import atomic_write
-
-        atomic_write(out, claims_markdown(results))
-    if json_:
-        print_json([r.as_json() for r in results])
-        return
-    console = _console()
-    for r in results:
-        console.print(f"{r.claim.key}: [bold]{r.verdict}[/]" + (f" ({r.magnitude})" if r.magnitude else ""))
-    if out is not None:
-        console.print(f"wrote {out}", highlight=False)
 
 
 # =========================================================================== resume
@@ -527,12 +208,17 @@ def resume(
     """
     from prsa_cli.experiments.resume import resume_run
 
-    console = _console()
+    console = make_console()
     result = resume_run(run, checkpoint=checkpoint, console=console)
     _print_results(console, [result])
-    if result.status == "KILLED":
+    _exit_on_failure([result])
+
+
+def _exit_on_failure(results: Sequence[RunResult]) -> None:
+    """Exit 130 when a run was interrupted (it is resumable), 1 when one failed."""
+    if any(r.status == RunStatus.KILLED for r in results):
         raise typer.Exit(130)
-    if result.status == "FAILED":
+    if any(r.status == RunStatus.FAILED for r in results):
         raise typer.Exit(1)
 
 
@@ -555,13 +241,16 @@ def validate(
     """Validate experiments of a spec file and print what each expands to; writes nothing."""
     from prsa_cli.experiments.spec import experiment_names, load_experiment
 
-    console = _console()
+    console = make_console()
     for name in exp or experiment_names(spec):
         _print_plan(console, load_experiment(spec, name))
 
 
 def register(app: typer.Typer) -> None:
     """Add the experiment commands at the top level of ``prsa``."""
+    from prsa_cli.cli.evaluate import evaluate
+    from prsa_cli.cli.reports import claims, cost, table
+
     app.command("train")(train)
     app.command("eval")(evaluate)
     app.command("table")(table)

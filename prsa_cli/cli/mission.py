@@ -9,37 +9,45 @@ import typer
 
 from prsa_cli.cli.common import friendly_errors, print_json
 
+WorldArgument = Annotated[str, typer.Argument(help="A builtin world, a world TOML or a ROS map YAML.")]
+WaypointsOption = Annotated[
+    str, typer.Option("--waypoints", "-w", help='Start and targets in metres: "x,y;x,y;...".')
+]
+PolicyOption = Annotated[
+    str, typer.Option("--policy", "-p", help="A shipped policy name, a policy file, or apf / movebase.")
+]
+FigureOption = Annotated[
+    Path, typer.Option("--out", "-o", help="Trajectory figure (PNG; the legs as CSV beside it).")
+]
+NoReturnOption = Annotated[
+    bool, typer.Option("--no-return", help="Do not drive back to the start after the last target.")
+]
+MaxLegStepsOption = Annotated[
+    int | None,
+    typer.Option("--max-leg-steps", min=10, help="T_max of each leg [steps] (default: the policy's)."),
+]
+SeedOption = Annotated[int, typer.Option("--seed", help="Seed of the env (LiDAR noise, dynamic obstacles).")]
+ShieldOption = Annotated[
+    str, typer.Option("--shield", help="on: pass every action through the safety shield.")
+]
+GuideOption = Annotated[
+    str, typer.Option("--guide", help="map: a learned policy drives to sub-goals on the map's global plan.")
+]
+JsonOption = Annotated[bool, typer.Option("--json", help="Print JSON instead of tables.")]
+
 
 @friendly_errors
 def mission(
-    world: Annotated[str, typer.Argument(help="A builtin world, a world TOML or a ROS map YAML.")],
-    waypoints: Annotated[
-        str, typer.Option("--waypoints", "-w", help='Start and targets in metres: "x,y;x,y;...".')
-    ],
-    policy: Annotated[
-        str, typer.Option("--policy", "-p", help="A shipped policy name, a policy file, or apf / movebase.")
-    ],
-    out: Annotated[
-        Path, typer.Option("--out", "-o", help="Trajectory figure (PNG; the legs as CSV beside it).")
-    ] = Path("mission.png"),
-    no_return: Annotated[
-        bool, typer.Option("--no-return", help="Do not drive back to the start after the last target.")
-    ] = False,
-    max_leg_steps: Annotated[
-        int | None,
-        typer.Option("--max-leg-steps", min=10, help="T_max of each leg [steps] (default: the policy's)."),
-    ] = None,
-    seed: Annotated[
-        int, typer.Option("--seed", help="Seed of the env (LiDAR noise, dynamic obstacles).")
-    ] = 0,
-    shield: Annotated[
-        str, typer.Option("--shield", help="on: pass every action through the safety shield.")
-    ] = "off",
-    guide: Annotated[
-        str,
-        typer.Option("--guide", help="map: a learned policy drives to sub-goals on the map's global plan."),
-    ] = "none",
-    json_: Annotated[bool, typer.Option("--json", help="Print JSON instead of tables.")] = False,
+    world: WorldArgument,
+    waypoints: WaypointsOption,
+    policy: PolicyOption,
+    out: FigureOption = Path("mission.png"),
+    no_return: NoReturnOption = False,
+    max_leg_steps: MaxLegStepsOption = None,
+    seed: SeedOption = 0,
+    shield: ShieldOption = "off",
+    guide: GuideOption = "none",
+    json_: JsonOption = False,
 ) -> None:
     """Visit the waypoints in order (and return to the start). A failed leg is recorded and the
     robot is placed at that waypoint to go on (a manual intervention, counted as a failure).
@@ -55,7 +63,7 @@ def mission(
     from prsa_cli.policies import resolve
 
     driver = policy if policy in PLANNERS else resolve(policy)
-    from prsa_cli.cli.experiments import guide_mode, on_off
+    from prsa_cli.cli.evaluate import guide_mode, on_off
 
     shielded, guided = on_off(shield, "--shield"), guide_mode(guide)
     result = run_mission(

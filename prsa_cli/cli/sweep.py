@@ -23,12 +23,15 @@ from prsa_cli.cli.common import (
     SetOption,
     SpecArgument,
     friendly_errors,
+    make_console,
 )
+from prsa_cli.tracking.tags import RunStatus
 
 if TYPE_CHECKING:
     from rich.console import Console, RenderableType
 
-    from prsa_cli.experiments.sweep import JobState, SweepResult
+    from prsa_cli.experiments.spec import ExperimentSpec
+    from prsa_cli.experiments.sweep import JobState, SweepOptions, SweepResult
 
 HELP = (
     "Train every configuration × seed of an experiment as parallel jobs, tracked in MLflow.\n\n"
@@ -66,59 +69,62 @@ def _ctrl_c(stop: threading.Event, force: threading.Event) -> Iterator[None]:
             signal.signal(sig, old)
 
 
+BackendOption = Annotated[
+    BackendChoice,
+    typer.Option("--backend", "-b", help="local: a process pool on this machine; ray: a Ray cluster."),
+]
+AddressOption = Annotated[
+    str | None,
+    typer.Option(
+        "--address", help="Ray cluster to use (HOST:PORT, or 'auto'); default: a local instance on 127.0.0.1."
+    ),
+]
+MaxParallelOption = Annotated[
+    int | None,
+    typer.Option("--max-parallel", "-j", min=1, help="Jobs at once (default: CPUs // --cpus-per-job)."),
+]
+CpusPerJobOption = Annotated[
+    int | None,
+    typer.Option(
+        "--cpus-per-job", min=1, help="CPUs reserved per job (default: the spec's algorithm.threads)."
+    ),
+]
+GpusPerJobOption = Annotated[
+    float, typer.Option("--gpus-per-job", min=0.0, help="GPUs reserved per job (Ray only).")
+]
+RetriesOption = Annotated[
+    int, typer.Option("--retries", min=0, help="Retries of a job whose worker died, from its checkpoint.")
+]
+ResumeOption = Annotated[
+    bool,
+    typer.Option(
+        "--resume", help="Continue unfinished runs from their checkpoints; finished ones are skipped."
+    ),
+]
+EvalOption = Annotated[
+    bool,
+    typer.Option("--eval", help="Also run `prsa eval` on each trained job (its spec's evaluation envs)."),
+]
+
+
 @friendly_errors
 def sweep(
     spec: SpecArgument,
     exp: ExpOption = None,
-    backend: Annotated[
-        BackendChoice,
-        typer.Option("--backend", "-b", help="local: a process pool on this machine; ray: a Ray cluster."),
-    ] = BackendChoice.local,
-    address: Annotated[
-        str | None,
-        typer.Option(
-            "--address",
-            help="Ray cluster to use (HOST:PORT, or 'auto'); default: a local instance on 127.0.0.1.",
-        ),
-    ] = None,
-    max_parallel: Annotated[
-        int | None,
-        typer.Option("--max-parallel", "-j", min=1, help="Jobs at once (default: CPUs // --cpus-per-job)."),
-    ] = None,
-    cpus_per_job: Annotated[
-        int | None,
-        typer.Option(
-            "--cpus-per-job", min=1, help="CPUs reserved per job (default: the spec's algorithm.threads)."
-        ),
-    ] = None,
-    gpus_per_job: Annotated[
-        float, typer.Option("--gpus-per-job", min=0.0, help="GPUs reserved per job (Ray only).")
-    ] = 0.0,
-    retries: Annotated[
-        int,
-        typer.Option("--retries", min=0, help="Retries of a job whose worker died, from its checkpoint."),
-    ] = 2,
-    resume: Annotated[
-        bool,
-        typer.Option(
-            "--resume", help="Continue unfinished runs from their checkpoints; finished ones are skipped."
-        ),
-    ] = False,
-    evaluate: Annotated[
-        bool,
-        typer.Option("--eval", help="Also run `prsa eval` on each trained job (its spec's evaluation envs)."),
-    ] = False,
+    backend: BackendOption = BackendChoice.local,
+    address: AddressOption = None,
+    max_parallel: MaxParallelOption = None,
+    cpus_per_job: CpusPerJobOption = None,
+    gpus_per_job: GpusPerJobOption = 0.0,
+    retries: RetriesOption = 2,
+    resume: ResumeOption = False,
+    evaluate: EvalOption = False,
     config: ConfigOption = None,
     seed: SeedOption = None,
     set_: SetOption = None,
 ) -> None:
     """Train every configuration × seed of an experiment as parallel jobs (see ``HELP``)."""
-    import sys
-
-    from rich.console import Console
-
     from prsa_cli.experiments.spec import load_experiment
-    from prsa_cli.experiments.sweep import run_sweep
     from prsa_cli.experiments.sweep.jobs import SweepOptions
 
     resolved = load_experiment(spec, exp, overrides=set_ or (), seeds=seed, configurations=config)
@@ -132,7 +138,14 @@ def sweep(
         resume=resume,
         evaluate=evaluate,
     )
-    console = Console(width=None if sys.stdout.isatty() else 160)
+    _run_and_report(resolved, options)
+
+
+def _run_and_report(resolved: ExperimentSpec, options: SweepOptions) -> None:
+    """The sweep with its live view; Ctrl-C stops it (twice: kills the workers). Exit 130 / 1."""
+    from prsa_cli.experiments.sweep import run_sweep
+
+    console = make_console()
     stop, force = threading.Event(), threading.Event()
     with _ctrl_c(stop, force):
         result = run_sweep(
@@ -154,12 +167,18 @@ def register(app: typer.Typer) -> None:
 # =========================================================================== views
 _GROUP = {
     "cancelled": "queued",
-    "FINISHED": "done",
+    RunStatus.FINISHED: "done",
     "skipped": "done",
-    "KILLED": "failed",
-    "FAILED": "failed",
+    RunStatus.KILLED: "failed",
+    RunStatus.FAILED: "failed",
 }
-_STYLE = {"running": "cyan", "FINISHED": "green", "skipped": "green", "FAILED": "red", "KILLED": "magenta"}
+_STYLE = {
+    "running": "cyan",
+    RunStatus.FINISHED: "green",
+    "skipped": "green",
+    RunStatus.FAILED: "red",
+    RunStatus.KILLED: "magenta",
+}
 
 
 def _counts(states: Sequence[JobState]) -> dict[str, int]:

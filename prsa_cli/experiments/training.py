@@ -42,6 +42,8 @@ from prsa_cli.tracking.tags import MODEL_ARTIFACT, Mode, RunStatus
 if TYPE_CHECKING:
     from rich.console import Console
 
+    from prsa_cli.agents.trainer import Trainer
+    from prsa_cli.env.nav_env import MaplessNavEnv
     from prsa_cli.simulator.geometry import WorldSpec
 
 
@@ -211,12 +213,30 @@ def _finish_training(tracker: Tracker, steps: int) -> None:
     tracker.upload_model(MODEL_ARTIFACT)
 
 
+def _make_trainer(
+    env: MaplessNavEnv, run_id: str, run_spec: RunSpec, tracker: Tracker, stop: threading.Event
+) -> Trainer:
+    from prsa_cli.agents.trainer import Trainer
+
+    training = run_spec.configuration.training
+    return Trainer(
+        env,
+        run_spec.configuration.learner,
+        seed=run_spec.seed,
+        total_steps=training.total_steps,
+        checkpoint_dir=local_dir(run_id) / "checkpoints",
+        checkpoint_every=training.checkpoint_every,
+        keep_last_k=training.keep_checkpoints,
+        callbacks=[tracker],
+        spec_hash=run_spec.spec_hash,
+        stop_event=stop,
+    )
+
+
 def train_loop(
     store: Store, run_id: str, run_spec: RunSpec, *, checkpoint: Path | None, console: Console | None
 ) -> RunResult:
     """Train run ``run_id`` to its step budget (from ``checkpoint`` when resuming) and end it."""
-    from prsa_cli.agents.trainer import Trainer
-
     config = run_spec.configuration
     training = config.training
     logger = writes.run_logger(store, run_id)
@@ -230,18 +250,7 @@ def train_loop(
             env = make_env(config, _training_world(config), seed=run_spec.seed)
             progress = TrainingProgress(console, f"{config.display} s{run_spec.seed}", training.total_steps)
             tracker = Tracker(store, run_id, run_spec, logger, progress)
-            trainer = Trainer(
-                env,
-                config.learner,
-                seed=run_spec.seed,
-                total_steps=training.total_steps,
-                checkpoint_dir=local_dir(run_id) / "checkpoints",
-                checkpoint_every=training.checkpoint_every,
-                keep_last_k=training.keep_checkpoints,
-                callbacks=[tracker],
-                spec_hash=run_spec.spec_hash,
-                stop_event=stop,
-            )
+            trainer = _make_trainer(env, run_id, run_spec, tracker, stop)
             if checkpoint is not None:
                 trainer.load_checkpoint(checkpoint)
             tracker.attach(trainer)

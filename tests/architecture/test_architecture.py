@@ -1,4 +1,6 @@
-"""The house rules, read from the source: no import cycles, one home for every tag name."""
+"""The house rules, read from the source: no import cycles, one home for every tag name.
+
+The layer and size rules are in ``test_rules.py``."""
 
 from __future__ import annotations
 
@@ -37,24 +39,3 @@ def test_one_definition_of_a_complete_run() -> None:
     """`finished_run`/`is_finished` are gone: `tracking.runs.complete_training_run` is the one query."""
     defs = re.compile(r"^def (finished_run|is_finished|runs_of)\(", re.M)
     assert [p.name for p in PACKAGE.rglob("*.py") if defs.search(p.read_text())] == []
-
-
-def test_no_function_outside_the_numba_kernels_is_over_80_lines() -> None:
-    import importlib.util
-    import sys
-
-    path = PACKAGE.parent / "benchmarks" / "longest_functions.py"
-    spec = importlib.util.spec_from_file_location("longest_functions", path)
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules["longest_functions"] = module
-    spec.loader.exec_module(module)
-    rows = module.functions()
-    assert len(rows) > 500  # the whole package was read
-    assert rows[0]["kernel"]  # the longest is a numba kernel, which may be one flat loop
-    too_long = [
-        f"{r['file']}:{r['line']} {r['function']} ({r['lines']})"
-        for r in rows
-        if not r["kernel"] and r["lines"] > 80
-    ]
-    assert too_long == []

@@ -308,27 +308,36 @@ def _drive(
             elif isinstance(event, Cancelled):
                 _settle_from_store(store, experiment_id, s, RunStatus.KILLED, event.reason)
             elif isinstance(event, Died):
-                _bury(store, experiment_id, s, event.reason)
-                done = runs.complete_training_run(store, experiment_id, s.job.spec_hash)
-                if done is not None and not s.job.evaluate:
-                    _adopt(s, done)
-                    s.status = RunStatus.FINISHED
-                elif s.attempts <= options.retries and not stopping:
-                    unfinished = runs.training_runs(store, experiment_id, s.job.spec_hash)
-                    resume_id = unfinished[0].run_id if unfinished else None
-                    s.job = replace(s.job, resume_run_id=resume_id)
-                    s.status, s.message = "queued", f"retry {s.attempts}: {event.reason}"
+                retry = _after_death(store, experiment_id, s, event.reason, options.retries, stopping)
+                if retry:
                     queue.insert(0, s)
-                elif stopping:  # killed on request (a second Ctrl-C): resumable like a stopped job
-                    s.status, s.message = RunStatus.KILLED, event.reason
-                else:
-                    s.status = RunStatus.FAILED
-                    s.message = f"worker died {s.attempts} time(s); last: {event.reason}"
         now = time.monotonic()
         if running and now - last_progress >= PROGRESS_EVERY_S:
             _progress(store, experiment_id, running.values())
             last_progress = now
         refresh()
+
+
+def _after_death(
+    store: Store, experiment_id: str, s: JobState, reason: str, retries: int, stopping: bool
+) -> bool:
+    """Settle a job whose worker died; True when it goes back in the queue (resuming its run)."""
+    _bury(store, experiment_id, s, reason)
+    done = runs.complete_training_run(store, experiment_id, s.job.spec_hash)
+    if done is not None and not s.job.evaluate:
+        _adopt(s, done)
+        s.status = RunStatus.FINISHED
+    elif s.attempts <= retries and not stopping:
+        unfinished = runs.training_runs(store, experiment_id, s.job.spec_hash)
+        s.job = replace(s.job, resume_run_id=unfinished[0].run_id if unfinished else None)
+        s.status, s.message = "queued", f"retry {s.attempts}: {reason}"
+        return True
+    elif stopping:  # killed on request (a second Ctrl-C): resumable like a stopped job
+        s.status, s.message = RunStatus.KILLED, reason
+    else:
+        s.status = RunStatus.FAILED
+        s.message = f"worker died {s.attempts} time(s); last: {reason}"
+    return False
 
 
 def _finish(s: JobState, outcome: JobOutcome) -> None:
