@@ -20,7 +20,7 @@ import numpy as np
 
 def main() -> None:
     from prsa_cli.agents.policy_file import load_policy_file
-    from prsa_cli.experiments.evaluation import fixed_tasks, load_scenario_world, make_env, parse_envs
+    from prsa_cli.evaluation.episodes import fixed_tasks, load_scenario_world, make_env, parse_envs
     from prsa_cli.experiments.spec import RunSpec
     from prsa_cli.policies import resolve
     from prsa_cli.safety import ShieldedPolicy, shield_for

@@ -59,9 +59,9 @@ def main() -> None:
             cutoffs[config] = max(cutoffs.get(config, 0), ms)
     sys.path.insert(0, str(ROOT))
     from prsa_cli.env import metrics as m
-    from prsa_cli.experiments.claims import mean_ci
-    from prsa_cli.experiments.figures import _trajectories, scenario_world
-    from prsa_cli.experiments.tables import collect_eval_sets
+    from prsa_cli.reporting.claims import mean_ci
+    from prsa_cli.reporting.eval_sets import collect_eval_sets
+    from prsa_cli.reporting.trajectory_figures import _trajectories, scenario_world
     from prsa_cli.simulator.tasks import static_distance
     from prsa_cli.tracking.store import Store
 

@@ -22,13 +22,7 @@ ROOT = Path(__file__).resolve().parents[2]
 
 def main() -> None:
     from prsa_cli.agents.policy_file import load_policy_file
-    from prsa_cli.experiments.evaluation import (
-        fixed_tasks,
-        load_scenario_world,
-        make_env,
-        parse_envs,
-        run_tasks,
-    )
+    from prsa_cli.evaluation.episodes import fixed_tasks, load_scenario_world, make_env, parse_envs, run_tasks
     from prsa_cli.experiments.spec import RunSpec
     from prsa_cli.policies import resolve
     from prsa_cli.safety import ShieldConfig, ShieldedPolicy, shield_for

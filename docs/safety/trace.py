@@ -21,13 +21,8 @@ ROOT = Path(__file__).resolve().parents[2]
 
 def main() -> None:
     from prsa_cli.agents.policy_file import load_policy_file
-    from prsa_cli.experiments.evaluation import (
-        deployed,
-        fixed_tasks,
-        load_scenario_world,
-        make_env,
-        parse_envs,
-    )
+    from prsa_cli.evaluation.deployments import deployed
+    from prsa_cli.evaluation.episodes import fixed_tasks, load_scenario_world, make_env, parse_envs
     from prsa_cli.experiments.spec import RunSpec, load_experiment
     from prsa_cli.policies import resolve
 
