@@ -12,19 +12,38 @@ Units: metres, radians; scan index 0 = rightmost beam.
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 import numpy as np
 from numpy.typing import NDArray
 
-if TYPE_CHECKING:  # obstacle_tracking imports this module
-    from prsa_cli.safety.obstacle_tracking import TrackerConfig
-
 FloatArray = NDArray[np.float64]
 
 
+class ClusterSettings(Protocol):
+    """What the clustering reads of :class:`~prsa_cli.safety.obstacle_tracking.TrackerConfig`
+    (which fits; named here, not imported: that module imports this one)."""
+
+    @property
+    def reach(self) -> float: ...  # [m]
+    @property
+    def cluster_gap(self) -> float: ...  # [m]
+    @property
+    def max_extent(self) -> float: ...  # [m]
+    @property
+    def fit_radius(self) -> float: ...  # [m]
+    @property
+    def fit_residual(self) -> float: ...  # [m]
+    @property
+    def line_width(self) -> float: ...  # [m]
+
+
 def scan_clusters(
-    ranges: FloatArray, pose: tuple[float, float, float], cfg: TrackerConfig, cos: FloatArray, sin: FloatArray
+    ranges: FloatArray,
+    pose: tuple[float, float, float],
+    cfg: ClusterSettings,
+    cos: FloatArray,
+    sin: FloatArray,
 ) -> tuple[list[tuple[int, int]], FloatArray, NDArray[np.bool_]]:
     """The trackable clusters, their centroids (odometry frame) and which are seen only in part
     (the numpy reference of :func:`~prsa_cli.safety._kernels.cluster_kernel`)."""
@@ -49,7 +68,7 @@ def scan_clusters(
 def shape_fits(
     ranges: FloatArray,
     pose: tuple[float, float, float],
-    cfg: TrackerConfig,
+    cfg: ClusterSettings,
     cos: FloatArray,
     sin: FloatArray,
     clusters: list[tuple[int, int]],
@@ -94,7 +113,7 @@ def partial_views(ranges: FloatArray, clusters: list[tuple[int, int]]) -> NDArra
     return np.asarray(cut_left | cut_right)
 
 
-def cluster_spans(ranges: FloatArray, local: FloatArray, cfg: TrackerConfig) -> list[tuple[int, int]]:
+def cluster_spans(ranges: FloatArray, local: FloatArray, cfg: ClusterSettings) -> list[tuple[int, int]]:
     """[start, end) beam index ranges of the trackable clusters (within reach, not walls)."""
     near = ranges < cfg.reach
     n = len(ranges)

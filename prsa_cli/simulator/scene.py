@@ -24,8 +24,7 @@ from numpy.typing import NDArray
 
 from prsa_cli.simulator.geometry import Box, Circle, DynamicObstacle, Polygon, Segment, StaticShape, Vec2
 
-if TYPE_CHECKING:  # lidar.py imports this module
-    from prsa_cli.simulator.lidar import LidarConfig
+if TYPE_CHECKING:
     from prsa_cli.simulator.robot import RobotConfig
 
 F64 = NDArray[np.float64]
@@ -223,13 +222,15 @@ def compile_dynamic(obstacles: tuple[DynamicObstacle, ...], paths: list[PathArra
     )
 
 
-def kernel_params(robot: RobotConfig, lidar: LidarConfig, dt: float, a0: float, da: float) -> F64:
-    """The kernels' scalar parameters (the ``P_*`` layout above): LiDAR range [m], first beam
-    and spacing [rad], ``dt`` [s], footprint [m], velocity limits, and acceleration limits
-    (``inf``: none)."""
+def kernel_params(
+    robot: RobotConfig, dt: float, range_min: float, range_max: float, a0: float, da: float
+) -> F64:
+    """The kernels' scalar parameters (the ``P_*`` layout above): the LiDAR's range limits [m],
+    its first beam and spacing [rad], ``dt`` [s], the robot's footprint [m], velocity limits
+    and acceleration limits (``inf``: none)."""
     params = np.zeros(N_PARAMS)
-    params[P_RANGE_MIN] = lidar.range_min
-    params[P_RANGE_MAX] = lidar.range_max
+    params[P_RANGE_MIN] = range_min
+    params[P_RANGE_MAX] = range_max
     params[P_A0] = a0
     params[P_DA] = da
     params[P_DT] = dt

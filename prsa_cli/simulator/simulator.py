@@ -148,7 +148,9 @@ class Simulator:
         self._pos = np.zeros((n_dyn, 2))
         self._vel = np.zeros((n_dyn, 2))
         self._info = np.zeros(INFO_SIZE)
-        params = kernel_params(self.robot, self.lidar, self.dt, self._a0, self._da)
+        params = kernel_params(
+            self.robot, self.dt, self.lidar.range_min, self.lidar.range_max, self._a0, self._da
+        )
         self._fbuf, self._ibuf = pack(self._static, self._dyn, self._speed, self._ux, self._uy, params)
         self._state = np.zeros(STATE_SIZE)  # the numba kernels' in/out state
         self._numpy = NumpyScanner(self._static, self._dyn, self._speed, self.lidar)
