@@ -70,18 +70,20 @@ def read_members(bundle: Path) -> Members:
 
 def write_bundle(members: Members, out: Path, *, relist: bool = True) -> Path:
     """``members`` as a bundle zip; with ``relist`` the manifest lists them with their checksums."""
-    manifest = json.loads(members["manifest.json"])
-    if relist:
+    members = dict(members)
+    if relist:  # else the manifest goes as it is (a mutation may have made it unreadable)
+        manifest = json.loads(members["manifest.json"])
         manifest["members"] = {
             name: {"size": len(data), "sha256": hashlib.sha256(data).hexdigest()}
             for name, data in sorted(members.items())
             if name != "manifest.json"
         }
+        members["manifest.json"] = json.dumps(manifest).encode()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # a mutation may write a name twice on purpose
         with zipfile.ZipFile(out, "w", compression=zipfile.ZIP_DEFLATED) as zf:
             for name, data in members.items():
-                zf.writestr(name, json.dumps(manifest).encode() if name == "manifest.json" else data)
+                zf.writestr(name, data)
     return out
 
 
