@@ -2,8 +2,8 @@
 buffers, checkpoints and the generic trainer.
 
 Import-light: this package module pulls in only the pydantic configs. The rest lives in
-its modules (``trainer``, ``sac``, ``td3``, ``icm``, ``networks``, ``buffer``,
-``checkpoint``), which import torch. See ``docs/agents.md``.
+its modules (``trainer``, ``sac``, ``td3``, ``icm``, ``networks``, ``optim``, ``buffer``,
+``checkpoint``, ``resume``), which import torch. See ``docs/agents.md``.
 """
 
 from __future__ import annotations

@@ -14,7 +14,7 @@ from prsa_cli.agents.config import IRSACConfig, SACConfig, TD3Config
 from prsa_cli.agents.icm import ICM, icm_loss, intrinsic_reward
 from prsa_cli.agents.networks import EnsembleLinear, frozen, squashed_gaussian
 from prsa_cli.agents.sac import SAC
-from prsa_cli.agents.td3 import TD3, td3_smoothed_action
+from prsa_cli.agents.td3 import TD3, td3_actor_loss, td3_critic_loss, td3_smoothed_action, td3_target
 from prsa_cli.errors import TrainingError
 from tests.agents.reference import (
     critic_np,
@@ -362,6 +362,23 @@ def test_td3_target_smoothing_clips_noise_and_action() -> None:
     out = td3_smoothed_action(mean, eps, noise_std=0.2, noise_clip=0.5)
     # noise: clip(0.2·ε, ±0.5) = [[0.5, 0.2], [-0.5, -0.1]]; then clip(μ + noise, ±1)
     np.testing.assert_allclose(out.numpy(), [[0.5, 1.0], [-1.0, 0.0]], atol=1e-6)
+
+
+def test_td3_target_and_importance_weighted_critic_loss_by_hand() -> None:
+    q_next = torch.tensor([[1.0, 4.0], [2.0, 3.0]])  # (n, B): the min over the critics is [1, 3]
+    y = td3_target(torch.tensor([0.5, -1.0]), torch.tensor([0.0, 1.0]), torch.tensor([0.81, 0.81]), q_next)
+    np.testing.assert_allclose(y.numpy(), [0.5 + 0.81 * 1.0, -1.0], atol=1e-6)  # terminal: r alone
+    q = torch.tensor([[2.31, -1.0], [1.31, 1.0]])
+    loss, td = td3_critic_loss(q, y, weights=torch.tensor([0.5, 2.0]))
+    np.testing.assert_allclose(td.numpy(), [[1.0, 0.0], [0.0, 2.0]], atol=1e-6)
+    # Σ_i ½·mean_B w·δ²: ½·(0.5·1 + 2·0)/2 + ½·(0.5·0 + 2·4)/2 = 0.125 + 2
+    assert float(loss) == pytest.approx(2.125, abs=1e-6)
+
+
+def test_td3_actor_loss_adds_the_preactivation_penalty_only_when_set() -> None:
+    q1_pi, preact = torch.tensor([1.0, 3.0]), torch.tensor([[2.0, 0.0], [0.0, -2.0]])
+    assert float(td3_actor_loss(q1_pi, preact, 0.0)) == pytest.approx(-2.0)
+    assert float(td3_actor_loss(q1_pi, preact, 0.1)) == pytest.approx(-2.0 + 0.1 * 8 / 4)
 
 
 @pytest.mark.parametrize(("preact_penalty", "layer_norm"), [(0.0, False), (0.5, False), (0.0, True)])
