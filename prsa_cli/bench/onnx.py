@@ -49,7 +49,7 @@ def bench_onnx(policy_name: str, observations: int = 500, repeats: int = 4) -> O
 
     from prsa_cli.deploy.onnx_policy import deterministic_module, export_onnx
     from prsa_cli.deploy.runtime import PolicyRuntime
-    from prsa_cli.experiments.evaluation import make_env
+    from prsa_cli.evaluation.episodes import make_env
     from prsa_cli.experiments.spec import RunSpec
     from prsa_cli.policies import resolve
 

@@ -77,7 +77,7 @@ def bench_planners(
 ) -> PlannerBenchResult:
     """Time APF and MoveBase (default configs) on ``episodes`` evaluation tasks of ``world``."""
     from prsa_cli.env.nav_env import MaplessNavEnv
-    from prsa_cli.planners.policies import APFPolicy, MoveBasePolicy
+    from prsa_cli.planners.planner_policy import APFPolicy, MoveBasePolicy
     from prsa_cli.simulator.tasks import evaluation_tasks
 
     env = MaplessNavEnv(world, max_episode_steps=max_episode_steps, dynamic_speed=dynamic_speed, seed=seed)

@@ -19,13 +19,16 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from prsa_cli.planners.config import GlobalPlannerConfig
 from prsa_cli.planners.costmap import Costmap
 from prsa_cli.planners.global_planner import plan
+
+if TYPE_CHECKING:
+    from prsa_cli.env.policy import NavigationPolicy
 
 LOOKAHEAD = 1.0  # [m] along the path, from the robot's nearest path point (docs/safety.md: 1.0 vs 1.5-2.5)
 REPLAN_PERIOD = 20  # [control steps] = 2 s at dt = 0.1 s
@@ -132,7 +135,7 @@ class GuidedPolicy:
     on a 30 m map takes tens of milliseconds).
     """
 
-    def __init__(self, policy: object, *, lookahead: float = LOOKAHEAD) -> None:
+    def __init__(self, policy: NavigationPolicy, *, lookahead: float = LOOKAHEAD) -> None:
         self.policy = policy
         self.lookahead = lookahead
         self.guide: MapGuide | None = None
@@ -140,11 +143,11 @@ class GuidedPolicy:
         self._movebases: dict[int, Any] = {}  # per world: its costmaps (static, and the scans' marks)
         self._step = 0
 
-    def reset(self, env: object) -> None:
+    def reset(self, env: Any) -> None:
         from prsa_cli.planners.config import MoveBaseConfig
-        from prsa_cli.planners.policies import build_movebase
+        from prsa_cli.planners.planner_policy import build_movebase
 
-        base = env.unwrapped  # type: ignore[attr-defined]
+        base = env.unwrapped
         key = id(base.world)
         if key not in self._movebases:  # the map's costmap, inflated as MoveBase inflates it
             robot, dt = base.sim.robot, float(base.dt)
@@ -160,13 +163,13 @@ class GuidedPolicy:
         )
         self.no_path, self._step = None, 0
         self.unreachable = False  # the map alone has no path from where the robot stopped
-        self.policy.reset(env)  # type: ignore[attr-defined]
+        self.policy.reset(env)
 
-    def act(self, obs: np.ndarray, env: object) -> np.ndarray:
+    def act(self, obs: np.ndarray, env: Any) -> np.ndarray:
         from prsa_cli.env.kinematics import goal_state
 
         assert self.guide is not None, "call reset(env) before act()"
-        base = env.unwrapped  # type: ignore[attr-defined]
+        base = env.unwrapped
         x, y, theta = base.sim.pose
         sim = base.sim
         self.movebase.layer.update((float(x), float(y), float(theta)), sim.ranges, sim.beam_angles,
@@ -189,4 +192,4 @@ class GuidedPolicy:
         seen = np.array(obs, dtype=np.float32, copy=True)
         seen[g] = min(d / strategy.config.goal_distance_max, 1.0)
         seen[g + 1] = phi / math.pi
-        return np.asarray(self.policy.act(seen, env), dtype=np.float32)  # type: ignore[attr-defined]
+        return np.asarray(self.policy.act(seen, env), dtype=np.float32)

@@ -3,13 +3,16 @@ wrapper that puts it between any navigation policy and the env (:class:`Shielded
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from prsa_cli.env.kinematics import action_to_velocity, velocity_to_action
 from prsa_cli.safety.obstacle_tracking import TrackerConfig
 from prsa_cli.safety.shield import Decision, SafetyShield, ShieldConfig
+
+if TYPE_CHECKING:
+    from prsa_cli.env.policy import NavigationPolicy
 
 __all__ = [
     "Decision",
@@ -41,7 +44,7 @@ class ShieldedPolicy:
     on the current scan, and mapped back.
     """
 
-    def __init__(self, policy: Any, shield: SafetyShield) -> None:
+    def __init__(self, policy: NavigationPolicy, shield: SafetyShield) -> None:
         self.policy, self.shield = policy, shield
         self.steps = 0
         self.interventions = 0

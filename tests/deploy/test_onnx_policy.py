@@ -20,7 +20,7 @@ from prsa_cli.deploy.onnx_policy import export_onnx
 from prsa_cli.deploy.runtime import PolicyRuntime, Sensor, build_observation
 from prsa_cli.env.kinematics import action_to_velocity
 from prsa_cli.errors import InputError
-from prsa_cli.experiments.evaluation import make_env
+from prsa_cli.evaluation.episodes import make_env
 from prsa_cli.experiments.spec import load_experiment
 
 REPO = Path(__file__).resolve().parents[2]
