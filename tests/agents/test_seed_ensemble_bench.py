@@ -10,6 +10,7 @@ from pathlib import Path
 from types import ModuleType
 
 import pytest
+import torch
 
 PATH = Path(__file__).resolve().parents[2] / "benchmarks" / "seed_ensemble.py"
 
@@ -22,6 +23,15 @@ def bench() -> ModuleType:
     sys.modules["seed_ensemble"] = module
     spec.loader.exec_module(module)
     return module
+
+
+@pytest.fixture(autouse=True)
+def _seeded() -> None:
+    """torch's global RNG initialises the agents' networks: seeded, the check is reproducible.
+    Unseeded, its result ranged from 3e-8 to 1.4e-5 over seeds 0-5 (so the first test failed
+    now and then): Adam's first steps divide each gradient by its own magnitude, so a
+    rounding-level difference in a gradient near zero moves a weight by far more."""
+    torch.manual_seed(0)
 
 
 def test_the_ensembled_update_moves_each_seed_as_its_own_update(bench: ModuleType) -> None:
