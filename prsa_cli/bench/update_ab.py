@@ -1,6 +1,6 @@
 """Two versions of one agent's update, side by side in one process: do they train the same
-bits, and how long does an update of each take? (``benchmarks/adam_step.py``,
-``benchmarks/one_actor_pass.py``.)"""
+bits, and how long does an update of each take? The harness for measuring a lever: give it
+two copies of an agent (one with the lever, one without) and two copies of its buffer."""
 
 from __future__ import annotations
 
