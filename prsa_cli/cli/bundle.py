@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 
 from prsa_cli.cli.common import friendly_errors, print_json
+
+if TYPE_CHECKING:
+    from prsa_cli.tracking.bundle import ExportReport
 
 
 @friendly_errors
@@ -54,6 +57,10 @@ def export(
     report = export_runs(
         exp, out, configurations=config or (), run_ids=run or (), full=full, newest_evals=newest_evals
     )
+    _print_export(report, json_)
+
+
+def _print_export(report: ExportReport, json_: bool) -> None:
     if json_:
         print_json(
             {
@@ -86,8 +93,9 @@ def import_(
     """Load bundles into the current tracking store (embedded, or MLFLOW_TRACKING_URI).
 
     Every bundle is checked whole first; a bad one (corrupt, truncated, another format
-    version, an unsafe path, a symlink, a pickle, an oversized member) is refused with
-    exit 2 and nothing is written. Runs already in the store are not imported again.
+    version, an unsafe path, a symlink, a pickle, an oversized member, a field MLflow
+    would refuse) is refused with exit 2 and nothing is written. If a write fails, the
+    store is put back as it was. Runs already in the store are not imported again.
     """
     from prsa_cli.tracking.bundle_import import describe, import_bundles
 

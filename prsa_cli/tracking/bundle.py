@@ -38,7 +38,7 @@ from prsa_cli.tracking.store import Store, local_dir
 from prsa_cli.tracking.tags import TERMINAL, RunType
 
 if TYPE_CHECKING:
-    from mlflow.entities import Run
+    from mlflow.entities import Experiment, Run
 
 
 @dataclass
@@ -64,6 +64,36 @@ def export_runs(
 
     ``newest_evals`` keeps only the evaluation runs the tables read (:func:`newest_evaluations`);
     the superseded ones stay behind."""
+    store, exp = _open_experiment(experiment)
+    chosen, unfinished = _finished_selection(store, exp.experiment_id, experiment, configurations, run_ids)
+    if newest_evals:
+        keep = newest_evaluations(chosen.values())
+        chosen = {
+            k: r for k, r in chosen.items() if r.data.tags.get(tags.RUN_TYPE) != RunType.EVAL or k in keep
+        }
+    if not chosen:
+        raise InputError(
+            f"--exp {experiment}: no finished run to export"
+            + (f" ({len(unfinished)} still running or stale)" if unfinished else "")
+            + ". Fix: wait for the runs to end, or check --config / --run (see prsa runs)."
+        )
+    out = _bundle_path(out, experiment, configurations)
+    writer = BundleWriter()
+    counts: dict[str, int] = {}
+    # an imported run travels under its original id, so that exporting an imported bundle again
+    # gives the same bytes (a fresh clone that re-exports changes nothing)
+    origins = {rid: run.data.tags.get(tags.BUNDLE_ORIGIN, rid) for rid, run in chosen.items()}
+    with tempfile.TemporaryDirectory(prefix="prsa-export-") as tmp:
+        for run in chosen.values():
+            _add_run(store, writer, run, full, Path(tmp) / run.info.run_id, origins)
+            kind = run.data.tags.get(tags.RUN_TYPE, "other")
+            counts[kind] = counts.get(kind, 0) + 1
+    size = writer.write(out, experiments=[experiment], runs=[origins[rid] for rid in chosen], full=full)
+    return ExportReport(out, experiment, counts, [r.info.run_id for r in unfinished], size)
+
+
+def _open_experiment(experiment: str) -> tuple[Store, Experiment]:
+    """The store and experiment ``--exp`` names, checked to be a valid name that the store holds."""
     problem = experiment_name_problem(experiment)
     if problem:
         raise input_error(
@@ -80,43 +110,31 @@ def export_runs(
             f"--exp {experiment}: the tracking store {store.uri} has no such experiment (it has: {names}). "
             "Fix: name an experiment that has runs (see prsa runs)."
         )
-    everything = _experiment_runs(store, exp.experiment_id)
+    return store, exp
+
+
+def _finished_selection(
+    store: Store, experiment_id: str, experiment: str, configurations: Sequence[str], run_ids: Sequence[str]
+) -> tuple[dict[str, Run], list[Run]]:
+    """The selected runs that ended, with all their ancestors, and the selected runs still running."""
+    everything = _experiment_runs(store, experiment_id)
     chosen = _select(store, everything, experiment, configurations, run_ids)
     unfinished = [r for r in chosen.values() if r.info.status not in TERMINAL]
     for run in unfinished:  # an unfinished run and what hangs below it stay behind
         chosen.pop(run.info.run_id, None)
-    chosen = {k: r for k, r in chosen.items() if _ancestors_present(r, chosen)}
-    if newest_evals:
-        keep = newest_evaluations(chosen.values())
-        chosen = {
-            k: r for k, r in chosen.items() if r.data.tags.get(tags.RUN_TYPE) != RunType.EVAL or k in keep
-        }
-    if not chosen:
-        raise InputError(
-            f"--exp {experiment}: no finished run to export"
-            + (f" ({len(unfinished)} still running or stale)" if unfinished else "")
-            + ". Fix: wait for the runs to end, or check --config / --run (see prsa runs)."
-        )
+    return {k: r for k, r in chosen.items() if _ancestors_present(r, chosen)}, unfinished
+
+
+def _bundle_path(out: Path, experiment: str, configurations: Sequence[str]) -> Path:
     if out.is_dir():
         suffix = "-" + "-".join(configurations) if configurations else ""
-        out = out / f"{experiment}{suffix}.zip"
-    elif out.suffix != ".zip":
+        return out / f"{experiment}{suffix}.zip"
+    if out.suffix != ".zip":
         raise InputError(
             f"{out}: a bundle is written as a .zip file, or into an existing folder. "
             f"Fix: name it {out.with_suffix('.zip').name}, or create the folder first."
         )
-    writer = BundleWriter()
-    counts: dict[str, int] = {}
-    # an imported run travels under its original id, so that exporting an imported bundle again
-    # gives the same bytes (a fresh clone that re-exports changes nothing)
-    origins = {rid: run.data.tags.get(tags.BUNDLE_ORIGIN, rid) for rid, run in chosen.items()}
-    with tempfile.TemporaryDirectory(prefix="prsa-export-") as tmp:
-        for run in chosen.values():
-            _add_run(store, writer, run, full, Path(tmp) / run.info.run_id, origins)
-            kind = run.data.tags.get(tags.RUN_TYPE, "other")
-            counts[kind] = counts.get(kind, 0) + 1
-    size = writer.write(out, experiments=[experiment], runs=[origins[rid] for rid in chosen], full=full)
-    return ExportReport(out, experiment, counts, [r.info.run_id for r in unfinished], size)
+    return out
 
 
 def _experiment_runs(store: Store, experiment_id: str) -> dict[str, Run]:

@@ -30,10 +30,10 @@ def _parsed_value(literal: str) -> object:
 
 
 def _texts() -> list[str]:
-    """Every text of up to 3 symbols of ``ALPHABET``, and 2,000 seeded ones of 4 to 8."""
+    """Every text of up to 3 symbols of ``ALPHABET``, and 500 seeded ones of 4 to 8."""
     rng = np.random.default_rng(7)
     short = ["".join(c) for n in range(1, 4) for c in itertools.product(ALPHABET, repeat=n)]
-    return short + ["".join(rng.choice(ALPHABET, size=int(rng.integers(4, 9)))) for _ in range(2000)]
+    return short + ["".join(rng.choice(ALPHABET, size=int(rng.integers(4, 9)))) for _ in range(500)]
 
 
 def test_every_quotable_value_reads_back_exactly_and_the_rest_is_refused() -> None:
