@@ -65,10 +65,9 @@ def check_finite(name: str, value: Tensor, update_index: int) -> None:
 
 @torch.no_grad()
 def polyak_update(target: nn.Module, online: nn.Module, tau: float) -> None:
-    """target ← (1 - τ)·target + τ·online, for all parameters in one foreach call."""
-    t_params: list[Tensor] = list(target.parameters())
-    o_params: list[Tensor] = list(online.parameters())
-    torch._foreach_lerp_(t_params, o_params, tau)
+    """target ← (1 - τ)·target + τ·online (Polyak averaging), parameter by parameter."""
+    for t_param, o_param in zip(target.parameters(), online.parameters(), strict=True):
+        t_param.lerp_(o_param, tau)
 
 
 def obs_tensor(obs: NDArray[Any]) -> Tensor:

@@ -89,7 +89,6 @@ class TD3:
         self.critic_opt = adam([(self.critic.parameters(), c.lr_critic)])
         self.generator = torch.Generator().manual_seed(seed)  # target smoothing noise
         self.noise_rng = np.random.default_rng([seed, 1])  # exploration noise (own stream)
-        self.updates_done = 0
 
     @torch.inference_mode()
     def act(self, obs: NDArray[Any], deterministic: bool = False) -> NDArray[np.float32]:
@@ -143,8 +142,7 @@ class TD3:
         self.critic_opt.step()
         metrics: dict[str, Tensor] = {"losses/qf": loss_q.detach(), "charts/q_mean": q.detach().mean()}
 
-        self.updates_done += 1
-        if self.updates_done % c.policy_delay == 0:  # delayed policy updates
+        if (update_index + 1) % c.policy_delay == 0:  # delayed policy updates: every d-th update
             preact = self.actor.preactivation(batch.obs)
             with frozen(self.critic):  # Q_1 alone (TD3), and no critic weight gradients
                 q1_pi = self.critic(batch.obs, torch.tanh(preact), members=1)[0]
@@ -174,7 +172,6 @@ class TD3:
             "critic_opt": self.critic_opt.state_dict(),
             "generator": self.generator.get_state(),
             "noise_rng": rng_state(self.noise_rng),
-            "updates_done": self.updates_done,
         }
         return state
 
@@ -185,4 +182,4 @@ class TD3:
         load_adam_state(self.critic_opt, state["critic_opt"])
         self.generator.set_state(state["generator"])
         set_rng_state(self.noise_rng, state["noise_rng"])
-        self.updates_done = int(state["updates_done"])
+        # an older checkpoint also holds "updates_done": the trainer's update count, which it keeps too

@@ -33,8 +33,7 @@ from prsa_cli.tracking import tags as t
 from prsa_cli.tracking.bundle_json import bundle_error, load_json
 from prsa_cli.tracking.filters import mlflow_filter_value
 
-# the rule of a spec's experiment names (experiments.spec.models.NAME_RE): what prsa creates
-EXPERIMENT_NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.+\-]{0,63}$")
+EXPERIMENT_NAME_RE = re.compile(t.NAME_RE)  # what prsa creates
 # MLflow 3's limits and key rule (mlflow.utils.validation; tests/tracking compares them)
 MAX_KEY_CHARS = 250  # [characters] a tag, param or metric key
 MAX_PARAM_VALUE_CHARS = 6000  # [characters]

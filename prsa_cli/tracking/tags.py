@@ -42,6 +42,9 @@ class Mode(StrEnum):
     SHIPPED = "shipped"  # a shipped policy file evaluated with prsa eval --model --log
 
 
+# the names prsa gives experiments and configurations (a spec's rule, and what an import accepts)
+NAME_RE = r"^[A-Za-z0-9][A-Za-z0-9_.+-]{0,63}$"
+
 # tag keys
 RUN_TYPE = "prsa.run_type"  # config | train | eval
 EXPERIMENT = "prsa.experiment"

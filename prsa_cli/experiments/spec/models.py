@@ -33,6 +33,7 @@ from prsa_cli.experiments.components import (
 )
 from prsa_cli.planners.config import APFConfig, MoveBaseConfig
 from prsa_cli.tracking.params import location_free, sha256_json, spec_hash
+from prsa_cli.tracking.tags import NAME_RE as NAME_RE
 
 SPEC_VERSION = 1
 CONFIG_KEYS = ("env", "observation", "reward", "algorithm", "training", "evaluation")
@@ -41,7 +42,6 @@ WORLD_SUFFIXES = (".toml", ".yaml", ".yml")
 MetricName = Literal["SR", "CR", "LR", "MNR", "MNS", "R_Ae", "MND", "MNT"]  # evaluation.metrics.METRICS
 METRICS: tuple[str, ...] = get_args(MetricName)
 DEFAULT_METRICS: tuple[MetricName, ...] = ("SR", "CR", "LR", "MNR")
-NAME_RE = r"^[A-Za-z0-9][A-Za-z0-9_.+-]{0,63}$"
 POLICY_FROM_RE = r"^[A-Za-z0-9][A-Za-z0-9_.+-]{0,63}/[A-Za-z0-9][A-Za-z0-9_.+-]{0,63}$"
 TRAINING_IDENTITY = ("env", "observation", "reward", "algorithm")  # + training.total_steps
 MAX_SEED = 2**31 - 1
