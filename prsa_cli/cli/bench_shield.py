@@ -8,7 +8,7 @@ import typer
 
 from prsa_cli.cli.common import friendly_errors, print_json
 
-TARGET_MS = 0.2  # [ms] per step (issue 16)
+TARGET_MS = 0.2  # [ms] per step: the shield's budget inside a 100 ms control step
 
 
 def register(bench_app: typer.Typer) -> None:
