@@ -7,12 +7,11 @@ command, so ``prsa --help`` stays fast.
 
 from __future__ import annotations
 
-import signal
 import threading
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from enum import StrEnum
-from typing import TYPE_CHECKING, Annotated, Any
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 
@@ -52,21 +51,15 @@ class BackendChoice(StrEnum):
 @contextmanager
 def _ctrl_c(stop: threading.Event, force: threading.Event) -> Iterator[None]:
     """First Ctrl-C (or SIGTERM): running jobs checkpoint and stop. The second: kill them."""
+    from prsa_cli.signals import on_stop_signals
 
     def handler(_signum: int, _frame: object) -> None:
         if stop.is_set():
             force.set()
         stop.set()
 
-    previous: dict[signal.Signals, Any] = {}
-    if threading.current_thread() is threading.main_thread():
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            previous[sig] = signal.signal(sig, handler)
-    try:
+    with on_stop_signals(handler):
         yield
-    finally:
-        for sig, old in previous.items():
-            signal.signal(sig, old)
 
 
 BackendOption = Annotated[

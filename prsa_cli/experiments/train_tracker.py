@@ -12,18 +12,18 @@ from __future__ import annotations
 
 import contextlib
 import math
-import signal
 import tempfile
 import threading
 from collections.abc import Iterator, Mapping
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 from prsa_cli.agents.trainer import Callback
 from prsa_cli.evaluation.episodes import fixed_tasks, load_scenario_world, make_env, run_tasks
 from prsa_cli.evaluation.metrics import summary_metrics
 from prsa_cli.experiments.spec import RunSpec
 from prsa_cli.progress import ProgressBar
+from prsa_cli.signals import on_stop_signals
 from prsa_cli.tracking import tags, writes
 
 if TYPE_CHECKING:
@@ -174,19 +174,13 @@ class Tracker(Callback):
 
 @contextlib.contextmanager
 def stop_on_signals(event: threading.Event) -> Iterator[list[int]]:
-    """SIGINT/SIGTERM set ``event`` (the trainer checkpoints and returns) instead of killing the process."""
+    """SIGINT/SIGTERM set ``event`` (the trainer checkpoints and returns) instead of killing the process;
+    yields the signals received."""
     received: list[int] = []
 
     def handler(signum: int, _frame: object) -> None:
         received.append(signum)
         event.set()
 
-    previous: dict[signal.Signals, Any] = {}
-    if threading.current_thread() is threading.main_thread():
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            previous[sig] = signal.signal(sig, handler)
-    try:
+    with on_stop_signals(handler):
         yield received
-    finally:
-        for sig, old in previous.items():
-            signal.signal(sig, old)
