@@ -7,7 +7,7 @@ from a shared run store) cannot run code on the loading machine: it is refused w
 :class:`CheckpointError` instead.
 
 Two kinds of file, both built by ``Trainer.checkpoint_payload`` and written by
-:func:`write_file`. A *policy* file (``model/final.pt``, the ``docs/models`` files: what
+:func:`write_file`. A *policy* file (``model/final.pt`` of every training run: what
 ``load_policy`` reads) holds the first block; a *resumable* checkpoint
 (``ckpt_<step>.pt``) holds both blocks. ``tests/agents/test_checkpoint.py`` compares
 this layout with what is written::

@@ -1,5 +1,10 @@
-"""The trained policies committed in docs/models/ still load (weights only) and still score what
-their `prsa eval` runs measured on the 100 fixed `train` tasks (docs/models/README.md)."""
+"""A policy written before ``icm_batch_size`` existed still loads (weights only) with the config it
+was trained with, and still scores what its ``prsa eval`` run measured on the 100 fixed ``train`` tasks.
+
+The fixture is the actor of run ``fc9cb560`` (the acceptance round of ``c800f42``: batch 256,
+lr 3e-4, full-batch ICM; docs/ledger.md), seed 0, which scored SR 95 % on those tasks; it is
+the policy part (``checkpoint.policy_only``) of the checkpoint that round committed.
+"""
 
 from __future__ import annotations
 
@@ -14,12 +19,12 @@ from prsa_cli.env.nav_env import MaplessNavEnv
 from prsa_cli.evaluation.episodes import fixed_tasks, run_tasks
 from prsa_cli.simulator.catalog import load_world
 
-MODELS = Path(__file__).resolve().parents[2] / "docs" / "models"
-MEASURED_SR = {"table4-prsa-seed0.pt": 0.95, "table4-prsa-seed1.pt": 0.97, "table4-prsa-seed2.pt": 0.96}
+OLD_POLICY = Path(__file__).resolve().parent / "data" / "irsac_before_icm_batch_size.pt"
+MEASURED_SR = 0.95  # its prsa eval run on train's 100 fixed tasks
 
 
 def test_a_stored_config_loads_as_it_was_trained() -> None:
-    payload = ckpt.load_checkpoint(MODELS / "table4-prsa-seed0.pt")
+    payload = ckpt.load_checkpoint(OLD_POLICY)
     assert "icm_batch_size" not in payload["agent_config"]  # written before the field existed
     config = stored_config(payload["agent_config"])
     assert isinstance(config, IRSACConfig)
@@ -27,11 +32,10 @@ def test_a_stored_config_loads_as_it_was_trained() -> None:
     assert config.batch_size == payload["agent_config"]["batch_size"] == 256
 
 
-@pytest.mark.parametrize("name", sorted(MEASURED_SR))
-def test_committed_policy_reloads_with_its_measured_success_rate(name: str) -> None:
+def test_the_old_policy_reloads_with_its_measured_success_rate() -> None:
     world = load_world("train")
     env = MaplessNavEnv(world=world, observation={"kind": "prsa"}, reward={"kind": "r1"}, seed=0)
-    policy = load_policy(MODELS / name, env)
+    policy = load_policy(OLD_POLICY, env)
     episodes = run_tasks(env, policy, fixed_tasks(world, 100, 0), trajectories=False)
     sr = sum(e.record.outcome == "success" for e in episodes) / len(episodes)
-    assert sr == pytest.approx(MEASURED_SR[name], abs=1e-9)
+    assert sr == pytest.approx(MEASURED_SR, abs=1e-9)
