@@ -41,7 +41,9 @@ def mlflow_imports(package: Path) -> list[str]:
                 names = [alias.name for alias in node.names]
             elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
                 names = [node.module]
-            if any(n == "mlflow" or n.startswith("mlflow.") for n in names):
+            if isinstance(node, ast.Import | ast.ImportFrom) and any(
+                n == "mlflow" or n.startswith("mlflow.") for n in names
+            ):
                 out.append(f"{_where(package, path, node.lineno)}: imports {', '.join(names)}")
     return out
 
