@@ -10,6 +10,7 @@ from typer.testing import CliRunner
 from prsa_cli.cli.app import app
 
 
+@pytest.mark.slow
 def test_bench_train_json_has_steps_per_s_and_ratio() -> None:
     args = ["bench", "train", "--hidden", "16", "--steps", "10", "--rounds", "2", "--threads", "1", "--json"]
     result = CliRunner().invoke(app, args)

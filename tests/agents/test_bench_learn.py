@@ -77,6 +77,7 @@ def test_a_seed_that_falls_back_below_the_bar_fails_the_end_condition() -> None:
     assert q.ratio == 10.0 and q.met is False  # fast to 0.9, but not still there at the end
 
 
+@pytest.mark.slow
 @pytest.mark.timeout(300)
 def test_bench_learn_smoke_runs_every_default_agent_side_by_side(tmp_path: Path, monkeypatch) -> None:
     monkeypatch.chdir(REPO)  # the default --spec is ./experiments.toml
@@ -136,6 +137,7 @@ def test_set_is_checked_against_each_chosen_agents_own_configuration() -> None:
     assert peers_only.exit_code == 2 and "--set" in peers_only.output and "Traceback" not in peers_only.output
 
 
+@pytest.mark.slow
 @pytest.mark.timeout(120)
 def test_a_killed_benchmark_leaves_no_training_process_behind(tmp_path: Path) -> None:
     """SIGKILL of the driver: its spawned workers get SIGTERM (PR_SET_PDEATHSIG) and exit."""

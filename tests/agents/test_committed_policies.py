@@ -32,6 +32,7 @@ def test_a_stored_config_loads_as_it_was_trained() -> None:
     assert config.batch_size == payload["agent_config"]["batch_size"] == 256
 
 
+@pytest.mark.slow
 def test_the_old_policy_reloads_with_its_measured_success_rate() -> None:
     world = load_world("train")
     env = MaplessNavEnv(world=world, observation={"kind": "prsa"}, reward={"kind": "r1"}, seed=0)

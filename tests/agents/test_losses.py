@@ -312,6 +312,7 @@ def test_icm_split_terms_equal_the_full_pass_and_train_on_the_head_rows_only() -
             torch.testing.assert_close(a, b)
 
 
+@pytest.mark.slow
 def test_icm_sub_batch_loss_is_an_unbiased_estimate_of_the_full_batch_loss() -> None:
     """Mean over many replay batches of the first-k-rows loss = the mean full-batch loss."""
     from prsa_cli.agents.buffer import ReplayBuffer

@@ -8,6 +8,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 REPO = Path(__file__).resolve().parents[2]
 
 
@@ -23,6 +25,7 @@ def test_ruff_lint_and_format_find_nothing() -> None:
         assert result.returncode == 0, f"{' '.join(args)}:\n{result.stdout}{result.stderr}"
 
 
+@pytest.mark.slow
 def test_mypy_finds_nothing_in_the_package_tests_and_benchmarks() -> None:
     result = _run("mypy", "prsa_cli", "tests", "benchmarks")
     assert result.returncode == 0, f"mypy prsa_cli tests benchmarks:\n{result.stdout}{result.stderr}"

@@ -66,6 +66,7 @@ def _rows(all_runs: bool = True) -> list[dict[str, object]]:
     return list(json.loads(_invoke(*args)))
 
 
+@pytest.mark.slow
 # =========================================================================== round trips
 def test_import_into_a_fresh_store_gives_the_same_table_and_no_duplicates(
     source: Source, store_dir: Path, tmp_path: Path
@@ -116,6 +117,7 @@ def test_import_into_a_fresh_store_gives_the_same_table_and_no_duplicates(
             )
 
 
+@pytest.mark.slow
 def test_an_imported_policy_evaluates_exactly_like_the_original(source: Source, store_dir: Path) -> None:
     report = json.loads(_invoke("import", str(source.bundle), "--json"))["bundles"][0]
     from mlflow.tracking import MlflowClient
@@ -168,6 +170,7 @@ def test_exporting_an_imported_bundle_gives_the_same_bytes(
     assert (tmp_path / "re-exported.zip").read_bytes() == source.bundle.read_bytes()
 
 
+@pytest.mark.slow
 def test_newest_evals_leaves_the_superseded_evaluations_behind_and_keeps_the_table(
     source: Source, store_dir: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -203,6 +206,7 @@ def test_newest_evals_leaves_the_superseded_evaluations_behind_and_keeps_the_tab
         ).read_bytes()
 
 
+@pytest.mark.slow
 def test_a_full_bundle_keeps_the_whole_agent_and_the_resumable_checkpoint(
     source: Source, store_dir: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -266,6 +270,7 @@ def test_tensor_trees_round_trip_exactly() -> None:
     _assert_same_tree(tree, back)
 
 
+@pytest.mark.slow
 def test_import_into_a_real_mlflow_server_gives_the_same_table(
     source: Source, mlflow_server: str, store_dir: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:

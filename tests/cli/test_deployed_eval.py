@@ -45,6 +45,7 @@ def _client(runs: Path):
     return MlflowClient(tracking_uri=f"sqlite:///{runs / 'mlflow.db'}")
 
 
+@pytest.mark.slow
 def test_shielded_evaluations_are_tagged_and_kept_to_their_configuration(
     seeded_store: Path, tmp_path: Path
 ) -> None:

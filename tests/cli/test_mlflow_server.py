@@ -16,6 +16,8 @@ from typer.testing import CliRunner
 
 from prsa_cli.cli.app import app
 
+pytestmark = pytest.mark.slow  # a real server / cluster: the full run only
+
 
 def test_pipeline_on_a_tracking_server(
     mlflow_server: str, store_dir: Path, tiny_spec: Path, monkeypatch: pytest.MonkeyPatch, tmp_path: Path

@@ -7,11 +7,13 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
+import pytest
 from typer.testing import CliRunner
 
 from prsa_cli.cli.app import app
 
 
+@pytest.mark.slow
 def test_parents_span_their_children_and_the_url_opens_the_runs_table(
     seeded_store: Path, tiny_spec: Path
 ) -> None:

@@ -186,6 +186,7 @@ def _write_ros_map(folder: Path) -> Path:
     return yaml
 
 
+@pytest.mark.slow
 def test_eval_on_a_map_and_on_named_envs(seeded_store: Path, tiny_spec: Path, tmp_path: Path) -> None:
     _invoke("train", str(tiny_spec), "--exp", "tiny", "--seed", "0", "--config", "apf")
     (row,) = json.loads(_invoke("runs", "--json"))

@@ -46,6 +46,7 @@ def _records(runs: Path, run_id: str, env: str) -> list[m.EpisodeRecord]:
     return m.read_records_json(Path(client.download_artifacts(evals[0].info.run_id, f"records/{env}.json")))
 
 
+@pytest.mark.slow
 def test_add_list_and_evaluate_a_policy_like_its_run(
     trained: tuple[Path, str], catalog_dir: Path, tmp_path: Path
 ) -> None:
@@ -132,6 +133,7 @@ def _with_dims(source: Path, target: Path) -> Path:
     return target
 
 
+@pytest.mark.slow
 def test_the_shipped_policies_reload_with_their_measured_success_rate() -> None:
     """Every policy of prsa_cli/policies/shipped scores on `train` what its catalog says."""
     from prsa_cli.evaluation.policy_file import evaluate_policy_file

@@ -40,6 +40,7 @@ policy_from = "tiny/irsac"
 )
 
 
+@pytest.mark.slow
 def test_reused_runs_take_the_policy_and_curves_and_train_nothing(seeded_store: Path, tmp_path: Path) -> None:
     spec = tmp_path / "shared.toml"
     spec.write_text(SHARED)

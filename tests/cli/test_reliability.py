@@ -59,6 +59,7 @@ def _only_train_run(runs: Path):
     return run
 
 
+@pytest.mark.slow
 def test_sigterm_checkpoints_and_marks_killed(seeded_store: Path, tmp_path: Path) -> None:
     spec = fast_spec(tmp_path, steps=500_000, checkpoint_every=500)
     proc = _start(seeded_store, spec)
@@ -91,6 +92,7 @@ def test_sigterm_checkpoints_and_marks_killed(seeded_store: Path, tmp_path: Path
     assert "Traceback" not in result.output
 
 
+@pytest.mark.slow
 def test_sigkill_leaves_a_stale_run_that_resumes(seeded_store: Path, tmp_path: Path) -> None:
     total = 12_000
     spec = fast_spec(tmp_path, steps=total, checkpoint_every=1_000)
@@ -121,6 +123,7 @@ def test_sigkill_leaves_a_stale_run_that_resumes(seeded_store: Path, tmp_path: P
     assert result.exit_code == 2 and "nothing to resume" in result.output
 
 
+@pytest.mark.slow
 def test_two_trainings_at_once_on_a_fresh_store(store_dir: Path, tmp_path: Path) -> None:
     spec = fast_spec(tmp_path, steps=2_000, checkpoint_every=1_000)
     procs = [_start(store_dir, spec, "--seed", str(seed)) for seed in (0, 1)]

@@ -19,7 +19,7 @@ HERE = REPO / "docs" / "reproduction"
 TABLE_NUMBER = {"table3": "3", "table4": "4", "fig10": "10", "fig11": "11"}
 RUNS_OF = {"table3": "table3", "table4": "table4", "fig10": "fig10", "fig11": "fig10"}  # bundles' experiment
 
-pytestmark = pytest.mark.timeout(900)
+pytestmark = [pytest.mark.timeout(900), pytest.mark.slow]
 
 
 def _committed_tables() -> list[str]:

@@ -94,6 +94,7 @@ def _recorded(policy_path: Path, n: int = 1200) -> tuple[np.ndarray, np.ndarray,
     return np.stack(obs_list), np.asarray(actions, dtype=np.float64), states
 
 
+@pytest.mark.slow
 def test_onnx_runtime_matches_torch_on_recorded_observations(tmp_path: Path) -> None:
     import onnxruntime as ort
 
@@ -172,6 +173,7 @@ def test_export_policy_cli(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> N
     assert not (tmp_path / "x").exists()
 
 
+@pytest.mark.slow
 def test_export_keeps_the_exporters_torchvision_warnings_off_the_terminal(tmp_path: Path) -> None:
     import logging
 

@@ -189,6 +189,7 @@ def _track_a_standing_robot(config: TrackerConfig) -> tuple[list[float], int, in
     return errors, due, handed
 
 
+@pytest.mark.slow
 def test_tracked_velocities_match_the_simulators() -> None:
     errors, due, handed = _track_a_standing_robot(TrackerConfig())
     assert len(errors) > 30
@@ -279,6 +280,7 @@ def test_the_compiled_clustering_agrees_with_numpy(seed: int, x: float, y: float
     np.testing.assert_allclose(out_l[:count], normals, atol=1e-12)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("speed", [0.2, 0.4])
 def test_the_compiled_shield_decides_as_its_numpy_reference(speed: float) -> None:
     """Closed loop in denv0: the compiled shield (tracker included) drives; the numpy reference,

@@ -29,6 +29,7 @@ def _shield() -> SafetyShield:
     return SafetyShield(n_beams=190, fov_deg=190.0, dt=0.1, **LIMITS)
 
 
+@pytest.mark.slow
 @settings(max_examples=300, deadline=None)
 @given(
     ranges=st.lists(st.floats(0.15, 8.0), min_size=190, max_size=190),
@@ -105,6 +106,7 @@ class FullSpeedAhead:
         return np.array([1.0, 0.0], dtype=np.float32)
 
 
+@pytest.mark.slow
 def test_full_speed_ahead_with_the_shield_hits_no_static_obstacle() -> None:
     env = MaplessNavEnv("senv2", max_episode_steps=300, seed=0)
     shielded = ShieldedPolicy(FullSpeedAhead(), shield_for(env))

@@ -62,6 +62,7 @@ def env_restore_is_honoured() -> bool:
     return bool(tasks[0] == tasks[1])
 
 
+@pytest.mark.slow
 def test_every_metric_up_to_a_checkpoint_is_stored_before_its_file_exists(
     store_dir: Path, spec_file: Path, reference: Any, monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -98,6 +99,7 @@ def test_every_metric_up_to_a_checkpoint_is_stored_before_its_file_exists(
             assert stored.get(key, {}) == want, f"checkpoint at step {step}: {key} not all stored"
 
 
+@pytest.mark.slow
 def test_killed_worker_is_retried_from_its_checkpoint(
     store_dir: Path, spec_file: Path, reference: Any
 ) -> None:
@@ -140,6 +142,7 @@ def test_killed_worker_is_retried_from_its_checkpoint(
     assert_same_metrics(histories(store, run_id), reference)
 
 
+@pytest.mark.slow
 def test_resume_skips_finished_jobs_and_continues_unfinished_ones(store_dir: Path, spec_file: Path) -> None:
     """Seed 0 is trained first (by `prsa train`'s function); a sweep of seeds 0 and 1 skips it and
     is stopped (as by Ctrl-C) while seed 1 trains; `--resume` continues seed 1's run from its

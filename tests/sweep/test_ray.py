@@ -23,6 +23,8 @@ from typer.testing import CliRunner
 
 from tests.sweep.conftest import assert_same_metrics, histories, open_store, train_runs, write_spec
 
+pytestmark = pytest.mark.slow  # a real server / cluster: the full run only
+
 
 def _kill_worker_after_checkpoint(runs: Path, configuration: str, seed: str, deadline: float) -> str:
     """SIGKILL the Ray worker that trains (configuration, seed) once its run has a checkpoint."""
