@@ -32,17 +32,28 @@ def table(
 
     Numbers come only from the per-episode records logged in MLflow, aggregated
     over seeds as mean ± std and IQM with a bootstrap 95% CI. Writes Markdown, CSV
-    and LaTeX files.
+    and LaTeX files. Below it, the failures by kind (time-out, give-up, collision,
+    oscillation) per row, also written as <name>-failures.md and .csv.
     """
+    from prsa_cli.reporting.failures import failures_rich, make_failures
     from prsa_cli.reporting.tables import make_table
 
     result, written = make_table(which, spec_file=spec, out_dir=out)
+    rows, title, failure_files = make_failures(which, spec_file=spec, out_dir=out)
     if json_:
-        print_json({**result.as_json(), "files": [str(p) for p in written]})
+        print_json(
+            {
+                **result.as_json(),
+                "files": [str(p) for p in written],
+                "failures": [r.as_json() for r in rows],
+                "failure_files": [str(p) for p in failure_files],
+            }
+        )
         return
     console = make_console()
     console.print(result.to_rich())
-    for path in written:
+    console.print(failures_rich(rows, title))
+    for path in [*written, *failure_files]:
         console.print(f"wrote {path}", highlight=False)
 
 

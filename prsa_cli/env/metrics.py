@@ -35,11 +35,15 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 from prsa_cli.errors import input_error
 from prsa_cli.simulator.simulator import D_COLL
 
-__all__ = ["D_COLL", "D_RISK", "EpisodeRecord", "MetricSummary", "summarize"]
+__all__ = ["D_COLL", "D_RISK", "EpisodeRecord", "FailureKind", "MetricSummary", "failure_kind", "summarize"]
 
 D_RISK = 0.6  # [m] default risk distance of eq. (25), the same as R1's D_risk
 
 EpisodeOutcome = Literal["success", "collision", "lost"]
+# Why an episode failed: "collision"; "time-out" (T_max reached while still trying); "give-up"
+# (a planner stopped for good, MoveBase's "no path"); "oscillation" (it gave up because it had not
+# moved for its oscillation timeout). None on success, and on records written before the field.
+FailureKind = Literal["time-out", "give-up", "collision", "oscillation"]
 
 
 class EpisodeRecord(BaseModel):
@@ -61,6 +65,9 @@ class EpisodeRecord(BaseModel):
     risk_total: float = Field(ge=0.0, description="total navigation risk Σ_t R_I, eq. (25)")
     return_ex: float = Field(description="Σ_t extrinsic reward r^ex_t")
     score: float = Field(description="S of eq. (26)")
+    failure: FailureKind | None = Field(
+        None, description="why it failed (None on success or in records older than the field)"
+    )
 
     @property
     def risk_mean(self) -> float:
@@ -71,6 +78,18 @@ class EpisodeRecord(BaseModel):
     def reward_mean(self) -> float:
         """R_Ae of eq. (24) for this episode (0 for an episode of no steps)."""
         return self.return_ex / self.steps if self.steps else 0.0
+
+
+def failure_kind(outcome: EpisodeOutcome, gave_up: bool, oscillated: bool = False) -> FailureKind | None:
+    """The failure kind of an episode: None on success, "collision" whatever came before it, else
+    "oscillation" / "give-up" when the policy gave up (for not moving / otherwise), else "time-out"."""
+    if outcome == "success":
+        return None
+    if outcome == "collision":
+        return "collision"
+    if gave_up:
+        return "oscillation" if oscillated else "give-up"
+    return "time-out"
 
 
 # ------------------------------------------------------------------- per-step metrics

@@ -140,6 +140,9 @@ class MoveBase:
         self.last_theta = 0.0  # [rad]
         self.gave_up = False
         self.give_up_reason: str | None = None
+        # what made it give up: "static" (no path on the static map), or the recovery trigger
+        # whose sequence ran out ("planner", "controller", "oscillation")
+        self.give_up_trigger: str | None = None
         self.last_plan: PlanResult | None = None
         self.last_dwa: DWAResult | None = None
         self.times = StepTimes(None, None, None)
@@ -234,7 +237,7 @@ class MoveBase:
             else plan(self.static_costmap, position, self.goal, self.cfg.global_planner)
         )
         if not static.ok:
-            self._give_up(f"no path: {static.reason} (static map)")
+            self._give_up(f"no path: {static.reason} (static map)", "static")
             return
         if self.state is State.PLANNING:
             self.path = None  # while controlling, a failed replan keeps the previous plan (move_base)
@@ -294,7 +297,8 @@ class MoveBase:
             last = self.last_plan.reason if self.last_plan is not None and not self.last_plan.ok else ""
             self._give_up(
                 f"no path: {why} after {len(rec.behaviors)} recovery behaviours"
-                + (f"; {last}" if last else "")
+                + (f"; {last}" if last else ""),
+                trigger,
             )
             return
         behavior = rec.behaviors[self.recovery_index]
@@ -323,10 +327,11 @@ class MoveBase:
             return 0.0, 0.0
         return 0.0, min(self.cfg.recovery.rotate_speed, self.robot.w_max)
 
-    def _give_up(self, reason: str) -> None:
+    def _give_up(self, reason: str, trigger: str) -> None:
         self.state = State.GAVE_UP
         self.gave_up = True
         self.give_up_reason = reason
+        self.give_up_trigger = trigger
         self.path = None
 
     @property

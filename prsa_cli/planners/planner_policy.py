@@ -117,6 +117,11 @@ class MoveBasePolicy:
     def give_up_reason(self) -> str | None:
         return None if self.stack is None else self.stack.give_up_reason
 
+    @property
+    def oscillated(self) -> bool:
+        """It gave up because its oscillation recovery ran out (it had not moved)."""
+        return self.stack is not None and self.stack.give_up_trigger == "oscillation"
+
 
 def build_movebase(cfg: MoveBaseConfig, world: Any, robot: Any, dt: float) -> MoveBase:
     """A :class:`MoveBase` for ``world`` (a ``WorldSpec``), given its static map as MoveBase is."""

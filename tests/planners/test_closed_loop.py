@@ -86,6 +86,7 @@ def test_goal_inside_an_obstacle_gives_up_at_once():
     assert (outcome, k) == ("no_path", 0)
     assert stack.status == "no_path"
     assert stack.give_up_reason is not None and "inside an obstacle" in stack.give_up_reason
+    assert stack.give_up_trigger == "static"
 
 
 def test_goal_enclosed_by_walls_gives_up_at_once():
@@ -107,10 +108,24 @@ def test_a_passage_blocked_by_an_unmapped_obstacle_runs_the_recoveries_then_give
     assert stack.recoveries_run == list(MoveBaseConfig().recovery.behaviors)
     assert stack.give_up_reason is not None
     assert "no path" in stack.give_up_reason and "4 recovery behaviours" in stack.give_up_reason
+    assert stack.give_up_trigger == "planner"
     assert real.clearance() > D_COLL
     # after giving up every command is a stop
     scan = Scan(real.pose, (0.0, 0.0), real.scan(), real.beam_angles, real.range_max)
     assert stack.step(scan) == (0.0, 0.0)
+
+
+def test_a_robot_that_cannot_move_gives_up_for_oscillation():
+    # the world never moves the robot (stuck wheels): only the oscillation check can fire, and with
+    # no recovery behaviours its first firing gives up, after oscillation_timeout (10 s = 100 steps)
+    world = room(10.0, 10.0)
+    stack = make_movebase(world, MoveBaseConfig.model_validate({"recovery": {"behaviors": []}}))
+    stack.reset((8.0, 5.0))
+    world.pose = START
+    for _ in range(150):
+        stack.step(Scan(world.pose, (0.0, 0.0), world.scan(), world.beam_angles, world.range_max))
+    assert stack.gave_up and stack.give_up_trigger == "oscillation"
+    assert stack.give_up_reason is not None and "moved < 0.2 m in 10 s" in stack.give_up_reason
 
 
 def test_a_passage_that_clears_is_taken_after_the_obstacle_leaves():

@@ -112,3 +112,19 @@ def test_policies_reset_per_episode_and_reuse_the_static_costmap():
     run_episode(env, policy, tasks[1])
     assert policy.stack is stack and stack.goal == pytest.approx(tasks[1].goal)
     assert math.isfinite(stack.time)
+
+
+def test_run_tasks_records_the_give_up_as_the_failure_kind():
+    # the evaluation loop (prsa eval's) runs a given-up MoveBase on to T_max: "lost", kind "give-up",
+    # where a reachable goal in the same world is a success with no kind
+    from prsa_cli.evaluation.episodes import run_tasks
+
+    world = WorldSpec(
+        name="box", bounds=(0.0, 0.0, 8.0, 8.0), walls=True, obstacles=(Box((6.0, 6.0), (1.0, 1.0)),)
+    )
+    env = MaplessNavEnv(world, max_episode_steps=100)
+    tasks = [Task(Pose(1.0, 1.0, 0.0), (6.0, 6.0)), Task(Pose(1.0, 1.0, 0.0), (3.0, 1.0))]
+    episodes = run_tasks(env, make_planner(MoveBaseConfig()), tasks, trajectories=False)
+    kinds = [(e.record.outcome, e.record.failure) for e in episodes]
+    assert kinds == [("lost", "give-up"), ("success", None)]
+    assert episodes[0].record.steps == 100 and episodes[0].note is not None
