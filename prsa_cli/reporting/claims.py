@@ -1,157 +1,45 @@
 """The paper's claims, checked against the tracked runs (``prsa claims``).
 
-Each claim is a list of comparisons between configurations of one experiment, on a
-metric recomputed from the per-episode records (as ``prsa table`` does), per seed and
-pooled over the envs the claim is about. A comparison is a difference of means over
-seeds with a 95 % Welch t-interval (seeds are independent runs), or a mean against a
-threshold with a 95 % t-interval.
+Each claim is a list of comparisons between configurations of one experiment
+(:mod:`.verdicts`: the comparisons, Holm's correction and the verdict rule). A metric of the
+evaluations is recomputed per task from the per-episode records (:mod:`.samples`) and pooled
+over the envs the claim is about, with the hierarchical bootstrap of :mod:`.statistics`. A
+training metric (Fig. 7: ``train/R_Ae``, ``train/total_risk``) is one value per seed, the mean
+over the run's training episodes (``@first-half``: over those that ended in the first half of
+its env steps), so only its seeds are resampled.
 
-The verdict follows one rule for every claim:
-
-* **reproduced**: every comparison points the claimed way and its 95 % CI excludes
-  no difference (for a threshold: the whole CI is on the claimed side);
-* **not reproduced**: no comparison points the claimed way;
-* **mixed**: anything in between;
-* **pending**: some runs are missing (the comparisons that can be made are shown).
-
-Magnitudes the paper quotes ("about 17 %", "about 44 %") are reported next to the
-measured ones; the verdict is about the direction.
+A claim the paper makes of the real robot is tested here on a simulated substitute (the
+missions on two real maps of ``experiments.toml`` table5): its text and ``claims.md`` say so.
 """
 
 from __future__ import annotations
 
-import math
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any, Literal
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from prsa_cli.evaluation.metrics import METRICS, metric_value
+from prsa_cli.evaluation.metrics import METRICS
 from prsa_cli.reporting.eval_sets import EvalSet, collect_eval_sets
+from prsa_cli.reporting.samples import sample_of
+from prsa_cli.reporting.statistics import Sample, make_sample
+from prsa_cli.reporting.verdicts import (
+    Better,
+    Comparison,
+    Outcome,
+    SampleOf,
+    Verdict,
+    apply_holm,
+    compare,
+    signed,
+    verdict_of,
+)
 
 if TYPE_CHECKING:
     from prsa_cli.tracking.store import Store
 
-Verdict = Literal["reproduced", "not reproduced", "mixed", "pending"]
-CI = 0.95
-
-
-@dataclass(frozen=True)
-class Estimate:
-    """A mean (or a difference of means) over seeds with its 95 % CI."""
-
-    value: float
-    low: float
-    high: float
-    n: tuple[int, ...]  # seeds behind it (one entry per side)
-
-    def text(self, digits: int) -> str:
-        if not math.isfinite(self.value):
-            return "n/a"
-        ci = f" [{self.low:.{digits}f}, {self.high:.{digits}f}]" if math.isfinite(self.low) else " [n/a]"
-        return f"{self.value:+.{digits}f}{ci}" if len(self.n) == 2 else f"{self.value:.{digits}f}{ci}"
-
-
-def mean_ci(values: Sequence[float], ci: float = CI) -> Estimate:
-    """Mean of per-seed values with a t-interval (no interval from a single seed)."""
-    from scipy import stats
-
-    x = np.asarray([v for v in values if math.isfinite(v)], dtype=np.float64)
-    if x.size == 0:
-        return Estimate(math.nan, math.nan, math.nan, (0,))
-    mean = float(x.mean())
-    if x.size == 1:
-        return Estimate(mean, math.nan, math.nan, (1,))
-    half = float(stats.t.ppf(0.5 + ci / 2, x.size - 1)) * float(x.std(ddof=1)) / math.sqrt(x.size)
-    return Estimate(mean, mean - half, mean + half, (int(x.size),))
-
-
-def difference_ci(a: Sequence[float], b: Sequence[float], ci: float = CI) -> Estimate:
-    """mean(a) − mean(b) with a Welch t-interval (Welch–Satterthwaite degrees of freedom)."""
-    from scipy import stats
-
-    x = np.asarray([v for v in a if math.isfinite(v)], dtype=np.float64)
-    y = np.asarray([v for v in b if math.isfinite(v)], dtype=np.float64)
-    if x.size == 0 or y.size == 0:
-        return Estimate(math.nan, math.nan, math.nan, (int(x.size), int(y.size)))
-    diff = float(x.mean() - y.mean())
-    if x.size < 2 or y.size < 2:
-        return Estimate(diff, math.nan, math.nan, (int(x.size), int(y.size)))
-    vx, vy = float(x.var(ddof=1)) / x.size, float(y.var(ddof=1)) / y.size
-    se = math.sqrt(vx + vy)
-    if se == 0.0:  # both sides constant over seeds (e.g. deterministic planners on fixed tasks)
-        return Estimate(diff, diff, diff, (int(x.size), int(y.size)))
-    dof = (vx + vy) ** 2 / ((vx**2 / (x.size - 1) if vx else 0.0) + (vy**2 / (y.size - 1) if vy else 0.0))
-    half = float(stats.t.ppf(0.5 + ci / 2, dof)) * se
-    return Estimate(diff, diff - half, diff + half, (int(x.size), int(y.size)))
-
-
-# =========================================================================== comparisons
-@dataclass(frozen=True)
-class Comparison:
-    """``a`` against ``b`` (a configuration) or against ``threshold``, on ``metric`` over ``envs``."""
-
-    metric: str
-    envs: tuple[str, ...]
-    a: str
-    b: str | None = None
-    threshold: float | None = None
-    better: Literal["higher", "lower"] = "higher"
-
-    def describe(self) -> str:
-        other = self.b if self.b is not None else f"{self.threshold:g}"
-        sign = ">" if self.better == "higher" else "<"
-        return f"{self.metric}({self.a}) {sign} {self.metric}({other}) on {', '.join(self.envs)}"
-
-
-@dataclass
-class Outcome:
-    comparison: Comparison
-    a_mean: Estimate
-    b_mean: Estimate | None
-    estimate: Estimate  # the difference (or the mean, against a threshold)
-    missing: list[str] = field(default_factory=list)
-
-    @property
-    def points_the_claimed_way(self) -> bool:
-        c, v = self.comparison, self.estimate.value
-        target = 0.0 if c.b is not None else float(c.threshold or 0.0)
-        return bool(v > target) if c.better == "higher" else bool(v < target)
-
-    @property
-    def ci_on_the_claimed_side(self) -> bool:
-        c, e = self.comparison, self.estimate
-        target = 0.0 if c.b is not None else float(c.threshold or 0.0)
-        if not math.isfinite(e.low):
-            return False
-        return bool(e.low > target) if c.better == "higher" else bool(e.high < target)
-
-
-def seed_values(
-    sets: Sequence[EvalSet], configuration: str, envs: Sequence[str], metric: str
-) -> dict[int, float]:
-    """Per seed: ``metric`` (display units) of the records of ``envs`` pooled; only seeds with every env."""
-    out: dict[int, float] = {}
-    for seed in sorted({s.seed for s in sets if s.configuration == configuration}):
-        mine = [s for s in sets if s.configuration == configuration and s.seed == seed and s.env in envs]
-        if {s.env for s in mine} == set(envs):
-            out[seed] = metric_value(metric, [r for s in mine for r in s.records])
-    return out
-
-
-def compare(sets: Sequence[EvalSet], c: Comparison) -> Outcome:
-    a = seed_values(sets, c.a, c.envs, c.metric)
-    missing = [] if a else [c.a]
-    a_mean = mean_ci(list(a.values()))
-    if c.b is None:
-        return Outcome(c, a_mean, None, a_mean, missing)
-    b = seed_values(sets, c.b, c.envs, c.metric)
-    if not b:
-        missing.append(c.b)
-    return Outcome(
-        c, a_mean, mean_ci(list(b.values())), difference_ci(list(a.values()), list(b.values())), missing
-    )
+SUBSTITUTE = "tested on a simulated substitute: missions on two real maps in the simulator, not the robot"
 
 
 # =========================================================================== the claims
@@ -162,7 +50,7 @@ class Claim:
     where: str  # where in the paper
     experiment: str  # the MLflow experiment holding the runs
     comparisons: tuple[Comparison, ...]
-    magnitude: Callable[[Sequence[EvalSet]], str] | None = None  # the quoted size, measured
+    substitute: str = ""  # how a real-world claim is tested in simulation instead
 
 
 @dataclass
@@ -170,40 +58,47 @@ class ClaimResult:
     claim: Claim
     outcomes: list[Outcome]
     verdict: Verdict
-    magnitude: str = ""
+
+    @property
+    def magnitude(self) -> str:
+        """The measured gains where the paper gives a size: ``vs b: gain [interval] (paper: size)``."""
+        parts = []
+        for o in self.outcomes:
+            c = o.comparison
+            if c.size is None or o.gain is None:
+                continue
+            unit = " %" if c.relative else " pp" if METRICS[c.metric].rate else ""
+            parts.append(f"vs {c.b} on {', '.join(c.envs)}: {o.gain.text(1)}{unit} (paper: {c.size:g}{unit})")
+        return "; ".join(parts)
 
     def as_json(self) -> dict[str, Any]:
         return {
             "claim": self.claim.key,
             "sentence": self.claim.sentence,
             "experiment": self.claim.experiment,
+            "substitute": self.claim.substitute,
             "verdict": self.verdict,
             "magnitude": self.magnitude,
-            "comparisons": [
-                {
-                    "comparison": o.comparison.describe(),
-                    "a": o.a_mean.value,
-                    "b": o.b_mean.value if o.b_mean else o.comparison.threshold,
-                    "estimate": o.estimate.value,
-                    "ci": [o.estimate.low, o.estimate.high],
-                    "seeds": list(o.estimate.n),
-                    "claimed_way": o.points_the_claimed_way,
-                    "ci_excludes_zero": o.ci_on_the_claimed_side,
-                    "missing": o.missing,
-                }
-                for o in self.outcomes
-            ],
+            "comparisons": [_outcome_json(o) for o in self.outcomes],
         }
 
 
-def verdict_of(outcomes: Sequence[Outcome]) -> Verdict:
-    if not outcomes or any(o.missing for o in outcomes):
-        return "pending"
-    if all(o.ci_on_the_claimed_side for o in outcomes):
-        return "reproduced"
-    if not any(o.points_the_claimed_way for o in outcomes):
-        return "not reproduced"
-    return "mixed"
+def _outcome_json(o: Outcome) -> dict[str, Any]:
+    e = o.estimate
+    return {
+        "comparison": o.comparison.describe(),
+        "a": o.a_mean.value if o.a_mean else None,
+        "b": o.b_mean.value if o.b_mean else o.comparison.threshold,
+        "estimate": e.value if e else None,
+        "ci": [e.low, e.high] if e else None,
+        "level": e.level if e else None,
+        "seeds_x_tasks": e.size() if e else None,
+        "p_value": o.p_value,
+        "side": o.side,
+        "size": o.comparison.size,
+        "gain": [o.gain.value, o.gain.low, o.gain.high] if o.gain else None,
+        "missing": o.missing,
+    }
 
 
 SENV_TEST = ("senv1", "senv2", "senv3")
@@ -213,34 +108,10 @@ DRL = ("ours", "ipaprec-sac", "sac-sp", "itd3-cln")
 PLANNERS = ("apf", "movebase")
 END_TO_END = ("ipaprec-sac", "sac-sp", "itd3-cln")
 REAL = ("RE1", "RE2")  # Table 5's two scenes (RE2-long goes beyond the paper)
-Better = Literal["higher", "lower"]
+REWARDS = ("r1", "r2", "r3")
+TRAINING = ("train",)  # the envs of a training-curve comparison: the training world
 SR_UP_LR_DOWN: tuple[tuple[str, Better], ...] = (("SR", "higher"), ("LR", "lower"))
 SR_UP_CR_DOWN: tuple[tuple[str, Better], ...] = (("SR", "higher"), ("CR", "lower"))
-
-
-def _relative_gain(
-    experiment_metric: str, a: str, others: Sequence[str], envs: Sequence[str], lower: bool
-) -> Callable[[Sequence[EvalSet]], str]:
-    def measure(sets: Sequence[EvalSet]) -> str:
-        mine = list(seed_values(sets, a, envs, experiment_metric).values())
-        if not mine:
-            return "n/a (runs missing)"
-        parts = []
-        for other in others:
-            theirs = list(seed_values(sets, other, envs, experiment_metric).values())
-            if not theirs:
-                parts.append(f"{other}: n/a")
-                continue
-            x, y = float(np.mean(mine)), float(np.mean(theirs))
-            absolute = x - y
-            relative = (y - x) / y * 100.0 if lower else (x - y) / y * 100.0 if y else math.nan
-            unit = " pp" if METRICS[experiment_metric].rate else ""
-            parts.append(f"{other}: {absolute:+.1f}{unit} ({relative:+.0f} % relative)")
-        return "; ".join(parts)
-
-    return measure
-
-
 CLAIMS: tuple[Claim, ...] = (
     Claim(
         "prsa-generalization",
@@ -248,9 +119,8 @@ CLAIMS: tuple[Claim, ...] = (
         "environments.",
         "Conclusion; Table 4 and Fig. 9",
         "table4",
-        # "traditional" are Raw and LN in the paper's own words (section 5.3); Rec is shown for context
-        tuple(Comparison("SR", SENV_TEST, "prsa", other) for other in ("raw", "ln")),
-        _relative_gain("SR", "prsa", ("raw", "ln", "rec"), SENV_TEST, lower=False),
+        # "traditional" are Raw and LN in the paper's own words (section 5.3); "17 %" of a rate: 17 points
+        tuple(Comparison("SR", SENV_TEST, "prsa", other, size=17.0) for other in ("raw", "ln")),
     ),
     Claim(
         "over-90-narrow-dynamic",
@@ -266,8 +136,21 @@ CLAIMS: tuple[Claim, ...] = (
         "end-to-end methods.",
         "Conclusion; Fig. 11",
         "fig10",
-        tuple(Comparison("MNR", DENV, "ours", other, better="lower") for other in END_TO_END),
-        _relative_gain("MNR", "ours", END_TO_END, DENV, lower=True),
+        tuple(
+            Comparison("MNR", DENV, "ours", other, better="lower", size=44.0, relative=True)
+            for other in END_TO_END
+        ),
+    ),
+    Claim(
+        "lowest-mnr",
+        "Furthermore, our method achieves the lowest MNR, attributed to the designed reward function ...",
+        "Section 5.4; Fig. 11",
+        "fig10",
+        tuple(
+            Comparison("MNR", (env,), "ours", other, better="lower")
+            for env in DENV
+            for other in (*PLANNERS, *END_TO_END)
+        ),
     ),
     Claim(
         "icm-sr-lr",
@@ -279,6 +162,33 @@ CLAIMS: tuple[Claim, ...] = (
             Comparison(metric, SENV_ALL, f"irsac-{r}", f"sac-{r}", better=better)
             for r in ("r1", "r2", "r3")
             for metric, better in SR_UP_LR_DOWN
+        ),
+    ),
+    Claim(
+        "icm-training-reward",
+        "Training results illustrated in Fig. 7 show that regardless of the specific reward function, "
+        "incorporating intrinsic rewards during training enhances the average reward level ...",
+        "Section 5.2; Fig. 7 (train/R_Ae: mean over the training episodes of each seed)",
+        "table3",
+        tuple(Comparison("train/R_Ae", TRAINING, f"irsac-{r}", f"sac-{r}") for r in REWARDS),
+    ),
+    Claim(
+        "icm-faster-learning",
+        "... and accelerates the learning process.",
+        "Section 5.2; Fig. 7 (train/R_Ae over the episodes of the first half of each run's env steps)",
+        "table3",
+        tuple(Comparison("train/R_Ae@first-half", TRAINING, f"irsac-{r}", f"sac-{r}") for r in REWARDS),
+    ),
+    Claim(
+        "r1-training-risk",
+        "This reward strategy, compared to other reward functions, shows reduced navigation risk "
+        "(see Fig. 7) during training ...",
+        "Section 5.2; Fig. 7 (train/total_risk: mean over the training episodes of each seed)",
+        "table3",
+        tuple(
+            Comparison("train/total_risk", TRAINING, f"{algo}-r1", f"{algo}-{r}", better="lower")
+            for algo in ("irsac", "sac")
+            for r in ("r2", "r3")
         ),
     ),
     Claim(
@@ -321,8 +231,8 @@ CLAIMS: tuple[Claim, ...] = (
         "MoveBase, increasing the success rate by approximately 33%.",
         "Conclusion; Table 5 (here: the missions on two real maps, experiments.toml table5)",
         "table5",
-        tuple(Comparison("SR", (env,), "prsa", "movebase") for env in REAL),
-        _relative_gain("SR", "prsa", ("movebase",), REAL, lower=False),
+        tuple(Comparison("SR", (env,), "prsa", "movebase", size=33.0) for env in REAL),
+        SUBSTITUTE,
     ),
     Claim(
         "real-world-best",
@@ -336,72 +246,111 @@ CLAIMS: tuple[Claim, ...] = (
             for metric in ("SR", "MNS")
             for other in ("rec", "ln", "raw", "movebase")
         ),
+        SUBSTITUTE,
     ),
 )
 
 
+# =========================================================================== checking
+def _training_values(store: Store, experiment: str) -> dict[tuple[str, str], dict[int, float]]:
+    """Per (configuration, training metric): each seed's mean over its training episodes."""
+    from prsa_cli.tracking.runs import latest_train_runs, metric_history
+
+    out: dict[tuple[str, str], dict[int, float]] = {}
+    metrics = {c.metric for claim in CLAIMS if claim.experiment == experiment for c in claim.comparisons}
+    for run in latest_train_runs(store, experiment):
+        for metric in sorted(m for m in metrics if m.startswith("train/")):
+            key, _, part = metric.partition("@")
+            points = {step: value for step, _, value in metric_history(store, run.run_id, key)}  # later wins
+            if not points:
+                continue
+            steps = np.array(sorted(points), dtype=np.float64)
+            values = np.array([points[int(x)] for x in steps])
+            if part == "first-half":
+                values = values[steps <= steps[-1] / 2.0]
+            out.setdefault((run.configuration, metric), {})[run.seed] = float(values.mean())
+    return out
+
+
+def sampler(sets: Sequence[EvalSet], training: dict[tuple[str, str], dict[int, float]]) -> SampleOf:
+    """The per-task (evaluation) or per-seed (training) sample of a configuration in a comparison."""
+
+    def sample(configuration: str, c: Comparison) -> Sample:
+        if c.metric.startswith("train/"):
+            seeds = training.get((configuration, c.metric), {})
+            if not seeds:
+                return Sample((), ())
+            return make_sample([np.array([[seeds[k]] for k in sorted(seeds)])], sorted(seeds))
+        return sample_of(sets, c.envs, c.metric, lambda s: s.configuration == configuration)[0]
+
+    return sample
+
+
+def check_claim(claim: Claim, sample: SampleOf) -> ClaimResult:
+    """One claim: its comparisons, Holm-corrected together, and the verdict."""
+    outcomes = [compare(sample, c) for c in claim.comparisons]
+    apply_holm(outcomes)
+    return ClaimResult(claim, outcomes, verdict_of(outcomes))
+
+
 def check_claims(store: Store) -> list[ClaimResult]:
     """Every claim of :data:`CLAIMS` against the runs in ``store``."""
-    cache: dict[str, list[EvalSet]] = {}
+    cache: dict[str, SampleOf] = {}
     results = []
     for claim in CLAIMS:
         if claim.experiment not in cache:
-            cache[claim.experiment] = (
-                collect_eval_sets(store, claim.experiment)[0] if store.experiment(claim.experiment) else []
-            )
-        sets = cache[claim.experiment]
-        outcomes = [compare(sets, c) for c in claim.comparisons]
-        magnitude = claim.magnitude(sets) if claim.magnitude else ""
-        results.append(ClaimResult(claim, outcomes, verdict_of(outcomes), magnitude))
+            present = store.experiment(claim.experiment) is not None
+            sets = collect_eval_sets(store, claim.experiment)[0] if present else []
+            training = _training_values(store, claim.experiment) if present else {}
+            cache[claim.experiment] = sampler(sets, training)
+        results.append(check_claim(claim, cache[claim.experiment]))
     return results
 
 
 def claims_markdown(results: Sequence[ClaimResult]) -> str:
-    """The claims as Markdown: sentence, comparisons with their 95 % CIs, verdict."""
+    """The claims as Markdown: sentence, comparisons with their Holm-corrected intervals, verdict."""
     lines = [
         "# The paper's claims against the runs",
         "",
-        "Generated by `prsa claims`; rule: `prsa_cli/experiments/claims.py`.",
+        "Generated by `prsa claims`; the rule: `prsa_cli/reporting/verdicts.py`. Each interval is a "
+        "percentile interval of the hierarchical bootstrap (seeds, then tasks; paired by task), at "
+        "the Holm-corrected level of its claim's comparisons. Side: where the interval lies "
+        "(claimed side, wrong side, or across 0). Size: the paper's, against the measured gain. "
+        "*: no resample varies (every seed and task alike). 'det.': the seeds' records are identical "
+        "(a deterministic method), so only its tasks are resampled.",
         "",
+        "| claim | verdict |",
+        "|---|---|",
     ]
-    lines += ["| claim | verdict |", "|---|---|"]
-    lines += [f"| {r.claim.key} | **{r.verdict}** |" for r in results]
+    lines += [
+        f"| {r.claim.key}{' (substitute)' if r.claim.substitute else ''} | **{r.verdict}** |" for r in results
+    ]
     for r in results:
-        lines += [
-            "",
-            f"## {r.claim.key}: {r.verdict}",
-            "",
-            f"> {r.claim.sentence}",
-            "",
-            f"({r.claim.where}; runs of MLflow experiment `{r.claim.experiment}`)",
-            "",
-        ]
+        lines += ["", f"## {r.claim.key}: {r.verdict}", "", f"> {r.claim.sentence}", ""]
+        lines += [f"({r.claim.where}; runs of MLflow experiment `{r.claim.experiment}`)", ""]
+        if r.claim.substitute:
+            lines += [f"Substitute: {r.claim.substitute}.", ""]
         if r.magnitude:
             lines += [f"Measured size: {r.magnitude}.", ""]
         lines += [
-            "| comparison | a | b | a − b [95 % CI] | claimed way | CI clear of 0 |",
-            "|---|---|---|---|---|---|",
+            "| comparison | a | b | a − b [interval] | level | seeds × tasks | side |",
+            "|---|---|---|---|---|---|---|",
         ]
-        for o in r.outcomes:
-            digits = 1 if METRICS[o.comparison.metric].rate else 3
-            b = o.b_mean.text(digits) if o.b_mean else f"{o.comparison.threshold:g}"
-            est = o.estimate
-            diff = (
-                Estimate(
-                    est.value - float(o.comparison.threshold or 0),
-                    est.low - float(o.comparison.threshold or 0),
-                    est.high - float(o.comparison.threshold or 0),
-                    (*est.n, 0),
-                )
-                if o.b_mean is None
-                else est
-            )
-            missing = f" (missing: {', '.join(o.missing)})" if o.missing else ""
-            way, clear = (
-                "yes" if flag else "no" for flag in (o.points_the_claimed_way, o.ci_on_the_claimed_side)
-            )
-            lines.append(
-                f"| {o.comparison.describe()}{missing} | {o.a_mean.text(digits)} | {b} | {diff.text(digits)} "
-                f"| {way} | {clear} |"
-            )
+        lines += [_row(o) for o in r.outcomes]
     return "\n".join(lines) + "\n"
+
+
+def _row(o: Outcome) -> str:
+    c = o.comparison
+    digits = 1 if c.metric in METRICS and METRICS[c.metric].rate else 3
+    if o.missing or o.estimate is None:
+        return f"| {c.describe()} (missing: {', '.join(o.missing)}) | | | | | | missing |"
+    a = o.a_mean.text(digits) if o.a_mean else ""
+    b = o.b_mean.text(digits) if o.b_mean else f"{c.threshold:g}"
+    e = o.estimate
+    if np.isfinite(e.low):
+        note = "*" if e.constant else ""
+        diff = f"{signed(e.value, digits)} [{signed(e.low, digits)}, {signed(e.high, digits)}]{note}"
+    else:
+        diff = f"{signed(e.value, digits)} [n/a]"
+    return f"| {c.describe()} | {a} | {b} | {diff} | {e.level * 100:.2f} % | {e.size()} | {o.side} |"

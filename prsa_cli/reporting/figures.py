@@ -6,7 +6,8 @@
 * Fig. 9: success rate of the periodic evaluations during training
   (``eval/<env>/SR``), one panel per env, mean ± std over seeds.
 * Figs. 10 and 11: bars of SR and CR (10) and MNR and MNS (11) per scenario and
-  method, mean ± std over seeds, recomputed from the per-episode records.
+  method: the table's cells (mean over seeds and tasks with the 95 % interval of
+  :mod:`.statistics`), recomputed from the per-episode records.
 The trajectory figures (8 and 12) are in :mod:`.trajectory_figures`. Which MLflow
 experiment holds the runs comes from ``./experiments.toml`` (fig7 → table3, fig8/fig9 →
 table4, fig11 → fig10, fig12 → table5), as for ``prsa table``.
@@ -245,12 +246,14 @@ def _bars(out: Path, which: str, default_metrics: Sequence[str]) -> Path:
     width = 0.8 / max(len(configs), 1)
     for ax, metric in zip(axes[0], metrics, strict=True):
         for j, label in enumerate(configs):
-            means, stds = [], []
+            means, below, above = [], [], []
             for env in envs:
                 row = next((r for r in table.rows if r.configuration == label and r.env == env), None)
                 cell = row.cells[metric] if row else None
+                known = cell is not None and math.isfinite(cell.mean) and math.isfinite(cell.ci_low)
                 means.append(cell.mean if cell and math.isfinite(cell.mean) else np.nan)
-                stds.append(cell.std if cell and math.isfinite(cell.std) else 0.0)
+                below.append(cell.mean - cell.ci_low if cell and known else 0.0)
+                above.append(cell.ci_high - cell.mean if cell and known else 0.0)
                 if cell is not None:
                     rows.append(
                         {
@@ -258,22 +261,26 @@ def _bars(out: Path, which: str, default_metrics: Sequence[str]) -> Path:
                             "env": env,
                             "metric": metric,
                             "mean": cell.mean,
-                            "std": cell.std,
-                            "iqm": cell.iqm,
                             "ci_low": cell.ci_low,
                             "ci_high": cell.ci_high,
+                            "seeds_x_tasks": cell.estimate.size(),
+                            "iqm": cell.iqm,
                             "n_seeds": cell.n,
                             "per_seed": json.dumps(list(cell.per_seed)),
                         }
                     )
             xs = np.arange(len(envs)) + (j - (len(configs) - 1) / 2) * width
-            ax.bar(xs, means, width, yerr=stds, capsize=2, label=label)
+            ax.bar(xs, means, width, yerr=[below, above], capsize=2, label=label)
         unit = METRICS[metric].unit
         ax.set_ylabel(f"{metric} ({unit})" if unit else metric)
         ax.set_xticks(np.arange(len(envs)), envs)
         ax.grid(axis="y", alpha=0.3)
     axes[0][0].legend(fontsize=7)
-    fig.suptitle(f"{layout.title}\n(mean ± std over seeds, from the per-episode records)", fontsize=9)
+    fig.suptitle(
+        f"{layout.title}\n(mean over seeds and tasks, bars: 95 % hierarchical-bootstrap interval; "
+        "from the per-episode records)",
+        fontsize=9,
+    )
     return save_figure(fig, out, rows)
 
 

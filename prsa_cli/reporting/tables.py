@@ -2,8 +2,9 @@
 
 ``prsa table N`` reads the per-episode records that ``prsa eval`` logged (artifact
 ``records/<env>.json`` of each evaluation run, :mod:`.eval_sets`), recomputes every metric
-(:mod:`prsa_cli.evaluation.metrics`), and aggregates over seeds (:mod:`.statistics`): mean ± std
-of the per-seed values, and the IQM with a stratified-bootstrap CI. The layout (which
+(:mod:`prsa_cli.evaluation.metrics`) per task, and aggregates with :mod:`.statistics`: the mean
+over seeds and tasks with its 95 % hierarchical-bootstrap interval, the number of seeds × tasks
+behind it, and the IQM of the seeds only where there are at least 5. The layout (which
 metrics, one row per env or envs pooled) comes from the experiment's ``report``
 table; no number is ever typed in.
 
@@ -21,14 +22,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-import numpy as np
-
 from prsa_cli.errors import NotFoundError
-from prsa_cli.evaluation.metrics import METRICS, metric_value
+from prsa_cli.evaluation.metrics import METRICS
 from prsa_cli.experiments.spec import ReportSpec
 from prsa_cli.fileio import atomic_write
 from prsa_cli.reporting.eval_sets import EvalSet, collect_eval_sets, report_of
-from prsa_cli.reporting.statistics import Summary, summarize
+from prsa_cli.reporting.samples import sample_of
+from prsa_cli.reporting.statistics import IQM_MIN_SEEDS, Summary, summarize
 from prsa_cli.tracking.runs import latest_train_runs
 
 if TYPE_CHECKING:
@@ -72,21 +72,22 @@ class Table:
 
     # --------------------------------------------------------------- rendering
     def header(self) -> list[str]:
-        cols = ["configuration"] + (["env"] if self.per_env else [])
+        cols = ["configuration"] + (["env"] if self.per_env else []) + ["seeds × tasks"]
         for name in self.metrics:
             unit = METRICS[name].unit
             cols.append(f"{name} ({unit})" if unit else name)
         return cols
 
-    def _cell(self, s: Summary, digits: int) -> str:
-        if not math.isfinite(s.mean):
-            return "n/a"
-        return f"{s.mean:.{digits}f} ± {s.std:.{digits}f}"
+    @staticmethod
+    def _cell(s: Summary, digits: int) -> str:
+        """``mean [low, high]``, and ``IQM x`` from IQM_MIN_SEEDS seeds on."""
+        robust = f"; IQM {s.iqm:.{digits}f}" if math.isfinite(s.iqm) else ""
+        return s.estimate.text(digits) + robust
 
-    def _iqm(self, s: Summary, digits: int) -> str:
-        if not math.isfinite(s.iqm):
-            return "n/a"
-        return f"{s.iqm:.{digits}f} [{s.ci_low:.{digits}f}, {s.ci_high:.{digits}f}]"
+    @staticmethod
+    def _size(row: TableRow) -> str:
+        sizes = {c.estimate.size() for c in row.cells.values() if c.estimate.seeds}
+        return ", ".join(sorted(sizes))
 
     @staticmethod
     def _digits(metric: str) -> int:
@@ -96,10 +97,9 @@ class Table:
         head = self.header()
         lines = [f"**{self.title}**", "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
         for row in self.rows:
-            cells = [row.configuration] + ([row.env] if self.per_env else [])
+            cells = [row.configuration] + ([row.env] if self.per_env else []) + [self._size(row)]
             for name in self.metrics:
-                s = row.cells[name]
-                cells.append(f"{self._cell(s, self._digits(name))}<br>IQM {self._iqm(s, self._digits(name))}")
+                cells.append(self._cell(row.cells[name], self._digits(name)))
             lines.append("| " + " | ".join(cells) + " |")
         lines += ["", self.footnote()]
         return "\n".join(lines) + "\n"
@@ -107,9 +107,13 @@ class Table:
     def footnote(self) -> str:
         n = sorted({len(r.seeds) for r in self.rows})
         return (
-            f"mean ± std (ddof = 1) over {'/'.join(map(str, n))} seed(s); IQM with a stratified bootstrap "
-            f"{self.ci * 100:.0f}% CI. Envs: {', '.join(self.envs)}"
-            + ("" if self.per_env else " (pooled: per-seed value = mean over envs)")
+            f"mean over seeds and tasks [{self.ci * 100:.0f} % percentile interval of a hierarchical "
+            "bootstrap: seeds, then the fixed tasks, resampled; a task evaluated several times counts "
+            "once]; *: no resample varies (every seed and task alike); 'det.': every seed's records "
+            "are identical (a deterministic method), so only its tasks are resampled. "
+            f"{'/'.join(map(str, n))} seed(s) per row: the IQM is shown only from {IQM_MIN_SEEDS} seeds on. "
+            f"Envs: {', '.join(self.envs)}"
+            + ("" if self.per_env else " (pooled: mean over envs)")
             + f". Computed from the per-episode records of {len({s.eval_run for s in self.sources})} "
             f"evaluation run(s) in MLflow experiment '{self.experiment}'."
         )
@@ -123,36 +127,41 @@ class Table:
                 "env",
                 "metric",
                 "mean",
-                "std",
-                "iqm",
                 "ci_low",
                 "ci_high",
+                "level",
                 "n_seeds",
+                "n_tasks",
+                "deterministic",
+                "iqm",
                 "per_seed",
             ]
         )
         for row in self.rows:
             for name in self.metrics:
                 s = row.cells[name]
+                e = s.estimate
                 writer.writerow(
                     [
                         row.configuration,
                         row.env,
                         name,
                         s.mean,
-                        s.std,
-                        s.iqm,
                         s.ci_low,
                         s.ci_high,
-                        s.n,
-                        json.dumps(dict(zip(row.seeds, s.per_seed, strict=True))),
+                        e.level,
+                        e.seeds[0] if e.seeds else 0,
+                        e.tasks[0] if e.tasks else 0,
+                        bool(e.deterministic and e.deterministic[0]),
+                        s.iqm,
+                        json.dumps(s.per_seed),
                     ]
                 )
         return buf.getvalue()
 
     def to_latex(self) -> str:
         head = [_tex(h) for h in self.header()]
-        spec = "l" * (2 if self.per_env else 1) + "c" * len(self.metrics)
+        spec = "l" * (3 if self.per_env else 2) + "c" * len(self.metrics)
         lines = [
             "\\begin{table}[t]",
             "\\centering",
@@ -164,10 +173,9 @@ class Table:
         ]
         for row in self.rows:
             cells = [_tex(row.configuration)] + ([_tex(row.env)] if self.per_env else [])
+            cells.append(_tex(self._size(row)))
             for name in self.metrics:
-                s = row.cells[name]
-                d = self._digits(name)
-                cells.append("n/a" if not math.isfinite(s.mean) else f"${s.mean:.{d}f} \\pm {s.std:.{d}f}$")
+                cells.append(_tex(self._cell(row.cells[name], self._digits(name))))
             lines.append(" & ".join(cells) + " \\\\")
         lines += ["\\bottomrule", "\\end{tabular}", f"\\\\[2pt]{{\\footnotesize {_tex(self.footnote())}}}"]
         lines += ["\\end{table}"]
@@ -180,11 +188,9 @@ class Table:
         for col in self.header():
             table.add_column(col, justify="left" if col in ("configuration", "env") else "right")
         for row in self.rows:
-            cells = [row.configuration] + ([row.env] if self.per_env else [])
+            cells = [row.configuration] + ([row.env] if self.per_env else []) + [self._size(row)]
             for name in self.metrics:
-                s = row.cells[name]
-                d = self._digits(name)
-                cells.append(f"{self._cell(s, d)}\n[dim]IQM {self._iqm(s, d)}[/dim]")
+                cells.append(self._cell(row.cells[name], self._digits(name)))
             table.add_row(*cells)
         return table
 
@@ -203,9 +209,10 @@ class Table:
                     "cells": {
                         k: {
                             "mean": v.mean,
-                            "std": v.std,
-                            "iqm": v.iqm,
                             "ci": [v.ci_low, v.ci_high],
+                            "level": v.estimate.level,
+                            "seeds_x_tasks": v.estimate.size(),
+                            "iqm": v.iqm,
                             "per_seed": list(v.per_seed),
                         }
                         for k, v in r.cells.items()
@@ -233,6 +240,7 @@ def _tex(text: str) -> str:
         ("_", "\\_"),
         ("#", "\\#"),
         ("±", "$\\pm$"),
+        ("×", "$\\times$"),
     ):
         text = text.replace(a, b)
     return text
@@ -248,23 +256,15 @@ def build_table(sets: Sequence[EvalSet], report: ReportSpec, *, title: str, expe
     rows: list[TableRow] = []
     for _, label in configs:
         mine = [s for s in sets if s.label == label]
-        seeds = tuple(sorted({s.seed for s in mine}))
         groups = [[e] for e in envs] if report.per_env else [envs]
         for group in groups:
             cells: dict[str, Summary] = {}
+            present: tuple[int, ...] = ()
             for name in report.metrics:
-                scores = np.full((len(seeds), len(group)), np.nan)
-                for i, seed in enumerate(seeds):
-                    for j, env in enumerate(group):
-                        recs = [r for s in mine if s.seed == seed and s.env == env for r in s.records]
-                        if recs:
-                            scores[i, j] = metric_value(name, recs)
+                sample, present = sample_of(mine, group, name, lambda s: True)
                 cells[name] = summarize(
-                    scores, resamples=report.bootstrap, ci=report.ci, seed=report.bootstrap_seed
+                    sample, resamples=report.bootstrap, level=report.ci, seed=report.bootstrap_seed
                 )
-            present = tuple(
-                seed for i, seed in enumerate(seeds) if any(s.seed == seed and s.env in group for s in mine)
-            )
             if present:
                 rows.append(TableRow(label, group[0] if report.per_env else "all", cells, present))
     return Table(title, experiment, list(report.metrics), report.per_env, report.ci, rows, envs, list(sets))

@@ -12,7 +12,7 @@ import pytest
 from prsa_cli.env.metrics import EpisodeRecord
 from prsa_cli.experiments.spec import ReportSpec
 from prsa_cli.reporting.eval_sets import EvalSet
-from prsa_cli.reporting.statistics import bootstrap_iqm_ci, iqm, summarize
+from prsa_cli.reporting.statistics import iqm
 from prsa_cli.reporting.tables import build_table
 
 
@@ -34,26 +34,6 @@ def test_iqm_matches_scipy_trim_mean() -> None:
         assert iqm(x) == pytest.approx(scipy_stats.trim_mean(x, 0.25))
 
 
-def test_bootstrap_ci_is_seeded_and_brackets_the_iqm() -> None:
-    scores = np.array([[0.9, 0.8], [0.7, 0.6], [0.95, 0.5], [0.4, 0.85]])
-    a = bootstrap_iqm_ci(scores, resamples=500, seed=1)
-    b = bootstrap_iqm_ci(scores, resamples=500, seed=1)
-    assert a == b
-    assert a[0] <= iqm(scores) <= a[1]
-    assert bootstrap_iqm_ci(np.full((3, 2), 0.5), resamples=200) == (0.5, 0.5)
-
-
-def test_summarize_by_hand() -> None:
-    # two envs, three seeds: per-seed value = mean over envs
-    scores = np.array([[1.0, 0.0], [0.5, 0.5], [1.0, 1.0]])
-    s = summarize(scores, resamples=200)
-    assert s.per_seed == (0.5, 0.5, 1.0)
-    assert s.mean == pytest.approx(2.0 / 3.0)
-    assert s.std == pytest.approx(math.sqrt(((0.5 - 2 / 3) ** 2 * 2 + (1 / 3) ** 2) / 2))  # ddof = 1
-    one = summarize(np.array([[0.25]]), resamples=100)
-    assert (one.mean, one.std, one.iqm) == (0.25, 0.0, 0.25)
-
-
 def _record(
     outcome: str,
     steps: int = 10,
@@ -61,12 +41,13 @@ def _record(
     risk: float = 1.0,
     ret: float = 5.0,
     score: float | None = None,
+    task: int = 0,
 ) -> EpisodeRecord:
     if score is None:
         score = 1.0 - path / 25.0 if outcome == "success" else -1.0
     return EpisodeRecord(
         world="w",
-        task_id=0,
+        task_id=task,
         start_x=0.0,
         start_y=0.0,
         start_theta=0.0,
@@ -83,14 +64,16 @@ def _record(
 
 
 def _sets() -> list[EvalSet]:
-    """Config A: seed 0 SR 1/2 on e1 and 1/1 on e2; seed 1 SR 0/2 on e1 and 1/1 on e2. Config B: one seed."""
-    s, c, lost = _record("success"), _record("collision", risk=110.0), _record("lost", steps=20)
+    """Config A: seed 0 SR 1/2 tasks on e1 and 1/1 on e2; seed 1 SR 0/2 on e1 and 1/1 on e2.
+    Config B: one seed, e1 only. Each episode is a task of its own (task ids 0, 1)."""
+    s, c = _record("success"), _record("collision", risk=110.0, task=1)
+    c0, lost1 = _record("collision", risk=110.0), _record("lost", steps=20, task=1)
     return [
         EvalSet("a", "A", 0, 0, "e1", (s, c), "t0", "v0"),
         EvalSet("a", "A", 0, 0, "e2", (s,), "t0", "v0"),
-        EvalSet("a", "A", 0, 1, "e1", (c, lost), "t1", "v1"),
+        EvalSet("a", "A", 0, 1, "e1", (c0, lost1), "t1", "v1"),
         EvalSet("a", "A", 0, 1, "e2", (s,), "t1", "v1"),
-        EvalSet("b", "B", 1, 0, "e1", (lost,), "t2", "v2"),
+        EvalSet("b", "B", 1, 0, "e1", (_record("lost", steps=20),), "t2", "v2"),
     ]
 
 
@@ -98,17 +81,22 @@ def test_table_pooled_over_envs() -> None:
     table = build_table(
         _sets(), ReportSpec(metrics=["SR", "CR", "LR", "MNR"], bootstrap=200), title="t", experiment="x"
     )
-    a, b = table.rows
+    (a,) = table.rows  # B's seed lacks e2: no pooled row for it
     assert (a.configuration, a.env, a.seeds) == ("A", "all", (0, 1))
     # per seed: mean over envs of SR in %: seed 0 (50 + 100)/2 = 75, seed 1 (0 + 100)/2 = 50
     assert a.cells["SR"].per_seed == (75.0, 50.0)
     assert a.cells["SR"].mean == 62.5
-    assert a.cells["SR"].std == pytest.approx(math.sqrt(2 * 12.5**2))
     # CR: seed 0 (50 + 0)/2 = 25; seed 1 (50 + 0)/2 = 25
     assert a.cells["CR"].per_seed == (25.0, 25.0)
     # MNR = mean over episodes of risk_total / steps: e1 seed 0 = (0.1 + 11)/2; e2 = 0.1
     assert a.cells["MNR"].per_seed[0] == pytest.approx(((0.1 + 11.0) / 2 + 0.1) / 2)
-    assert (b.configuration, b.cells["LR"].mean, b.cells["LR"].std) == ("B", 100.0, 0.0)
+    # the interval of SR: 2 seeds x (2 tasks on e1, 1 on e2); its extremes are a resample of the
+    # best seed on e1's success task only (100) and of the worst on its failures only (50)
+    assert 50.0 <= a.cells["SR"].ci_low <= 62.5 <= a.cells["SR"].ci_high <= 100.0
+    for row in table.rows:
+        for cell in row.cells.values():
+            assert cell.ci_low <= cell.mean <= cell.ci_high
+            assert math.isnan(cell.iqm)  # fewer than 5 seeds: no IQM
 
 
 def test_table_per_env_and_renderings() -> None:
@@ -122,16 +110,31 @@ def test_table_per_env_and_renderings() -> None:
     assert set(rows) == {("A", "e1"), ("A", "e2"), ("B", "e1")}
     assert rows["A", "e1"].cells["SR"].per_seed == (50.0, 0.0)
     assert rows["A", "e2"].cells["MNS"].mean == pytest.approx(1.0 - 2.0 / 25.0)
+    sr = rows["A", "e1"].cells["SR"]
+    assert 0.0 <= sr.ci_low <= 25.0 <= sr.ci_high <= 100.0
     md = table.to_markdown()
-    assert "| A | e1 | 25.0 ± 35.4" in md
+    assert f"| A | e1 | 2 × 2 | 25.0 [{sr.ci_low:.1f}, {sr.ci_high:.1f}]" in md
+    assert "| A | e2 | det. 1 × 1 |" in md  # both seeds' records on e2 are the same one success
+    assert "0.920 [0.920, 0.920]*" in md and "*: no resample varies" in md
     tex = table.to_latex()
-    assert "\\begin{tabular}" in tex and "$25.0 \\pm 35.4$" in tex
+    assert "\\begin{tabular}" in tex and "2 $\\times$ 2" in tex
     parsed = list(csv.DictReader(io.StringIO(table.to_csv())))
     sr_a_e1 = next(
         r for r in parsed if r["configuration"] == "A" and r["env"] == "e1" and r["metric"] == "SR"
     )
-    assert float(sr_a_e1["mean"]) == 25.0 and sr_a_e1["n_seeds"] == "2"
+    assert float(sr_a_e1["mean"]) == 25.0 and sr_a_e1["n_seeds"] == "2" and sr_a_e1["n_tasks"] == "2"
     assert table.as_json()["rows"][0]["cells"]["SR"]["per_seed"] == [50.0, 0.0]
+
+
+def test_iqm_only_from_five_seeds() -> None:
+    from prsa_cli.reporting.statistics import make_sample, summarize
+
+    five = summarize(
+        make_sample([np.array([[0.0], [10.0], [20.0], [30.0], [100.0]])], range(5)), resamples=50
+    )
+    assert five.iqm == pytest.approx(20.0)  # drops 0 and 100: mean(10, 20, 30)
+    three = summarize(make_sample([np.array([[0.0], [10.0], [20.0]])], range(3)), resamples=50)
+    assert math.isnan(three.iqm)
 
 
 def test_rows_follow_the_spec_not_the_index_a_filtered_sweep_logged() -> None:
