@@ -65,21 +65,30 @@ class CostmapConfig(BaseModel):
 
     model_config = _FROZEN
 
+    # costmap_2d: the map's resolution, 0.05 m in every map here
     resolution: float = Field(0.05, gt=0.0, le=0.5, description="[m/cell]")
+    # costmap_2d default 0.01 m; differs: 0.06 (D_coll - r + 0.01) collides on train
+    # (docs/tuning/movebase-tuning.md)
     footprint_padding: float = Field(
         0.1,
         ge=0.0,
         description="[m] added to the robot radius: inscribed 0.4 m = D_coll + one cell (quantization)",
     )
+    # costmap_2d default 0.55 m; differs, measured on train (docs/tuning/movebase-tuning.md)
     inflation_radius: float = Field(0.8, gt=0.0, description="[m] distance up to which costs are inflated")
+    # costmap_2d default 10 1/m; differs, measured on train (docs/tuning/movebase-tuning.md)
     cost_scaling_factor: float = Field(
         5.0, gt=0.0, description="[1/m] cost = 252 exp(-factor (d - inscribed)) inside the inflation radius"
     )
+    # costmap_2d default 2.5 m
     obstacle_range: float = Field(2.5, gt=0.0, description="[m] LiDAR returns up to this range are marked")
+    # costmap_2d default 3.0 m
     raytrace_range: float = Field(
         3.0, gt=0.0, description="[m] free space is cleared along beams up to this range"
     )
+    # no single ROS default (configs use 3-6 m; Nav2 5 m): measured on train (docs/tuning/movebase-tuning.md)
     local_size: float = Field(4.0, gt=0.0, description="[m] side of the rolling-window local costmap")
+    # not a ROS parameter: a free margin so that wall-less worlds have a map around the robot
     map_padding: float = Field(1.0, ge=0.0, description="[m] free margin added around the world bounds")
 
 
@@ -88,14 +97,25 @@ class GlobalPlannerConfig(BaseModel):
 
     model_config = _FROZEN
 
+    # navfn / global_planner default: Dijkstra (use_dijkstra true)
     algorithm: Literal["dijkstra", "astar"] = "dijkstra"
+    # global_planner default 50
     neutral_cost: float = Field(
         50.0, gt=0.0, description="cost of one free cell step [-] (global_planner default)"
     )
+    # global_planner default 3.0
     cost_factor: float = Field(3.0, ge=0.0, description="weight of the costmap value in the step cost [-]")
+    # global_planner default 253
     lethal_cost: int = Field(253, ge=1, le=255, description="cells with cost >= this are impassable [-]")
+    # move_base default 0.0 Hz; differs, measured on train and in denv0 (docs/tuning/movebase-tuning.md)
     planner_frequency: float = Field(
         1.0, ge=0.0, description="[Hz] replanning rate; 0 plans once per goal and on failures (ROS default)"
+    )
+    # not in ROS (issue 33): the map_guide's fallback; off reproduces move_base
+    static_fallback: bool = Field(
+        True,
+        description="when the marked costmap has no path, plan on the static map (as map_guide does); "
+        "not in ROS, where a stale mark closes the passage until a recovery clears it",
     )
 
 
@@ -104,44 +124,64 @@ class DWAConfig(BaseModel):
 
     model_config = _FROZEN
 
+    # dwa_local_planner default 0.55 m/s; the robot's limit is 0.5
     max_vel_x: float = Field(0.5, gt=0.0, description="[m/s]")
+    # dwa_local_planner default 0.0 m/s
     min_vel_x: float = Field(0.0, ge=0.0, description="[m/s] (this robot cannot reverse)")
+    # dwa_local_planner default 1.0 rad/s; the robot's limit is 0.8
     max_vel_theta: float = Field(0.8, gt=0.0, description="[rad/s]")
+    # dwa_local_planner default 0.1 m/s; differs (docs/tuning/movebase-tuning.md)
     min_trans_vel: float = Field(
         0.05, ge=0.0, description="[m/s] with |w| < min_rot_vel, slower samples are dropped"
     )
+    # dwa_local_planner default 0.4 rad/s; differs: 0.4 > 3.2 x 0.1 rad/s, out of the window from w = 0
+    # (docs/tuning/movebase-tuning.md)
     min_rot_vel: float = Field(0.2, ge=0.0, description="[rad/s] see min_trans_vel")
+    # dwa_local_planner default 2.5 m/s^2
     acc_lim_x: float = Field(
         2.5, gt=0.0, description="[m/s^2] sets the dynamic window with the control period"
     )
+    # dwa_local_planner default 3.2 rad/s^2
     acc_lim_theta: float = Field(3.2, gt=0.0, description="[rad/s^2]")
+    # dwa_local_planner default 3; differs (docs/tuning/movebase-tuning.md)
     vx_samples: int = Field(20, ge=1, description="[-] linear-velocity samples in the window")
+    # dwa_local_planner default 20; differs (docs/tuning/movebase-tuning.md)
     vth_samples: int = Field(40, ge=1, description="[-] angular-velocity samples in the window")
+    # dwa_local_planner default 1.7 s
     sim_time: float = Field(1.7, gt=0.0, le=10.0, description="[s] forward-simulation horizon")
+    # dwa_local_planner default 0.025 m
     sim_granularity: float = Field(0.025, gt=0.0, description="[m] step between trajectory points")
+    # dwa_local_planner default 0.1 rad
     angular_sim_granularity: float = Field(0.1, gt=0.0, description="[rad] step between trajectory points")
+    # dwa_local_planner default 32.0
     path_distance_bias: float = Field(
         32.0, ge=0.0, description="[1/m] weight of the distance to the global path"
     )
+    # dwa_local_planner default 24.0
     goal_distance_bias: float = Field(
         24.0, ge=0.0, description="[1/m] weight of the distance to the local goal"
     )
+    # dwa_local_planner default 0.01; differs (docs/tuning/movebase-tuning.md)
     occdist_scale: float = Field(
         0.02, ge=0.0, description="[-] weight of the max costmap value on the trajectory"
     )
+    # dwa_local_planner default 0.325 m
     forward_point_distance: float = Field(
         0.325, ge=0.0, description="[m] nose point for the alignment critics"
     )
+    # dwa_local_planner default 0.05 m
     oscillation_reset_dist: float = Field(
         0.05, ge=0.0, description="[m] travel that resets oscillation flags"
     )
+    # dwa_local_planner default 0.2 rad
     oscillation_reset_angle: float = Field(
         0.2, ge=0.0, description="[rad] rotation that resets oscillation flags"
     )
+    # base_local_planner prunePlan: 1 m behind the robot
     prune_distance: float = Field(1.0, gt=0.0, description="[m] plan points passed farther behind are pruned")
 
 
-RecoveryBehavior = Literal["conservative_reset", "rotate", "aggressive_reset"]
+RecoveryBehavior = Literal["conservative_reset", "rotate", "aggressive_reset", "clear_around"]
 
 
 class RecoveryConfig(BaseModel):
@@ -149,21 +189,34 @@ class RecoveryConfig(BaseModel):
 
     model_config = _FROZEN
 
-    behaviors: tuple[RecoveryBehavior, ...] = ("conservative_reset", "rotate", "aggressive_reset", "rotate")
+    # move_base's sequence, with its aggressive reset (which keeps the marks within 2 inscribed radii,
+    # so it cannot reopen a passage closed next to the robot) replaced by Nav2's clear-around
+    behaviors: tuple[RecoveryBehavior, ...] = ("conservative_reset", "rotate", "clear_around", "rotate")
+    # move_base default 3.0 m
     conservative_reset_dist: float = Field(
         3.0, gt=0.0, description="[m] marks outside this square are forgotten"
     )
+    # move_base: the aggressive reset's square is 4 x the circumscribed radius
     aggressive_reset_factor: float = Field(
         4.0, gt=0.0, description="[-] aggressive reset square = factor * inscribed radius (ROS: 4)"
     )
+    # Nav2 ClearCostmapAroundRobot default reset_distance 1.0 m
+    clear_around_dist: float = Field(
+        1.0, gt=0.0, description="[m] clear_around forgets the marks inside this square (Nav2 default)"
+    )
+    # move_base default 5.0 s
     planner_patience: float = Field(
         5.0, ge=0.0, description="[s] planning may fail this long before recovery"
     )
+    # move_base default 15.0 s
     controller_patience: float = Field(15.0, ge=0.0, description="[s] DWA may fail this long before recovery")
+    # move_base default 0.0 s (off); differs (docs/tuning/movebase-tuning.md)
     oscillation_timeout: float = Field(
         10.0, ge=0.0, description="[s] no progress this long triggers recovery; 0 off"
     )
+    # move_base default 0.5 m; differs (docs/tuning/movebase-tuning.md)
     oscillation_distance: float = Field(0.2, gt=0.0, description="[m] travel that counts as progress")
+    # rotate_recovery default max_rotational_vel 1.0 rad/s; the robot's limit is 0.8
     rotate_speed: float = Field(
         0.8, gt=0.0, description="[rad/s] in-place rotation speed of the rotate recovery"
     )

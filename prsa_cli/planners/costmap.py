@@ -278,6 +278,14 @@ class ObstacleLayer:
         keep[rs, cs] = self.marks[rs, cs]
         self.marks = keep
 
+    def clear_inside(self, center: tuple[float, float], side: float) -> None:
+        """Forget every mark inside the axis-aligned square of ``side`` [m] centred on ``center``
+        (Nav2's ClearCostmapAroundRobot; :meth:`clear_outside` is ROS 1's clear_costmap_recovery)."""
+        g = self.geometry
+        r0, c0 = g.cell_of(center[0] - side / 2, center[1] - side / 2)
+        r1, c1 = g.cell_of(center[0] + side / 2, center[1] + side / 2)
+        self.marks[max(r0, 0) : max(r1 + 1, 0), max(c0, 0) : max(c1 + 1, 0)] = False
+
     def reset(self) -> None:
         self.marks[:] = False
 

@@ -147,6 +147,7 @@ class MoveBase:
         self.last_dwa: DWAResult | None = None
         self.times = StepTimes(None, None, None)
         self.recoveries_run: list[str] = []
+        self.fallback_plans = 0  # plans taken from the static map because the marked one had none
 
     # --- costmaps -------------------------------------------------------------------------
 
@@ -239,6 +240,14 @@ class MoveBase:
         if not static.ok:
             self._give_up(f"no path: {static.reason} (static map)", "static")
             return
+        if self.cfg.global_planner.static_fallback:  # the map has a way: follow it, as map_guide does
+            self.path = static.path
+            self.last_valid_plan = self.time
+            self.state = State.CONTROLLING
+            self.fallback_plans += 1
+            if self.recovery_trigger == "planner":
+                self.recovery_index = 0
+            return
         if self.state is State.PLANNING:
             self.path = None  # while controlling, a failed replan keeps the previous plan (move_base)
 
@@ -311,6 +320,9 @@ class MoveBase:
             self.state = State.PLANNING
         elif behavior == "aggressive_reset":
             self.layer.clear_outside(center, rec.aggressive_reset_factor * self.inscribed_radius)
+            self.state = State.PLANNING
+        elif behavior == "clear_around":
+            self.layer.clear_inside(center, rec.clear_around_dist)
             self.state = State.PLANNING
         else:  # rotate
             self.state = State.ROTATING

@@ -38,23 +38,50 @@ def survey_env(spec: Any, label: str, cfg: Any | None = None) -> dict[str, Any]:
     )
     env.close()
     kinds: list[str | None] = [e.record.failure for e in episodes]
+    failed = [e for e in episodes if e.record.failure is not None]
+    reachable = [static_reachable(policy, e.record) for e in failed]
     return {
         "env": label,
         "episodes": len(episodes),
         "sr": sum(e.record.outcome == "success" for e in episodes) / len(episodes),
         "failures": {k: kinds.count(k) for k in FAILURE_KINDS},
+        # give-ups (for any trigger) on a task whose static map has a path from start to goal
+        "gave_up_with_static_path": sum(
+            ok and e.record.failure in ("give-up", "oscillation")
+            for e, ok in zip(failed, reachable, strict=True)
+        ),
         "wall_s": round(time.perf_counter() - t0, 1),
         "tasks": [
             {
                 "task_id": e.record.task_id,
                 "failure": e.record.failure,
+                "static_path": ok,
                 "note": e.note,
                 "path_length": round(e.record.path_length, 3),
             }
-            for e in episodes
-            if e.record.failure is not None
+            for e, ok in zip(failed, reachable, strict=True)
         ],
     }
+
+
+def static_reachable(policy: Any, record: Any) -> bool:
+    """Whether the static map (MoveBase's own static costmap) has a path from the task's start to its goal."""
+    from prsa_cli.planners.global_planner import plan
+
+    stack = policy.stack
+    start, goal = (record.start_x, record.start_y), (record.goal_x, record.goal_y)
+    return bool(plan(stack.static_costmap, start, goal, stack.cfg.global_planner).ok)
+
+
+def markdown(rows: list[dict[str, Any]]) -> str:
+    """The summaries as a Markdown table: SR and failures by kind per env."""
+    head = "| env | episodes | SR % | " + " | ".join(FAILURE_KINDS) + " | gave up with a static path |"
+    lines = [head, "|---|---:|---:|" + "---:|" * 5]
+    for r in rows:
+        kinds = " | ".join(str(r["failures"][k]) for k in FAILURE_KINDS)
+        static = r.get("gave_up_with_static_path", "-")
+        lines.append(f"| {r['env']} | {r['episodes']} | {100 * r['sr']:.0f} | {kinds} | {static} |")
+    return "\n".join(lines) + "\n"
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -66,7 +93,11 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--envs", default="office02,narrow_graph,maze,room02,tb3_sandbox,S,D1,D2")
     parser.add_argument("--config", type=Path, default=None, help="TOML planner table to run instead")
     parser.add_argument("--json", type=Path, default=None, help="write the summaries here")
+    parser.add_argument("--render", type=Path, default=None, help="print a --json file as Markdown")
     args = parser.parse_args(argv)
+    if args.render is not None:
+        print(markdown(json.loads(args.render.read_text())), end="")
+        return
     spec = load_experiment(args.spec, args.exp)
     cfg = None
     if args.config is not None:

@@ -98,17 +98,21 @@ def test_goal_enclosed_by_walls_gives_up_at_once():
     assert stack.give_up_reason is not None and "unreachable" in stack.give_up_reason
 
 
-def test_a_passage_blocked_by_an_unmapped_obstacle_runs_the_recoveries_then_gives_up():
+@pytest.mark.parametrize(("fallback", "trigger"), [(True, "controller"), (False, "planner")])
+def test_a_passage_blocked_by_an_unmapped_obstacle_runs_the_recoveries_then_gives_up(fallback, trigger):
+    # with the static-map fallback the plan runs through the block and the DWA finds no way
+    # (controller); without it, the marked costmap has no plan (planner)
     divider = [(4.9, 0.0, 5.1, 4.4), (4.9, 5.6, 5.1, 10.0)]
     mapped = room(10.0, 10.0, divider)
     real = room(10.0, 10.0, [*divider, (4.9, 4.4, 5.1, 5.6)])  # seen only through the LiDAR
-    stack = make_movebase(mapped)
+    cfg = MoveBaseConfig.model_validate({"global_planner": {"static_fallback": fallback}})
+    stack = make_movebase(mapped, cfg)
     outcome, k = run_movebase(real, stack, START, (8.0, 5.0), steps=1000)
-    assert outcome == "no_path" and k < 400
+    assert outcome == "no_path" and k < 700
     assert stack.recoveries_run == list(MoveBaseConfig().recovery.behaviors)
     assert stack.give_up_reason is not None
     assert "no path" in stack.give_up_reason and "4 recovery behaviours" in stack.give_up_reason
-    assert stack.give_up_trigger == "planner"
+    assert stack.give_up_trigger == trigger and (stack.fallback_plans > 0) == fallback
     assert real.clearance() > D_COLL
     # after giving up every command is a stop
     scan = Scan(real.pose, (0.0, 0.0), real.scan(), real.beam_angles, real.range_max)
