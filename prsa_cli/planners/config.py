@@ -7,10 +7,10 @@ nonsense (negative gains, ``sim_time <= 0``, a sample count < 1) before any
 episode starts. :func:`parse_planner_config` turns a pydantic ``ValidationError``
 into :class:`prsa_cli.errors.InputError` (exit code 2).
 
-Defaults start from the ROS 1 defaults of ``costmap_2d``, ``global_planner`` /
-``navfn``, ``dwa_local_planner`` and ``move_base`` and are adapted to this robot
-(v <= 0.5 m/s, |w| <= 0.8 rad/s, D_coll = 0.35 m, 10 Hz); ``docs/planners.md``
-lists each one beside its ROS value and says why it moved.
+Each MoveBase default is the ROS 1 default of ``costmap_2d``, ``global_planner`` /
+``navfn``, ``dwa_local_planner`` or ``move_base`` (or Nav2's), named beside it, except the
+robot's own limits (v <= 0.5 m/s, |w| <= 0.8 rad/s, D_coll = 0.35 m) and the few whose comment
+gives the reason and the measurement on ``train`` (docs/tuning/movebase-tuning.md).
 """
 
 from __future__ import annotations
@@ -67,18 +67,18 @@ class CostmapConfig(BaseModel):
 
     # costmap_2d: the map's resolution, 0.05 m in every map here
     resolution: float = Field(0.05, gt=0.0, le=0.5, description="[m/cell]")
-    # costmap_2d default 0.01 m; differs: 0.06 (D_coll - r + 0.01) collides on train
-    # (docs/tuning/movebase-tuning.md)
+    # costmap_2d default 0.01 m; differs: r + 0.01 < D_coll = 0.35 m would plan into collisions, and 0.06
+    # (D_coll - r + 0.01) collides on 5 of 100 train tasks, 0.1 (one cell more) on none
     footprint_padding: float = Field(
         0.1,
         ge=0.0,
         description="[m] added to the robot radius: inscribed 0.4 m = D_coll + one cell (quantization)",
     )
-    # costmap_2d default 0.55 m; differs, measured on train (docs/tuning/movebase-tuning.md)
-    inflation_radius: float = Field(0.8, gt=0.0, description="[m] distance up to which costs are inflated")
-    # costmap_2d default 10 1/m; differs, measured on train (docs/tuning/movebase-tuning.md)
+    # costmap_2d default 0.55 m
+    inflation_radius: float = Field(0.55, gt=0.0, description="[m] distance up to which costs are inflated")
+    # costmap_2d default 10 1/m
     cost_scaling_factor: float = Field(
-        5.0, gt=0.0, description="[1/m] cost = 252 exp(-factor (d - inscribed)) inside the inflation radius"
+        10.0, gt=0.0, description="[1/m] cost = 252 exp(-factor (d - inscribed)) inside the inflation radius"
     )
     # costmap_2d default 2.5 m
     obstacle_range: float = Field(2.5, gt=0.0, description="[m] LiDAR returns up to this range are marked")
@@ -86,7 +86,7 @@ class CostmapConfig(BaseModel):
     raytrace_range: float = Field(
         3.0, gt=0.0, description="[m] free space is cleared along beams up to this range"
     )
-    # no single ROS default (configs use 3-6 m; Nav2 5 m): measured on train (docs/tuning/movebase-tuning.md)
+    # no single ROS default (configs use 3-6 m; Nav2 5 m): 5 m reaches 98 of 100 train tasks, 4 m 99
     local_size: float = Field(4.0, gt=0.0, description="[m] side of the rolling-window local costmap")
     # not a ROS parameter: a free margin so that wall-less worlds have a map around the robot
     map_padding: float = Field(1.0, ge=0.0, description="[m] free margin added around the world bounds")
@@ -107,9 +107,9 @@ class GlobalPlannerConfig(BaseModel):
     cost_factor: float = Field(3.0, ge=0.0, description="weight of the costmap value in the step cost [-]")
     # global_planner default 253
     lethal_cost: int = Field(253, ge=1, le=255, description="cells with cost >= this are impassable [-]")
-    # move_base default 0.0 Hz; differs, measured on train and in denv0 (docs/tuning/movebase-tuning.md)
+    # move_base default 0.0 Hz
     planner_frequency: float = Field(
-        1.0, ge=0.0, description="[Hz] replanning rate; 0 plans once per goal and on failures (ROS default)"
+        0.0, ge=0.0, description="[Hz] replanning rate; 0 plans once per goal and on failures"
     )
     # not in ROS (issue 33): the map_guide's fallback; off reproduces move_base
     static_fallback: bool = Field(
@@ -130,11 +130,12 @@ class DWAConfig(BaseModel):
     min_vel_x: float = Field(0.0, ge=0.0, description="[m/s] (this robot cannot reverse)")
     # dwa_local_planner default 1.0 rad/s; the robot's limit is 0.8
     max_vel_theta: float = Field(0.8, gt=0.0, description="[rad/s]")
-    # dwa_local_planner default 0.1 m/s; differs (docs/tuning/movebase-tuning.md)
+    # dwa_local_planner default 0.1 m/s
     min_trans_vel: float = Field(
-        0.05, ge=0.0, description="[m/s] with |w| < min_rot_vel, slower samples are dropped"
+        0.1, ge=0.0, description="[m/s] with |w| < min_rot_vel, slower samples are dropped"
     )
-    # dwa_local_planner default 0.4 rad/s; differs: 0.4 > 3.2 x 0.1 rad/s, out of the window from w = 0
+    # dwa_local_planner default 0.4 rad/s; differs: 0.4 > 3.2 x 0.1 rad/s, out of the window from w = 0;
+    # with the other ROS defaults 0.4 reaches 94 of 100 train tasks, 0.2 all 100
     # (docs/tuning/movebase-tuning.md)
     min_rot_vel: float = Field(0.2, ge=0.0, description="[rad/s] see min_trans_vel")
     # dwa_local_planner default 2.5 m/s^2
@@ -143,9 +144,9 @@ class DWAConfig(BaseModel):
     )
     # dwa_local_planner default 3.2 rad/s^2
     acc_lim_theta: float = Field(3.2, gt=0.0, description="[rad/s^2]")
-    # dwa_local_planner default 3; differs (docs/tuning/movebase-tuning.md)
+    # dwa_local_planner default 3 (x 20); differs: 3 x 20 reaches 95 of 100 train tasks, 20 x 40 99
     vx_samples: int = Field(20, ge=1, description="[-] linear-velocity samples in the window")
-    # dwa_local_planner default 20; differs (docs/tuning/movebase-tuning.md)
+    # dwa_local_planner default 20; differs: see vx_samples
     vth_samples: int = Field(40, ge=1, description="[-] angular-velocity samples in the window")
     # dwa_local_planner default 1.7 s
     sim_time: float = Field(1.7, gt=0.0, le=10.0, description="[s] forward-simulation horizon")
@@ -161,9 +162,9 @@ class DWAConfig(BaseModel):
     goal_distance_bias: float = Field(
         24.0, ge=0.0, description="[1/m] weight of the distance to the local goal"
     )
-    # dwa_local_planner default 0.01; differs (docs/tuning/movebase-tuning.md)
+    # dwa_local_planner default 0.01
     occdist_scale: float = Field(
-        0.02, ge=0.0, description="[-] weight of the max costmap value on the trajectory"
+        0.01, ge=0.0, description="[-] weight of the max costmap value on the trajectory"
     )
     # dwa_local_planner default 0.325 m
     forward_point_distance: float = Field(
@@ -210,12 +211,12 @@ class RecoveryConfig(BaseModel):
     )
     # move_base default 15.0 s
     controller_patience: float = Field(15.0, ge=0.0, description="[s] DWA may fail this long before recovery")
-    # move_base default 0.0 s (off); differs (docs/tuning/movebase-tuning.md)
+    # move_base default 0.0 s (off)
     oscillation_timeout: float = Field(
-        10.0, ge=0.0, description="[s] no progress this long triggers recovery; 0 off"
+        0.0, ge=0.0, description="[s] no progress this long triggers recovery; 0 off"
     )
-    # move_base default 0.5 m; differs (docs/tuning/movebase-tuning.md)
-    oscillation_distance: float = Field(0.2, gt=0.0, description="[m] travel that counts as progress")
+    # move_base default 0.5 m
+    oscillation_distance: float = Field(0.5, gt=0.0, description="[m] travel that counts as progress")
     # rotate_recovery default max_rotational_vel 1.0 rad/s; the robot's limit is 0.8
     rotate_speed: float = Field(
         0.8, gt=0.0, description="[rad/s] in-place rotation speed of the rotate recovery"

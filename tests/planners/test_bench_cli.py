@@ -19,7 +19,8 @@ def test_bench_planners_json_reports_each_part():
     for part in ("apf_decision", "movebase_decision", "movebase_dwa", "movebase_local_step"):
         assert data[part]["count"] == 40, part
         assert 0.0 < data[part]["median_ms"] <= data[part]["p99_ms"]
-    assert data["movebase_global_replan"]["count"] >= 4  # t = 0, 1, 2, 3 s at 1 Hz
+    # planner_frequency 0 (move_base's default): one plan per goal, more only after a failed control step
+    assert data["movebase_global_replan"]["count"] >= 1
     assert sum(data["apf_outcomes"].values()) == 1
 
 

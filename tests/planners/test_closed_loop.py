@@ -120,10 +120,12 @@ def test_a_passage_blocked_by_an_unmapped_obstacle_runs_the_recoveries_then_give
 
 
 def test_a_robot_that_cannot_move_gives_up_for_oscillation():
-    # the world never moves the robot (stuck wheels): only the oscillation check can fire, and with
-    # no recovery behaviours its first firing gives up, after oscillation_timeout (10 s = 100 steps)
+    # the world never moves the robot (stuck wheels): only the oscillation check can fire (on, as in
+    # TurtleBot3's config; move_base's default 0 s is off), and with no recovery behaviours its first
+    # firing gives up, after oscillation_timeout (10 s = 100 steps)
     world = room(10.0, 10.0)
-    stack = make_movebase(world, MoveBaseConfig.model_validate({"recovery": {"behaviors": []}}))
+    recovery = {"behaviors": [], "oscillation_timeout": 10.0, "oscillation_distance": 0.2}
+    stack = make_movebase(world, MoveBaseConfig.model_validate({"recovery": recovery}))
     stack.reset((8.0, 5.0))
     world.pose = START
     for _ in range(150):
@@ -158,7 +160,9 @@ def test_a_passage_that_clears_is_taken_after_the_obstacle_leaves():
 
 def test_step_times_separate_replan_and_local_control():
     world = room(10.0, 10.0)
-    stack = make_movebase(world)
+    stack = make_movebase(
+        world, MoveBaseConfig.model_validate({"global_planner": {"planner_frequency": 1.0}})
+    )
     stack.reset((8.0, 8.0))
     world.pose = (1.0, 1.0, 0.0)
     replans = 0
@@ -170,3 +174,13 @@ def test_step_times_separate_replan_and_local_control():
     assert replans == 3  # at t = 0, 1 and 2 s (planner_frequency 1 Hz, dt 0.1 s)
     assert stack.times.local is not None
     assert np.isfinite(stack.times.local)
+
+
+def test_with_move_base_default_oscillation_timeout_a_stuck_robot_never_gives_up():
+    world = room(10.0, 10.0)
+    stack = make_movebase(world)  # oscillation_timeout 0 s: the check is off
+    stack.reset((8.0, 5.0))
+    world.pose = START
+    for _ in range(300):
+        stack.step(Scan(world.pose, (0.0, 0.0), world.scan(), world.beam_angles, world.range_max))
+    assert not stack.gave_up and stack.recoveries_run == []
