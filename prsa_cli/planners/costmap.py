@@ -187,6 +187,9 @@ def make_costmap(
 # --- obstacle layer (LiDAR) ------------------------------------------------------------------
 
 
+HIT_DEPTH = 1e-3  # [m] far below any obstacle's thickness, far above a return's rounding error
+
+
 @numba.njit(cache=True)
 def _raytrace_update(
     marks: np.ndarray,
@@ -259,7 +262,11 @@ class ObstacleLayer:
         hit = ranges < range_max - 1e-9
         world_angle = theta + beam_angles
         cos_a, sin_a = np.cos(world_angle), np.sin(world_angle)
-        end_x, end_y = x + ranges * cos_a, y + ranges * sin_a
+        # the mark goes HIT_DEPTH past the return, into the obstacle: the simulated walls of a map lie on
+        # cell boundaries, where the return's own cell is the free cell in front of the wall half the time
+        # (a third of room02's marks), which moved walls one cell inwards and closed passages
+        reach = ranges + HIT_DEPTH
+        end_x, end_y = x + reach * cos_a, y + reach * sin_a
         clear_len = np.minimum(ranges, self.raytrace_range)
         is_mark = hit & (ranges <= self.obstacle_range)
         g = self.geometry

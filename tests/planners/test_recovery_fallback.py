@@ -8,11 +8,13 @@ only a recovery or the fallback can.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
 from prsa_cli.planners.config import MoveBaseConfig
-from prsa_cli.planners.costmap import GridGeometry, pad_grid
+from prsa_cli.planners.costmap import GridGeometry, ObstacleLayer, pad_grid
 from prsa_cli.planners.global_planner import plan
 from prsa_cli.planners.movebase import MoveBase, RobotModel, Scan
 from tests.planners.toy_world import room
@@ -95,3 +97,16 @@ def test_without_a_static_path_it_gives_up_at_once_fallback_or_not() -> None:
         stack.step(empty_scan(FAR))
         assert stack.gave_up and stack.give_up_trigger == "static" and stack.fallback_plans == 0
         assert stack.give_up_reason is not None and "(static map)" in stack.give_up_reason
+
+
+@pytest.mark.parametrize("facing", [0.0, math.pi, math.pi / 2, -math.pi / 2])
+def test_a_return_on_a_cell_boundary_marks_the_obstacle_cell_not_the_free_one(facing) -> None:
+    # a 2 m square grid, a wall filling the cells beyond 0.5 m of the robot on the side it faces;
+    # the beam returns exactly at the wall face, a cell boundary: the mark is the wall's first cell
+    geometry = GridGeometry(0.05, (-1.0, -1.0), (40, 40))
+    layer = ObstacleLayer(geometry, 2.5, 3.0)
+    layer.update((0.0, 0.0, facing), np.array([0.5]), np.array([0.0]), 3.5)
+    wall_x, wall_y = 0.5 * math.cos(facing) * 1.02, 0.5 * math.sin(facing) * 1.02  # 1 cm into the wall
+    assert [tuple(int(v) for v in rc) for rc in np.argwhere(layer.marks)] == [
+        geometry.cell_of(wall_x, wall_y)
+    ]
