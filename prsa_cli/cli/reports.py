@@ -122,9 +122,10 @@ def claims(
     ] = None,
     json_: Annotated[bool, typer.Option("--json", help="Print JSON instead of a summary.")] = False,
 ) -> None:
-    """Check the paper's claims against the tracked runs: each comparison with its 95 % CI
-    over seeds, and a verdict (reproduced, not reproduced, mixed, or pending while runs are
-    missing) by one rule for all claims (see prsa_cli/experiments/claims.py)."""
+    """Check the paper's claims against the tracked runs: each comparison with its 95 % interval
+    (hierarchical bootstrap over seeds and tasks, Holm-corrected within a claim), and a verdict
+    (reproduced, refuted, inconclusive, or pending while runs are missing) by one rule for all
+    claims (see prsa_cli/reporting/verdicts.py)."""
     from prsa_cli.reporting.claims import check_claims, claims_markdown
     from prsa_cli.tracking.store import Store
 
