@@ -31,6 +31,8 @@ if TYPE_CHECKING:
     from prsa_cli.env.policy import NavigationPolicy
 
 LOOKAHEAD = 1.0  # [m] along the path, from the robot's nearest path point (docs/safety.md: 1.0 vs 1.5-2.5)
+GUIDE_INFLATION_RADIUS = 0.8  # [m] the guide's costmap inflation, as its results were measured
+GUIDE_COST_SCALING = 5.0  # [1/m] the guide's inflation decay, as its results were measured
 REPLAN_PERIOD = 20  # [control steps] = 2 s at dt = 0.1 s
 DEVIATION = 0.5  # [m] from the path that triggers a replan
 
@@ -144,14 +146,19 @@ class GuidedPolicy:
         self._step = 0
 
     def reset(self, env: Any) -> None:
-        from prsa_cli.planners.config import MoveBaseConfig
+        from prsa_cli.planners.config import CostmapConfig, MoveBaseConfig
         from prsa_cli.planners.planner_policy import build_movebase
 
         base = env.unwrapped
         key = id(base.world)
         if key not in self._movebases:  # the map's costmap, inflated as MoveBase inflates it
             robot, dt = base.sim.robot, float(base.dt)
-            self._movebases[key] = build_movebase(MoveBaseConfig(), base.world, robot, dt)
+            # the costmap the guide was measured with (docs/safety.md), not MoveBase's ROS defaults
+            costmap = CostmapConfig(
+                inflation_radius=GUIDE_INFLATION_RADIUS, cost_scaling_factor=GUIDE_COST_SCALING
+            )
+            config = MoveBaseConfig(costmap=costmap)
+            self._movebases[key] = build_movebase(config, base.world, robot, dt)
         self.movebase = self._movebases[key]
         self.movebase.layer.reset()  # a new episode: nothing seen yet
         goal = base.task.goal
