@@ -8,7 +8,7 @@ and the trajectory (x, y per step). Nothing here knows MLflow.
 Planners (APF, MoveBase) are run exactly like agents. A MoveBase that gives up stops
 the robot and the episode runs on to T_max, ending "lost" as in the paper; its record's
 ``failure`` says "give-up" (or "oscillation"), where a policy still trying at T_max reads
-"time-out" (:func:`~prsa_cli.env.metrics.failure_kind`).
+"time-out" (:func:`~prsa_cli.evaluation.outcomes.with_failure`).
 """
 
 from __future__ import annotations
@@ -20,8 +20,9 @@ from typing import TYPE_CHECKING, Any
 
 from pydantic import ValidationError
 
-from prsa_cli.env.metrics import EpisodeRecord, failure_kind
+from prsa_cli.env.metrics import EpisodeRecord
 from prsa_cli.errors import InputError
+from prsa_cli.evaluation.outcomes import with_failure
 from prsa_cli.experiments.spec import (
     ConfigurationSpec,
     Scenario,
@@ -55,22 +56,6 @@ class Episode:
             "note": self.note,
             "xy": [[round(x, 3), round(y, 3)] for x, y in self.xy],
         }
-
-
-def _innermost(policy: Any) -> Any:
-    """The policy under the deployment layers (shield, map guide: each keeps it as ``.policy``)."""
-    seen = 0
-    while hasattr(policy, "policy") and seen < 8:
-        policy, seen = policy.policy, seen + 1
-    return policy
-
-
-def with_failure(record: EpisodeRecord, policy: Any) -> EpisodeRecord:
-    """``record`` with its failure kind, from its outcome and whether ``policy`` gave up."""
-    inner = _innermost(policy)
-    gave_up = bool(getattr(inner, "gave_up", False))
-    kind = failure_kind(record.outcome, gave_up, bool(getattr(inner, "oscillated", False)))
-    return record.model_copy(update={"failure": kind})
 
 
 def load_scenario_world(scenario: Scenario) -> WorldSpec:
@@ -193,7 +178,6 @@ def run_scenario(
     out: list[Episode] = []
     for repeat in range(repeats):
         for leg in drive_legs(env, policy, scenario.waypoints, seed=task_seed + 1000 * repeat):
-            # a leg's failure stays unclassified (None): drive_legs keeps no per-leg give-up
             episode = Episode(
                 leg.record, repeat, leg.xy, "placed at the waypoint" if leg.intervention else None
             )

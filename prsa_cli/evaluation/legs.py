@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from prsa_cli.errors import InputError
+from prsa_cli.evaluation.outcomes import with_failure
 
 if TYPE_CHECKING:
     from prsa_cli.env.metrics import EpisodeRecord
@@ -54,7 +55,7 @@ def drive_legs(
             xy.append((float(x), float(y)))
             if terminated or truncated:
                 break
-        record = info["episode_record"]
+        record = with_failure(info["episode_record"], policy)  # read before the next leg resets it
         failed = record.outcome != "success"
         start = (float(pose[0]), float(pose[1]), float(pose[2]))
         legs.append(Leg(i, start, goal, record, xy, failed, int(getattr(policy, "interventions", 0))))

@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from prsa_cli.env.metrics import EpisodeRecord
-from prsa_cli.evaluation.episodes import with_failure
+from prsa_cli.evaluation.outcomes import with_failure
 from prsa_cli.reporting.eval_sets import EvalSet
 from prsa_cli.reporting.failures import failure_rows, failures_csv, failures_markdown, write_failures
 
