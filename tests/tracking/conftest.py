@@ -31,6 +31,7 @@ from typer.testing import CliRunner
 
 from prsa_cli.cli.app import app
 from prsa_cli.tracking import bundle_format as bf
+from tests.cli.conftest import _memory_tmp as memory_tmp
 
 REPO = Path(__file__).resolve().parents[2]
 SOURCE_BUNDLE = REPO / "docs" / "reproduction" / "bundles" / "table5-movebase.zip"
@@ -43,15 +44,9 @@ MODEL = "model/final.pt"
 Members = dict[str, bytes]
 
 
-def _scratch_base() -> Path | None:
-    """tmpfs (``/dev/shm``) when there is one: SQLite's fsyncs cost nothing there."""
-    shm = Path("/dev/shm")
-    return shm if shm.is_dir() else None
-
-
 @pytest.fixture(scope="session")
 def scratch(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Path]:
-    base = _scratch_base()
+    base = memory_tmp()
     if base is None:
         yield tmp_path_factory.mktemp("bundle-scratch")
         return
