@@ -114,6 +114,18 @@ def get_run(store: Store, run_id: str) -> RunRecord:
     )
 
 
+def run_by_origin(store: Store, run_id: str) -> RunRecord | None:
+    """The run first recorded as ``run_id``: that run, or its imported copy (whose
+    ``prsa.bundle.origin_run`` names it); None when the store has neither."""
+    try:
+        return record_of(store.client.get_run(run_id))
+    except Exception:  # MlflowException(RESOURCE_DOES_NOT_EXIST) or a malformed id
+        pass
+    exps = [e.experiment_id for e in store.prsa_experiments()]
+    found = _search(store, exps, tag_equals(t.BUNDLE_ORIGIN, run_id), 1) if exps else []
+    return record_of(found[0]) if found else None
+
+
 def all_runs(
     store: Store, run_type: RunType | None = None, experiments: list[str] | None = None
 ) -> list[RunRecord]:

@@ -77,6 +77,7 @@ GIT_DIRTY = "prsa.git_dirty"
 THREADS = "prsa.threads"
 VERSIONS = "prsa.versions"  # JSON {package: version}
 RESUMES = "prsa.resumes"  # how many times the run was resumed
+RESUME_COMMITS = "prsa.resume_commits"  # JSON [[commit, dirty], ...]: the code each resume ran
 CHECKPOINT_STEP = "prsa.checkpoint_step"
 LAST_EVAL_SR = "prsa.last_eval_sr"  # SR of the latest periodic evaluation
 STOPPED_BY = "prsa.stopped_by"  # signals that stopped a run (KILLED: resumable)

@@ -119,9 +119,21 @@ def finish(store: Store, run_id: str, status: RunStatus, *, span: bool = True) -
 
 
 def mark_running(store: Store, run_id: str, resumes: int) -> None:
-    """A resumed run: RUNNING again, owned by this process."""
+    """A resumed run: RUNNING again, owned by this process, with the commit it resumes at
+    appended to ``prsa.resume_commits`` (a run may end up trained by more than one commit)."""
     store.client.update_run(run_id, status=str(RunStatus.RUNNING))
-    set_tags(store, run_id, {**process_tags(), t.RESUMES: str(resumes), HEARTBEAT_TAG: f"{time.time():.3f}"})
+    earlier = json.loads(store.client.get_run(run_id).data.tags.get(t.RESUME_COMMITS, "[]"))
+    commit, dirty = git_state()
+    set_tags(
+        store,
+        run_id,
+        {
+            **process_tags(),
+            t.RESUMES: str(resumes),
+            t.RESUME_COMMITS: json.dumps([*earlier, [commit, dirty]]),
+            HEARTBEAT_TAG: f"{time.time():.3f}",
+        },
+    )
 
 
 def log_artifacts(store: Store, run_id: str, folder: Path, artifact_path: str | None = None) -> None:
@@ -235,6 +247,7 @@ def create_eval_run(store: Store, new: NewEvalRun) -> str:
     from mlflow.entities import Param
 
     source = new.source
+    commit, dirty = git_state()
     eval_tags = {
         t.RUN_TYPE: str(RunType.EVAL),
         t.SOURCE_RUN: source.run_id,
@@ -248,6 +261,8 @@ def create_eval_run(store: Store, new: NewEvalRun) -> str:
         t.LABEL: new.label,
         t.CONFIG_INDEX: source.tags.get(t.CONFIG_INDEX, "0"),
         t.RUN_NAME: f"eval-{new.configuration}-s{new.seed}",
+        t.GIT_COMMIT: commit,
+        t.GIT_DIRTY: str(dirty).lower(),
     }
     if new.variant:
         eval_tags[t.EVAL_VARIANT] = new.variant
