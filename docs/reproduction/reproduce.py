@@ -3,6 +3,7 @@ out of the bundles alone.
 
     python docs/reproduction/reproduce.py export [--commit] [--watch SECONDS]
     python docs/reproduction/reproduce.py regenerate
+    python docs/reproduction/reproduce.py release --tag NAME [--dry-run]
 
 ``export``: a configuration is done when every seed of experiments.toml has a FINISHED
 training run and a FINISHED evaluation run; its bundle bundles/<exp>-<config>.zip is
@@ -14,6 +15,11 @@ those), so a lost machine costs at most one configuration.
 ``regenerate``: imports every committed bundle into a fresh, temporary store and writes
 tables/, figures/ (each PNG with the CSV behind it), cost.md and claims.md from it: what
 a fresh clone gets with ``prsa import docs/reproduction/bundles/*`` and the same commands.
+
+``release``: refuses a dirty tree (tracked changes or untracked files not ignored), then
+builds everything from the bundles into a temporary folder and refuses when any committed
+output differs from it, or when the runs behind any table are not from one clean commit
+(each table's provenance line); otherwise it tags HEAD with an annotated tag.
 """
 
 from __future__ import annotations
@@ -32,10 +38,15 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[2]
 HERE = ROOT / "docs" / "reproduction"
 BUNDLES = HERE / "bundles"
-EXPERIMENTS = ("table4", "table3", "fig10", "table5")
+EXPERIMENTS = (
+    "table4", "table3", "fig10", "table5", "noise-training",
+    "robustness", "robustness-planners", "robustness-noise-trained",
+)  # fmt: skip
 # table -> experiment of its runs
-TABLES = {"3": "table3", "4": "table4", "5": "table5", "10": "fig10", "11": "fig10"}
-FIGURES = {  # output name -> (figure number, --exp or None, experiment of its runs)
+TABLES = {
+    "3": "table3", "4": "table4", "5": "table5", "10": "fig10", "11": "fig10", "robustness": "robustness",
+}  # fmt: skip
+FIGURES: dict[str, tuple[int | str, str | None, str]] = {  # name -> (figure, --exp or None, runs' experiment)
     "fig7": (7, None, "table3"),
     "fig8": (8, None, "table4"),
     "fig9": (9, None, "table4"),
@@ -43,6 +54,7 @@ FIGURES = {  # output name -> (figure number, --exp or None, experiment of its r
     "fig11": (11, None, "fig10"),
     "fig10-trajectories": (8, "fig10", "fig10"),
     "fig12": (12, None, "table5"),
+    "robustness": ("robustness", None, "robustness"),
 }
 GENERATED = ("tables", "figures", "cost.md", "claims.md")
 
@@ -96,27 +108,39 @@ def export(exp: str, config: str) -> Path | None:
     return target
 
 
-def regenerate() -> None:
-    """Every table and figure of the reproduction, from the committed bundles alone."""
+def build(staged: Path) -> dict[str, dict[str, object]]:
+    """Every table, figure, cost.md and claims.md from the committed bundles alone, written
+    under ``staged``; returns each table's provenance (``prsa table --json``)."""
     bundles = sorted(BUNDLES.glob("*.zip"))
     if not bundles:
         raise SystemExit(f"no bundles in {BUNDLES}")
-    have = {b.name.split("-", 1)[0] for b in bundles}
+    # a bundle is named <tracking experiment>-<configuration>.zip, and both may hold hyphens
+    tracked = set(TABLES.values()) | {experiment for _, _, experiment in FIGURES.values()}
+    have = {e for e in tracked if any(b.name.startswith(f"{e}-") for b in bundles)}
+    provenance: dict[str, dict[str, object]] = {}
     with tempfile.TemporaryDirectory(prefix="prsa-reproduce-") as tmp:
         env = {k: v for k, v in os.environ.items() if k != "MLFLOW_TRACKING_URI"}
         env["PRSA_RUNS_DIR"] = str(Path(tmp) / "runs")
         prsa("import", *map(str, bundles), env=env)
-        staged = Path(tmp) / "out"
         for number, experiment in TABLES.items():
             if experiment in have:
-                prsa("table", number, "--out", str(staged / "tables"), env=env)
-        for name, (number, exp, experiment) in FIGURES.items():
+                out = json.loads(prsa("table", number, "--out", str(staged / "tables"), "--json", env=env))
+                provenance[number] = out["provenance"]
+        for name, (figure, exp, experiment) in FIGURES.items():
             if experiment in have:
                 extra = ["--exp", exp] if exp else []
-                prsa("figure", str(number), *extra, "--out", str(staged / "figures" / f"{name}.png"), env=env)
+                prsa("figure", str(figure), *extra, "--out", str(staged / "figures" / f"{name}.png"), env=env)
         prsa("cost", "--out", str(staged / "cost.md"), env=env)
-        # only the claims of experiments with bundles: one not yet run (robustness) stays out until it is
+        # only the claims of experiments with bundles: one not yet run stays out until it is
         prsa("claims", "--skip-absent", "--out", str(staged / "claims.md"), env=env)
+    return provenance
+
+
+def regenerate() -> None:
+    """Every table and figure of the reproduction, from the committed bundles alone."""
+    with tempfile.TemporaryDirectory(prefix="prsa-reproduce-out-") as tmp:
+        staged = Path(tmp)
+        build(staged)
         for name in GENERATED:  # replace the old generated files only once all are made
             old = HERE / name
             if old.is_dir():
@@ -126,9 +150,76 @@ def regenerate() -> None:
             if (staged / name).exists():
                 shutil.move(str(staged / name), str(old))
     print(
-        f"{time.strftime('%H:%M:%S')} regenerated {', '.join(GENERATED)} from {len(bundles)} bundle(s)",
+        f"{time.strftime('%H:%M:%S')} regenerated {', '.join(GENERATED)} from "
+        f"{len(list(BUNDLES.glob('*.zip')))} bundle(s)",
         flush=True,
     )
+
+
+def dirty_files(root: Path = ROOT) -> list[str]:
+    """Tracked files changed and untracked files not ignored (``git status --porcelain``)."""
+    done = subprocess.run(
+        ["git", "status", "--porcelain"], cwd=root, capture_output=True, text=True, check=False
+    )
+    if done.returncode != 0:
+        raise SystemExit(f"{root} is not a git repository, so no release can be made from it: {done.stderr}")
+    return [line[3:] for line in done.stdout.splitlines() if line.strip()]
+
+
+def _files(folder: Path) -> set[Path]:
+    return {p.relative_to(folder) for p in folder.rglob("*") if p.is_file()} if folder.is_dir() else set()
+
+
+def differences(staged: Path, committed: Path = HERE) -> list[str]:
+    """The generated files that differ between ``staged`` and the committed ones."""
+    out = []
+    for name in GENERATED:
+        mine, theirs = staged / name, committed / name
+        files = {p.relative_to(mine) for p in mine.rglob("*") if p.is_file()} if mine.is_dir() else set()
+        files |= (
+            {p.relative_to(theirs) for p in theirs.rglob("*") if p.is_file()} if theirs.is_dir() else set()
+        )
+        pairs = [(mine / f, theirs / f) for f in sorted(files)] if files else [(mine, theirs)]
+        for a, b in pairs:
+            if not (a.is_file() and b.is_file() and a.read_bytes() == b.read_bytes()):
+                out.append(str(b.relative_to(ROOT)))
+    return out
+
+
+def release(tag: str, dry_run: bool) -> None:
+    """Tag a release: a clean tree whose committed outputs are exactly what its bundles make,
+    every table's runs from one clean commit."""
+    dirty = dirty_files()
+    if dirty:
+        shown = ", ".join(dirty[:5]) + (f" and {len(dirty) - 5} more" if len(dirty) > 5 else "")
+        raise SystemExit(
+            f"refusing to make release {tag} from a dirty tree ({len(dirty)} file(s): {shown}). "
+            "Fix: commit or remove them, then run this again."
+        )
+    with tempfile.TemporaryDirectory(prefix="prsa-release-") as tmp:
+        provenance = build(Path(tmp))
+        changed = differences(Path(tmp))
+    if changed:
+        raise SystemExit(
+            f"refusing to make release {tag}: {len(changed)} committed output(s) differ from what the "
+            f"bundles make ({', '.join(changed[:5])}). Fix: python docs/reproduction/reproduce.py "
+            "regenerate, commit, and run this again."
+        )
+    commits = {c for p in provenance.values() for c in p["commits"]}  # type: ignore[attr-defined]
+    unclean = [n for n, p in provenance.items() if not p["clean"]]
+    if unclean or len(commits) != 1:
+        raise SystemExit(
+            f"refusing to make release {tag}: the runs of table(s) {', '.join(unclean) or '(all clean)'} "
+            f"are not from one clean commit (commits: {', '.join(sorted(c[:7] for c in commits))}; "
+            "see the provenance line under each table). Fix: retrain at one clean commit."
+        )
+    (commit,) = commits
+    message = f"release {tag}: every table, figure and claim from the bundles of runs at {commit[:12]}"
+    if dry_run:
+        print(f"would tag {tag}: {message}")
+        return
+    subprocess.run(["git", "tag", "-a", tag, "-m", message], cwd=ROOT, check=True)
+    print(f"tagged {tag}: {message}")
 
 
 def commit(paths: list[Path], message: str) -> None:
@@ -144,9 +235,15 @@ def main() -> None:
     exp.add_argument("--commit", action="store_true")
     exp.add_argument("--watch", type=float, default=0.0, help="repeat every this many seconds")
     sub.add_parser("regenerate")
+    rel = sub.add_parser("release", help="check that a clean tree reproduces itself, then tag it")
+    rel.add_argument("--tag", required=True)
+    rel.add_argument("--dry-run", action="store_true", help="check everything, tag nothing")
     args = parser.parse_args()
     if args.command == "regenerate":
         regenerate()
+        return
+    if args.command == "release":
+        release(args.tag, args.dry_run)
         return
     BUNDLES.mkdir(parents=True, exist_ok=True)
     pending: list[Path] = []  # exported, not yet committed (a regeneration failed)

@@ -55,5 +55,10 @@ def figure(
         raise input_error(
             None, "--exp", "figure 2 is drawn from the paper's example, not from runs", "drop --exp"
         )
-    written = draw(out) if exp is None else draw(out, which=exp)
-    typer.echo(f"wrote {written if written is not None else out}")
+    written = Path(draw(out) if exp is None else draw(out, which=exp) or out)
+    typer.echo(f"wrote {written}")
+    from prsa_cli.evaluation.trajectory_figure import figure_note
+
+    note = figure_note(written) if written.suffix.lower() == ".png" and written.is_file() else None
+    if note:  # the commits of the runs behind the figure (figure 2 has none)
+        typer.echo(note)

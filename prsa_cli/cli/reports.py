@@ -156,5 +156,7 @@ def claims(
     console = make_console()
     for r in results:
         console.print(f"{r.claim.key}: [bold]{r.verdict}[/]" + (f" ({r.magnitude})" if r.magnitude else ""))
+        if r.provenance is not None:
+            console.print(f"  {r.provenance.text()}", highlight=False, style="dim")
     if out is not None:
         console.print(f"wrote {out}", highlight=False)

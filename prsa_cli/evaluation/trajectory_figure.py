@@ -34,17 +34,42 @@ def pyplot() -> Any:
     return plt
 
 
-def save_png(fig: Any, out: Path) -> Path:
-    """Write ``fig`` as a PNG (creating the folder) and close it."""
+NOTE_KEY = "Description"  # the PNG text chunk holding a figure's note (its provenance)
+NOTE_WIDTH = 170  # [characters] per line of the note under a figure
+
+
+def save_png(fig: Any, out: Path, note: str | None = None) -> Path:
+    """Write ``fig`` as a PNG (creating the folder) and close it; ``note`` goes under the
+    figure in small print and into the PNG's ``Description`` text chunk."""
+    import textwrap
+
     out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=FIGURE_DPI, bbox_inches="tight")
+    if note:
+        fig.text(0.0, 0.0, textwrap.fill(note, NOTE_WIDTH), fontsize=5, color="0.35", ha="left", va="top")
+    fig.savefig(out, dpi=FIGURE_DPI, bbox_inches="tight", metadata={NOTE_KEY: note} if note else None)
     pyplot().close(fig)
     return out
 
 
-def save_figure(fig: Any, out: Path, rows: Sequence[dict[str, Any]] | None = None, suffix: str = "") -> Path:
-    """Write the PNG, and ``rows`` -- the numbers it plots -- as ``<out stem><suffix>.csv`` beside it."""
-    save_png(fig, out)
+def figure_note(path: Path) -> str | None:
+    """The note :func:`save_png` wrote into a PNG, or None."""
+    from PIL import Image
+
+    with Image.open(path) as image:
+        text = getattr(image, "text", {}).get(NOTE_KEY)
+    return str(text) if text else None
+
+
+def save_figure(
+    fig: Any,
+    out: Path,
+    rows: Sequence[dict[str, Any]] | None = None,
+    suffix: str = "",
+    note: str | None = None,
+) -> Path:
+    """Write the PNG (with ``note``), and ``rows`` -- the numbers it plots -- as
+    ``<out stem><suffix>.csv`` beside it."""
+    save_png(fig, out, note)
     if rows is not None:
         write_rows(out.with_name(f"{out.stem}{suffix}.csv"), rows)
     return out

@@ -22,6 +22,7 @@ import numpy as np
 
 from prsa_cli.evaluation.metrics import METRICS
 from prsa_cli.reporting.eval_sets import EvalSet, collect_eval_sets
+from prsa_cli.reporting.provenance import Provenance, provenance_of
 from prsa_cli.reporting.robustness import DROP, drop_sample
 from prsa_cli.reporting.samples import sample_of
 from prsa_cli.reporting.statistics import Sample, make_sample
@@ -38,6 +39,7 @@ from prsa_cli.reporting.verdicts import (
 )
 
 if TYPE_CHECKING:
+    from prsa_cli.tracking.records import RunRecord, TrainRun
     from prsa_cli.tracking.store import Store
 
 SUBSTITUTE = "tested on a simulated substitute: missions on two real maps in the simulator, not the robot"
@@ -59,6 +61,7 @@ class ClaimResult:
     claim: Claim
     outcomes: list[Outcome]
     verdict: Verdict
+    provenance: Provenance | None = None  # the commits of the runs its comparisons read
 
     @property
     def magnitude(self) -> str:
@@ -81,6 +84,7 @@ class ClaimResult:
             "verdict": self.verdict,
             "magnitude": self.magnitude,
             "comparisons": [_outcome_json(o) for o in self.outcomes],
+            "provenance": None if self.provenance is None else self.provenance.as_json(),
         }
 
 
@@ -316,7 +320,10 @@ def check_claims(store: Store, *, skip_absent: bool = False) -> list[ClaimResult
     """Every claim of :data:`CLAIMS` against the runs in ``store``; with ``skip_absent``, only those
     whose MLflow experiment is in the store (a claim of an experiment never run is left out
     instead of shown pending: the reproduction lists only what its bundles hold)."""
-    cache: dict[str, SampleOf] = {}
+    from prsa_cli.tracking.runs import latest_train_runs
+
+    cache: dict[str, tuple[SampleOf, list[EvalSet], list[TrainRun]]] = {}
+    looked_up: dict[str, RunRecord | None] = {}
     results = []
     for claim in CLAIMS:
         present = store.experiment(claim.experiment) is not None
@@ -325,9 +332,31 @@ def check_claims(store: Store, *, skip_absent: bool = False) -> list[ClaimResult
         if claim.experiment not in cache:
             sets = collect_eval_sets(store, claim.experiment)[0] if present else []
             training = _training_values(store, claim.experiment) if present else {}
-            cache[claim.experiment] = sampler(sets, training)
-        results.append(check_claim(claim, cache[claim.experiment]))
+            trains = latest_train_runs(store, claim.experiment) if present else []
+            cache[claim.experiment] = (sampler(sets, training), sets, trains)
+        sample, sets, trains = cache[claim.experiment]
+        result = check_claim(claim, sample)
+        if present:
+            result.provenance = _provenance(store, claim, sets, trains, looked_up)
+        results.append(result)
     return results
+
+
+def _provenance(
+    store: Store,
+    claim: Claim,
+    sets: Sequence[EvalSet],
+    trains: Sequence[TrainRun],
+    looked_up: dict[str, RunRecord | None],
+) -> Provenance:
+    """The code behind the configurations a claim compares (evaluation or training runs)."""
+    names = {c.a for c in claim.comparisons} | {c.b for c in claim.comparisons if c.b is not None}
+    evaluated = any(not c.metric.startswith("train/") for c in claim.comparisons)
+    mine = [s for s in sets if s.configuration in names] if evaluated else []
+    curves = [r.run_id for r in trains if r.configuration in names and not evaluated]
+    return provenance_of(
+        store, [*curves, *(s.train_run for s in mine)], (s.eval_run for s in mine), looked_up
+    )
 
 
 def claims_markdown(results: Sequence[ClaimResult]) -> str:
@@ -355,6 +384,8 @@ def claims_markdown(results: Sequence[ClaimResult]) -> str:
             lines += [f"Substitute: {r.claim.substitute}.", ""]
         if r.magnitude:
             lines += [f"Measured size: {r.magnitude}.", ""]
+        if r.provenance is not None:
+            lines += [r.provenance.text(), ""]
         lines += [
             "| comparison | a | b | a − b [interval] | level | seeds × tasks | side |",
             "|---|---|---|---|---|---|---|",

@@ -78,6 +78,13 @@ def _need(runs: Sequence[TrainRun], layout: Layout) -> None:
         )
 
 
+def _trained_by(store: Store, runs: Sequence[TrainRun]) -> str:
+    """The provenance line of a figure drawn from training curves alone."""
+    from prsa_cli.reporting.provenance import provenance_of
+
+    return provenance_of(store, (r.run_id for r in runs), ()).text()
+
+
 # =========================================================================== Fig. 7
 def draw_figure7(out: Path, which: str = "7") -> Path:
     """Average extrinsic reward and total navigation risk during training (windows of 12 episodes)."""
@@ -129,7 +136,7 @@ def draw_figure7(out: Path, which: str = "7") -> Path:
     fig.suptitle(
         f"{layout.title}\n(mean ± std over seeds; each point averages {window} episodes)", fontsize=9
     )
-    return save_figure(fig, out, rows)
+    return save_figure(fig, out, rows, note=_trained_by(store, runs))
 
 
 # =========================================================================== Fig. 9
@@ -230,7 +237,7 @@ def draw_figure9(out: Path, which: str = "9") -> Path:
     fig.suptitle(
         f"{layout.title}\n(thin: each seed; bold and band: mean ± std over seeds)", fontsize=9, y=1.06
     )
-    return save_figure(fig, out, rows)
+    return save_figure(fig, out, rows, note=_trained_by(store, runs))
 
 
 # =========================================================================== Figs. 10 and 11
@@ -281,7 +288,7 @@ def _bars(out: Path, which: str, default_metrics: Sequence[str]) -> Path:
         "from the per-episode records)",
         fontsize=9,
     )
-    return save_figure(fig, out, rows)
+    return save_figure(fig, out, rows, note=table.provenance.text() if table.provenance else None)
 
 
 def draw_figure10(out: Path, which: str = "10") -> Path:

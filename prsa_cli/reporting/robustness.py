@@ -25,6 +25,7 @@ from prsa_cli.errors import NotFoundError
 from prsa_cli.evaluation.metrics import METRICS
 from prsa_cli.fileio import atomic_write
 from prsa_cli.reporting.eval_sets import EvalSet, collect_eval_sets
+from prsa_cli.reporting.provenance import Provenance, of_sets
 from prsa_cli.reporting.samples import sample_of
 from prsa_cli.reporting.statistics import Estimate, Sample, Summary, estimate_mean, make_sample, summarize
 
@@ -99,6 +100,7 @@ class RobustnessTable:
     rows: list[RobustnessRow]
     worlds: list[str]
     eval_runs: int
+    provenance: Provenance | None = None  # the commits of the runs behind it (set from the store)
 
     def header(self) -> list[str]:
         cols = ["configuration", "world", "level", "seeds × tasks"]
@@ -134,7 +136,8 @@ class RobustnessTable:
         head = self.header()
         lines = [f"**{self.title}**", "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
         lines += ["| " + " | ".join(self.cells_of(r)) + " |" for r in self.rows]
-        return "\n".join([*lines, "", self.footnote()]) + "\n"
+        tail = [] if self.provenance is None else ["", self.provenance.text()]
+        return "\n".join([*lines, "", self.footnote(), *tail]) + "\n"
 
     def to_csv(self) -> str:
         buf = io.StringIO()
@@ -154,7 +157,8 @@ class RobustnessTable:
     def to_rich(self) -> RichTable:
         from rich.table import Table as RichTable
 
-        table = RichTable(title=self.title, caption=self.footnote(), caption_justify="left")
+        caption = self.footnote() + ("" if self.provenance is None else f" {self.provenance.text()}")
+        table = RichTable(title=self.title, caption=caption, caption_justify="left")
         for col in self.header():
             table.add_column(col, justify="left" if col in ("configuration", "world", "level") else "right")
         for r in self.rows:
@@ -171,7 +175,9 @@ class RobustnessTable:
              "changes": {k: est(v) for k, v in r.changes.items()}}
             for r in self.rows
         ]  # fmt: skip
-        return {"title": self.title, "experiment": self.experiment, "metrics": self.metrics, "rows": rows}
+        provenance = None if self.provenance is None else self.provenance.as_json()
+        return {"title": self.title, "experiment": self.experiment, "metrics": self.metrics, "rows": rows,
+                "provenance": provenance}  # fmt: skip
 
     def write(self, out_dir: Path, stem: str = EXPERIMENT) -> list[Path]:
         out_dir.mkdir(parents=True, exist_ok=True)
@@ -242,7 +248,9 @@ def robustness_from_store(store: Store, spec_file: Path | None = None) -> Robust
             f"experiments.toml --exp {EXPERIMENT} --eval (and --exp {EXPERIMENT}-planners)"
         )
     metrics = list(layout.report.metrics) if layout.report else list(METRIC_NAMES)
-    return build_robustness(sets, title=layout.title, experiment=layout.tracking, metrics=metrics)
+    table = build_robustness(sets, title=layout.title, experiment=layout.tracking, metrics=metrics)
+    table.provenance = of_sets(store, sets)
+    return table
 
 
 def make_robustness_table(
@@ -297,4 +305,4 @@ def draw_robustness(out: Path, which: str = EXPERIMENT) -> Path:
     fig.suptitle(
         f"{table.title}\n(SR against sensor level; bars: 95 % hierarchical-bootstrap interval)", fontsize=9
     )
-    return save_figure(fig, out, points)
+    return save_figure(fig, out, points, note=table.provenance.text() if table.provenance else None)

@@ -27,6 +27,7 @@ from prsa_cli.evaluation.metrics import METRICS
 from prsa_cli.experiments.spec import ReportSpec
 from prsa_cli.fileio import atomic_write
 from prsa_cli.reporting.eval_sets import EvalSet, collect_eval_sets, report_of
+from prsa_cli.reporting.provenance import Provenance, of_sets
 from prsa_cli.reporting.samples import sample_of
 from prsa_cli.reporting.statistics import IQM_MIN_SEEDS, Summary, summarize
 from prsa_cli.tracking.runs import latest_train_runs
@@ -69,6 +70,7 @@ class Table:
     rows: list[TableRow]
     envs: list[str]
     sources: list[EvalSet] = field(default_factory=list)
+    provenance: Provenance | None = None  # the commits of the runs behind it (set from the store)
 
     # --------------------------------------------------------------- rendering
     def header(self) -> list[str]:
@@ -102,7 +104,13 @@ class Table:
                 cells.append(self._cell(row.cells[name], self._digits(name)))
             lines.append("| " + " | ".join(cells) + " |")
         lines += ["", self.footnote()]
+        if self.provenance is not None:
+            lines += ["", self.provenance.text()]
         return "\n".join(lines) + "\n"
+
+    def caption(self) -> str:
+        """The footnote, then the provenance line."""
+        return self.footnote() + ("" if self.provenance is None else f" {self.provenance.text()}")
 
     def footnote(self) -> str:
         n = sorted({len(r.seeds) for r in self.rows})
@@ -177,14 +185,14 @@ class Table:
             for name in self.metrics:
                 cells.append(_tex(self._cell(row.cells[name], self._digits(name))))
             lines.append(" & ".join(cells) + " \\\\")
-        lines += ["\\bottomrule", "\\end{tabular}", f"\\\\[2pt]{{\\footnotesize {_tex(self.footnote())}}}"]
+        lines += ["\\bottomrule", "\\end{tabular}", f"\\\\[2pt]{{\\footnotesize {_tex(self.caption())}}}"]
         lines += ["\\end{table}"]
         return "\n".join(lines) + "\n"
 
     def to_rich(self) -> RichTable:
         from rich.table import Table as RichTable
 
-        table = RichTable(title=self.title, caption=self.footnote(), caption_justify="left")
+        table = RichTable(title=self.title, caption=self.caption(), caption_justify="left")
         for col in self.header():
             table.add_column(col, justify="left" if col in ("configuration", "env") else "right")
         for row in self.rows:
@@ -201,6 +209,7 @@ class Table:
             "metrics": self.metrics,
             "per_env": self.per_env,
             "envs": self.envs,
+            "provenance": None if self.provenance is None else self.provenance.as_json(),
             "rows": [
                 {
                     "configuration": r.configuration,
@@ -325,4 +334,6 @@ def table_from_store(store: Store, layout: Layout, metrics: Sequence[str] | None
     report = layout.report or report_of(latest_train_runs(store, layout.tracking))
     if metrics is not None:
         report = report.model_copy(update={"metrics": list(metrics)})
-    return build_table(sets, report, title=layout.title, experiment=layout.tracking)
+    table = build_table(sets, report, title=layout.title, experiment=layout.tracking)
+    table.provenance = of_sets(store, sets)
+    return table

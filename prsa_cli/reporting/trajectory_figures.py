@@ -28,6 +28,7 @@ from prsa_cli.evaluation.trajectory_figure import (
 )
 from prsa_cli.reporting.eval_sets import EvalSet, collect_eval_sets
 from prsa_cli.reporting.figures import open_layout
+from prsa_cli.reporting.provenance import of_sets
 from prsa_cli.reporting.tables import Layout
 from prsa_cli.tracking import runs
 
@@ -79,7 +80,7 @@ def draw_figure8(out: Path, which: str = "8", max_episodes: int = 10) -> Path:
         f"failure of every seed); first {max_episodes} tasks drawn",
         fontsize=9,
     )
-    save_figure(fig, out, summary)
+    save_figure(fig, out, summary, note=of_sets(store, sets).text())
     write_rows(out.with_name(f"{out.stem}-failures.csv"), failures)
     return out
 
@@ -163,7 +164,7 @@ def draw_figure12(out: Path, which: str = "12") -> Path:
         "dashed black: manual intervention",
         fontsize=8,
     )
-    return save_figure(fig, out, rows)
+    return save_figure(fig, out, rows, note=of_sets(store, sets).text())
 
 
 def _mission_panel(

@@ -19,7 +19,7 @@ HERE = REPO / "docs" / "reproduction"
 TABLE_NUMBER = {"table3": "3", "table4": "4", "fig10": "10", "fig11": "11"}
 RUNS_OF = {"table3": "table3", "table4": "table4", "fig10": "fig10", "fig11": "fig10"}  # bundles' experiment
 
-pytestmark = [pytest.mark.timeout(900), pytest.mark.slow]
+SLOW = (pytest.mark.timeout(900), pytest.mark.slow)
 
 
 def _committed_tables() -> list[str]:
@@ -32,6 +32,8 @@ def test_there_is_a_committed_reproduction_to_check() -> None:
 
 
 @pytest.mark.parametrize("name", _committed_tables() or ["(none)"])
+@SLOW[0]
+@SLOW[1]
 def test_committed_bundles_regenerate_the_committed_table(
     name: str, store_dir: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -48,3 +50,48 @@ def test_committed_bundles_regenerate_the_committed_table(
         assert (tmp_path / f"{name}.{suffix}").read_bytes() == (
             HERE / "tables" / f"{name}.{suffix}"
         ).read_bytes()
+
+
+def _reproduce_module():  # type: ignore[no-untyped-def]
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("reproduce", HERE / "reproduce.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.mark.timeout(120)
+def test_dirty_files_lists_changes_and_untracked_files_but_not_ignored_ones(tmp_path: Path) -> None:
+    import subprocess
+
+    reproduce = _reproduce_module()
+    git = ["git", "-c", "user.name=t", "-c", "user.email=t@t", "-C", str(tmp_path)]
+    subprocess.run([*git, "init", "-q"], check=True)
+    (tmp_path / ".gitignore").write_text("runs/\n")
+    (tmp_path / "a.txt").write_text("a\n")
+    subprocess.run([*git, "add", "."], check=True)
+    subprocess.run([*git, "commit", "-q", "-m", "init"], check=True)
+    assert reproduce.dirty_files(tmp_path) == []
+    (tmp_path / "runs").mkdir()
+    (tmp_path / "runs" / "mlflow.db").write_text("")  # ignored: not dirty
+    assert reproduce.dirty_files(tmp_path) == []
+    (tmp_path / "a.txt").write_text("changed\n")
+    (tmp_path / "new.py").write_text("")
+    assert sorted(reproduce.dirty_files(tmp_path)) == ["a.txt", "new.py"]
+
+
+@pytest.mark.timeout(120)
+def test_a_release_from_a_dirty_tree_is_refused_before_anything_is_built(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    reproduce = _reproduce_module()
+    monkeypatch.setattr(reproduce, "dirty_files", lambda root=None: ["prsa_cli/x.py", "notes.md"])
+
+    def never(staged: Path) -> None:
+        raise AssertionError("built from a dirty tree")
+
+    monkeypatch.setattr(reproduce, "build", never)
+    with pytest.raises(SystemExit, match=r"refusing to make release v9 from a dirty tree \(2 file\(s\)"):
+        reproduce.release("v9", dry_run=True)
