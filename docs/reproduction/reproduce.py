@@ -130,6 +130,18 @@ def build(staged: Path) -> dict[str, dict[str, object]]:
             if experiment in have:
                 extra = ["--exp", exp] if exp else []
                 prsa("figure", str(figure), *extra, "--out", str(staged / "figures" / f"{name}.png"), env=env)
+        if "robustness" in have:  # issue 34's targets, from the same runs
+            script = HERE / "robustness_targets.py"
+            target = staged / "tables" / "robustness-targets.md"
+            done = subprocess.run(
+                [sys.executable, str(script), "--out", str(target)],
+                cwd=ROOT,
+                capture_output=True,
+                text=True,
+                env=env,
+            )
+            if done.returncode != 0:
+                raise SystemExit(f"{script.name} failed ({done.returncode}):\n{done.stdout}\n{done.stderr}")
         prsa("cost", "--out", str(staged / "cost.md"), env=env)
         # only the claims of experiments with bundles: one not yet run stays out until it is
         prsa("claims", "--skip-absent", "--out", str(staged / "claims.md"), env=env)
