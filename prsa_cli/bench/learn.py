@@ -14,12 +14,16 @@ The agents:
   (``table4/prsa``, ``table3/sac-r1``, ``fig10/itd3-cln``; ``itd3`` sees the 38 LN sectors
   and the R3 reward, as ITD3-CLN does in Fig. 10);
 * ``sb3_sac``: Stable-Baselines3's SAC with its own defaults (256×2, batch 256, lr 3e-4);
-* ``sbx_sac``: SBX's SAC (Stable-Baselines in JAX) with its own defaults.
+* ``sbx_sac``: SBX's SAC (Stable-Baselines in JAX) with its own defaults;
+* ``sb3_sac_matched``, ``sbx_sac_matched``: the same two with our ``sac``'s hyperparameters,
+  read from the configuration our ``sac`` trains with (``--set`` included), on its env
+  (:func:`matched_kwargs`; what a peer has no argument for is listed in its settings).
 
 For each (agent, seed) the result holds the env steps and training minutes at which the
 success rate first reached 0.8 and 0.9, and the final success rate; per agent, the median
-and the worst seed's minutes to 0.9, and the ratios to the peers
-(:mod:`prsa_cli.bench.learn_summary`).
+and the worst seed's minutes to 0.9, and the ratios to the peers, each labelled with the
+peer's settings (its defaults, or ours matched) (:mod:`prsa_cli.bench.learn_summary`); and
+the constructor arguments each peer was given.
 """
 
 from __future__ import annotations
@@ -29,7 +33,7 @@ import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from pathlib import Path
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, NamedTuple, Protocol
 
 from pydantic import BaseModel, Field
 
@@ -39,20 +43,47 @@ from prsa_cli.bench.learn_summary import (
     EvalPoint,
     LearnRun,
     PeerRatio,
+    Settings,
     first_crossing,
     summarize,
 )
+from prsa_cli.errors import input_error
 from prsa_cli.tracking.provenance import cpu_model, git_state
+
+if TYPE_CHECKING:
+    from prsa_cli.agents.config import SACConfig
 
 OURS: dict[str, tuple[str, str]] = {
     "irsac": ("table4", "prsa"),
     "sac": ("table3", "sac-r1"),
     "itd3": ("fig10", "itd3-cln"),
 }
-PEERS: dict[str, str] = {"sb3_sac": "stable_baselines3", "sbx_sac": "sbx"}
+
+
+class PeerLibrary(NamedTuple):
+    package: str  # the import name; its top-level ``SAC`` is the algorithm
+    critic_lr: str | None  # SAC's argument for the critics' own learning rate (None: one rate for all)
+
+
+SB3 = PeerLibrary("stable_baselines3", None)
+SBX = PeerLibrary("sbx", "qf_learning_rate")
+
+
+class Peer(NamedTuple):
+    library: PeerLibrary
+    settings: Settings  # "defaults": the library's own; "matched": our MATCHED_TO agent's
+
+
+PEERS: dict[str, Peer] = {
+    "sb3_sac": Peer(SB3, "defaults"),
+    "sbx_sac": Peer(SBX, "defaults"),
+    "sb3_sac_matched": Peer(SB3, "matched"),
+    "sbx_sac_matched": Peer(SBX, "matched"),
+}
+MATCHED_TO = "sac"  # the matched peers train with this agent's configuration: its env and hyperparameters
 AGENTS: tuple[str, ...] = (*OURS, *PEERS)
-DEFAULT_AGENTS: tuple[str, ...] = ("irsac", "sac", "sb3_sac", "sbx_sac")
-PEER_ENV = OURS["irsac"]  # the peers train on the paper's configuration's env
+DEFAULT_AGENTS: tuple[str, ...] = ("irsac", "sac", *PEERS)
+PEER_ENV = OURS["irsac"]  # the peers with their defaults train on the paper's configuration's env
 SMOKE = {"steps": 600, "eval_every": 300, "eval_episodes": 3, "learning_starts": 200}
 
 
@@ -68,6 +99,14 @@ class LearnJob(BaseModel):
     overrides: list[str] = Field(default_factory=list)  # --set KEY=VALUE for our agents
     train_every: int = Field(gt=0)  # the peers' train_freq: the same update frequency as ours
     learning_starts: int | None = None  # None: each agent's own default
+
+
+class PeerSettings(BaseModel):
+    """What a peer was given: its SAC's constructor arguments beyond the env, the seed and the
+    device, and (matched peers) each setting of ours it has no argument for."""
+
+    arguments: dict[str, Any]
+    unmatched: list[str] = Field(default_factory=list)
 
 
 class LearnBenchResult(BaseModel):
@@ -86,6 +125,7 @@ class LearnBenchResult(BaseModel):
     load_average_1min_before: float
     load_average_1min_after: float
     wall_minutes: float
+    peer_settings: dict[str, PeerSettings] = Field(default_factory=dict)  # absent before the matched peers
     runs: list[LearnRun]
     summaries: list[AgentSummary]
     ratios: list[PeerRatio]
@@ -120,23 +160,16 @@ class OurLearner:
 class _PeerLearner:
     """SB3's or SBX's SAC: same class API (SBX subclasses SB3's off-policy algorithm)."""
 
-    def __init__(
-        self, agent: str, config: Any, seed: int, train_every: int, learning_starts: int | None
-    ) -> None:
+    def __init__(self, job: LearnJob, config: Any) -> None:
+        import importlib
+
         from prsa_cli.evaluation.episodes import make_env
         from prsa_cli.simulator.catalog import load_world
 
-        if agent == "sbx_sac":
-            from sbx import SAC
-        else:
-            from stable_baselines3 import SAC  # type: ignore[assignment]
-        env = make_env(config, load_world(config.env.world.ref), seed=seed)
-        kwargs: dict[str, Any] = {"train_freq": train_every, "gradient_steps": 1, "seed": seed, "verbose": 0}
-        if learning_starts is not None:
-            kwargs["learning_starts"] = learning_starts
-        if agent == "sb3_sac":
-            kwargs["device"] = "cpu"
-        self.model = SAC("MlpPolicy", env, **kwargs)
+        sac = importlib.import_module(PEERS[job.agent].library.package).SAC
+        env = make_env(config, load_world(config.env.world.ref), seed=job.seed)
+        kwargs = peer_settings(job).arguments  # device "cpu": SB3's torch; SBX runs on JAX (pinned to CPU)
+        self.model = sac("MlpPolicy", env, seed=job.seed, verbose=0, device="cpu", **kwargs)
         self.done = 0
 
     def train_until(self, step: int) -> None:
@@ -161,6 +194,21 @@ def pin_one_thread() -> None:
     torch.set_num_threads(1)
 
 
+def _source(agent: str) -> tuple[str, str, bool]:
+    """Where ``agent``'s configuration comes from: (experiment, configuration, whether the
+    job's ``--set`` overrides and ``learning_starts`` apply to it)."""
+    if agent in OURS:
+        return (*OURS[agent], True)
+    if PEERS[agent].settings == "matched":
+        return (*OURS[MATCHED_TO], True)
+    return (*PEER_ENV, False)
+
+
+def takes_overrides(agent: str) -> bool:
+    """Whether ``--set`` changes ``agent``: ours, and the matched peers (they copy ``MATCHED_TO``)."""
+    return _source(agent)[2]
+
+
 def _configuration(job: LearnJob, exp: str, name: str, ours: bool) -> Any:
     from prsa_cli.experiments.spec import load_experiment
 
@@ -181,15 +229,75 @@ def our_trainer(agent: str, steps: int, seed: int = 0, spec_path: str = "experim
     return OurLearner(_configuration(job, *OURS[agent], ours=True), seed, steps).trainer
 
 
+def matched_kwargs(algorithm: SACConfig, library: PeerLibrary) -> tuple[dict[str, Any], list[str]]:
+    """The arguments that give ``library``'s SAC the hyperparameters of ``algorithm``, and a line
+    for each of them it has no argument for (what the peer does instead).
+
+    Both peers learn α with their actor's learning rate; SB3 has one rate for actor and critics.
+    Activation (ReLU), two critics, Polyak update every gradient step, log σ clamped to [-20, 2]
+    and a truncation not treated as terminal are both peers' defaults and ours.
+    """
+    if algorithm.ipaprec:
+        raise input_error(
+            None,
+            "algorithm.ipaprec",
+            f"the peers have no IPAPRec layer, so no peer can be matched to {MATCHED_TO}'s configuration",
+            "set algorithm.ipaprec=false, or leave the *_matched peers out of --agents",
+        )
+    a = algorithm
+    kwargs: dict[str, Any] = {
+        "policy_kwargs": {"net_arch": {"pi": list(a.actor_hidden), "qf": list(a.critic_hidden)}},
+        "learning_rate": a.lr_actor,
+        "batch_size": a.batch_size,
+        "buffer_size": a.buffer_size,
+        "learning_starts": a.learning_starts,  # uniform random actions until then, as ours
+        "gamma": a.gamma,
+        "tau": a.tau,
+        "train_freq": a.train_every,  # env steps between update phases
+        "gradient_steps": a.gradient_steps,  # updates per phase
+        # "auto_<α0>": α learnt from α0 (on log α, as ours); a number: α fixed
+        "ent_coef": f"auto_{a.alpha_init}" if a.autotune_alpha else a.alpha_init,
+        "target_entropy": "auto" if a.target_entropy is None else a.target_entropy,  # "auto": -|A|, as ours
+    }
+    unmatched: list[str] = []
+    if library.critic_lr is not None:
+        kwargs[library.critic_lr] = a.lr_critic
+    elif a.lr_critic != a.lr_actor:
+        unmatched.append(f"lr_critic {a.lr_critic:g}: the critics learn at learning_rate ({a.lr_actor:g})")
+    if a.autotune_alpha and a.lr_alpha != a.lr_actor:
+        unmatched.append(f"lr_alpha {a.lr_alpha:g}: α learns at learning_rate ({a.lr_actor:g})")
+    return kwargs, unmatched
+
+
+def peer_settings(job: LearnJob) -> PeerSettings:
+    """What the peer ``job.agent`` is given: with its defaults, our update frequency (and the
+    job's ``learning_starts``, if set); matched, :func:`matched_kwargs` of ``MATCHED_TO``'s
+    configuration as this job resolves it."""
+    from prsa_cli.agents.config import SACConfig
+
+    peer = PEERS[job.agent]
+    if peer.settings == "defaults":
+        given: dict[str, Any] = {"train_freq": job.train_every, "gradient_steps": 1}
+        if job.learning_starts is not None:
+            given["learning_starts"] = job.learning_starts
+        return PeerSettings(arguments=given)
+    algorithm = _configuration(job, *_source(job.agent)).algorithm
+    if not isinstance(algorithm, SACConfig):
+        raise TypeError(f"the matched peers copy a SAC configuration; {MATCHED_TO}'s is {algorithm.kind}")
+    kwargs, unmatched = matched_kwargs(algorithm, peer.library)
+    return PeerSettings(arguments=kwargs, unmatched=unmatched)
+
+
 def env_label(jobs: Sequence[LearnJob]) -> str:
     """What the runs train on, read from each chosen agent's resolved configuration (the
-    peers train on irsac's, without the overrides)."""
+    peers with their defaults train on irsac's, without the overrides; the matched peers on
+    ``MATCHED_TO``'s)."""
     labels: dict[str, str] = {}
     for job in jobs:
-        ours = job.agent in OURS
-        key = job.agent if ours else "peers"
+        group = {"defaults": "peers", "matched": "matched peers"}
+        key = job.agent if job.agent in OURS else group[PEERS[job.agent].settings]
         if key not in labels:
-            c = _configuration(job, *(OURS[job.agent] if ours else PEER_ENV), ours)
+            c = _configuration(job, *_source(job.agent))
             labels[key] = (
                 f"{key}: world {c.env.world.ref}, {c.observation.kind}, {c.reward.kind}, "
                 f"T_max {c.env.max_episode_steps}"
@@ -248,20 +356,22 @@ def learning_curve(
     return points, train_s, eval_s
 
 
+def make_learner(job: LearnJob) -> tuple[Learner, Any]:
+    """The learner ``job`` trains, and the resolved configuration whose env it trains on."""
+    config = _configuration(job, *_source(job.agent))
+    if job.agent in OURS:
+        return OurLearner(config, job.seed, job.steps), config
+    return _PeerLearner(job, config), config
+
+
 def run_job(job: LearnJob, report: Callable[[str], None] | None = None) -> LearnRun:
     """Train one agent to ``job.steps``, evaluating every ``job.eval_every`` steps."""
     pin_one_thread()
     from prsa_cli.evaluation.episodes import fixed_tasks, make_env
     from prsa_cli.simulator.catalog import load_world
 
-    exp, name = OURS.get(job.agent, PEER_ENV)
-    config = _configuration(job, exp, name, ours=job.agent in OURS)
+    learner, config = make_learner(job)
     world = load_world(config.env.world.ref)
-    learner: Learner = (
-        OurLearner(config, job.seed, job.steps)
-        if job.agent in OURS
-        else _PeerLearner(job.agent, config, job.seed, job.train_every, job.learning_starts)
-    )
     eval_env = make_env(config, world, seed=0)
     tasks = fixed_tasks(world, job.eval_episodes, 0)
 
@@ -324,7 +434,8 @@ def missing_peers(agents: Sequence[str]) -> list[str]:
     """The peer packages among ``agents`` that are not installed."""
     import importlib.util
 
-    return [PEERS[a] for a in agents if a in PEERS and importlib.util.find_spec(PEERS[a]) is None]
+    packages = dict.fromkeys(PEERS[a].library.package for a in agents if a in PEERS)
+    return [p for p in packages if importlib.util.find_spec(p) is None]
 
 
 def plan_jobs(
@@ -341,20 +452,25 @@ def plan_jobs(
 ) -> list[LearnJob]:
     """One job per (seed, agent), seed-major, so agents and peers run side by side.
 
-    ``overrides`` apply to our agents only; each is resolved against every chosen agent's own
-    configuration first (an ``algorithm`` key of TD3 is no key of SAC's), so a bad one fails
-    here, before any training. The peers' update frequency is our first chosen agent's (with
-    the overrides), or the paper's configuration's when only peers run (then without any).
+    ``overrides`` apply to our agents and the matched peers only; each is resolved against
+    every configuration they train with first (an ``algorithm`` key of TD3 is no key of
+    SAC's), so a bad one fails here, before any training. The default peers' update frequency
+    is our first chosen agent's (with the overrides; ``MATCHED_TO``'s if only matched peers
+    are ours to configure), or the paper's configuration's when only default peers run (then
+    without any); a matched peer's is ``MATCHED_TO``'s.
     """
     from prsa_cli.experiments.spec import load_experiment
 
-    ours = [a for a in agents if a in OURS]
-    resolved = [(OURS[agent], list(overrides)) for agent in ours] or [(OURS["irsac"], [])]
+    configured = [a for a in agents if a in OURS]
+    if MATCHED_TO not in configured and any(a in PEERS and takes_overrides(a) for a in agents):
+        configured.append(MATCHED_TO)  # a matched peer trains with its configuration
+    resolved = [(OURS[agent], list(overrides)) for agent in configured] or [(OURS["irsac"], [])]
     specs = [  # resolving each validates the overrides against that agent's own configuration
         load_experiment(spec_path, exp, overrides=sets, seeds=[seeds[0]], configurations=[name])
         for (exp, name), sets in resolved
     ]
-    train_every = int(specs[0].runs()[0].configuration.algorithm.train_every)  # type: ignore[union-attr]
+    every = [int(s.runs()[0].configuration.algorithm.train_every) for s in specs]  # type: ignore[union-attr]
+    matched_every = every[configured.index(MATCHED_TO)] if MATCHED_TO in configured else every[0]
     return [
         LearnJob(
             agent=agent,
@@ -364,7 +480,7 @@ def plan_jobs(
             eval_episodes=eval_episodes,
             spec_path=str(spec_path),
             overrides=list(overrides),
-            train_every=train_every,
+            train_every=matched_every if agent in PEERS and takes_overrides(agent) else every[0],
             learning_starts=learning_starts,
         )
         for seed in seeds
@@ -392,6 +508,10 @@ def bench_learn(
 
     if not jobs_to_run:
         raise ValueError("no jobs to run")
+    settings: dict[str, PeerSettings] = {}  # resolved (a peer that cannot be matched refused) first
+    for job in jobs_to_run:
+        if job.agent in PEERS and job.agent not in settings:
+            settings[job.agent] = peer_settings(job)
     load_before = os.getloadavg()[0]
     t0 = time.perf_counter()
     ctx = mp.get_context("spawn")
@@ -411,7 +531,7 @@ def bench_learn(
             runs.extend(f.result() for f in done)
     drain_reports(queue, progress)
     runs.sort(key=lambda r: (AGENTS.index(r.agent), r.seed))
-    summaries, ratios = summarize(runs, list(OURS), list(PEERS))
+    summaries, ratios = summarize(runs, list(OURS), {name: peer.settings for name, peer in PEERS.items()})
     first = jobs_to_run[0]
     return LearnBenchResult(
         env=env_label(jobs_to_run),
@@ -429,6 +549,7 @@ def bench_learn(
         load_average_1min_before=round(load_before, 2),
         load_average_1min_after=round(os.getloadavg()[0], 2),
         wall_minutes=round((time.perf_counter() - t0) / 60, 2),
+        peer_settings=settings,
         runs=runs,
         summaries=summaries,
         ratios=ratios,

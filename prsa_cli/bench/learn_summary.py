@@ -3,18 +3,22 @@ reach SR 0.9 (median and worst seed), and the ratios to the peers against the re
 
 A ratio compares a peer's *median* time to 0.9 with our agent's *worst* seed, so one lucky
 seed cannot make the claim; a target is met only if every seed of ours also ends at SR ≥ 0.9.
+Each ratio names the peer's settings: ``defaults`` (its library's own hyperparameters) or
+``matched`` (our ``sac``'s), so a speed-up from tuning is not read as one from the code.
 """
 
 from __future__ import annotations
 
 import statistics
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
+from typing import Literal
 
 from pydantic import BaseModel
 
 THRESHOLDS: tuple[float, ...] = (0.8, 0.9)  # success rates whose first crossing each run records
 # the required speed: our worst seed's time to SR 0.9 at most 1/target of the peer's median
 TARGETS: dict[str, dict[str, float]] = {"irsac": {"sbx_sac": 2.0}, "sac": {"sbx_sac": 4.0}}
+Settings = Literal["defaults", "matched"]  # a peer's hyperparameters: its library's, or our sac's
 
 
 class EvalPoint(BaseModel):
@@ -50,6 +54,7 @@ class AgentSummary(BaseModel):
 class PeerRatio(BaseModel):
     agent: str
     peer: str
+    settings: Settings  # the peer's: "defaults" (its library's) or "matched" (our sac's)
     peer_median_minutes: float | None
     agent_worst_minutes: float | None
     ratio: float | None  # peer median / agent worst: > 1 means our worst seed was faster
@@ -63,20 +68,20 @@ def first_crossing(points: Sequence[EvalPoint], threshold: float) -> EvalPoint |
 
 
 def summarize(
-    runs: Sequence[LearnRun], ours: Sequence[str], peers: Sequence[str]
+    runs: Sequence[LearnRun], ours: Sequence[str], peers: Mapping[str, Settings]
 ) -> tuple[list[AgentSummary], list[PeerRatio]]:
     """Per-agent medians and worst seeds, and the ratio of each of ``ours`` to each of ``peers``
-    that ran (in that order): median peer / worst ours."""
+    (name → its settings) that ran, in that order: median peer / worst ours."""
     by_agent: dict[str, list[LearnRun]] = {}
     for run in runs:
         by_agent.setdefault(run.agent, []).append(run)
     summaries = [_agent_summary(agent, agent_runs) for agent, agent_runs in by_agent.items()]
     by_name = {s.agent: s for s in summaries}
     ratios = [
-        _peer_ratio(by_name[agent], by_name[peer])
+        _peer_ratio(by_name[agent], by_name[peer], settings)
         for agent in ours
         if agent in by_name
-        for peer in peers
+        for peer, settings in peers.items()
         if peer in by_name
     ]
     return summaries, ratios
@@ -98,7 +103,7 @@ def _agent_summary(agent: str, runs: list[LearnRun]) -> AgentSummary:
     )
 
 
-def _peer_ratio(ours: AgentSummary, peer: AgentSummary) -> PeerRatio:
+def _peer_ratio(ours: AgentSummary, peer: AgentSummary, settings: Settings) -> PeerRatio:
     peer_median, ours_worst = peer.median_minutes_to_09, ours.worst_minutes_to_09
     ratio = None if peer_median is None or ours_worst is None else round(peer_median / ours_worst, 3)
     target = TARGETS.get(ours.agent, {}).get(peer.agent)
@@ -108,6 +113,7 @@ def _peer_ratio(ours: AgentSummary, peer: AgentSummary) -> PeerRatio:
     return PeerRatio(
         agent=ours.agent,
         peer=peer.agent,
+        settings=settings,
         peer_median_minutes=peer_median,
         agent_worst_minutes=ours_worst,
         ratio=ratio,

@@ -1,4 +1,5 @@
-"""``prsa bench learn``: time to a trained policy, ours and the SB3/SBX peers side by side.
+"""``prsa bench learn``: time to a trained policy, ours and the SB3/SBX peers side by side
+(the peers with their libraries' defaults, and with our ``sac``'s hyperparameters).
 
 Registered on the ``prsa bench`` group by :mod:`prsa_cli.cli.bench`; torch, JAX and the
 env are imported only in the worker processes.
@@ -31,9 +32,13 @@ def _minutes(value: float | None) -> str:
 @friendly_errors
 def bench_learn_command(
     agents: Annotated[
-        str,
-        typer.Option("--agents", help="Comma-separated subset of irsac,sac,itd3,sb3_sac,sbx_sac."),
-    ] = "irsac,sac,sb3_sac,sbx_sac",
+        str | None,
+        typer.Option(
+            "--agents",
+            help="Comma-separated subset of irsac,sac,itd3,sb3_sac,sbx_sac,sb3_sac_matched,sbx_sac_matched "
+            "(*_matched: the peer with our sac's hyperparameters). Default: all but itd3.",
+        ),
+    ] = None,
     seeds: Annotated[str, typer.Option("--seeds", help="Comma-separated seeds, e.g. 0,1,2.")] = "0,1,2",
     steps: Annotated[
         int | None,
@@ -63,9 +68,9 @@ def bench_learn_command(
     as_json: Annotated[bool, typer.Option("--json", help="Print JSON instead of tables.")] = False,
 ) -> None:
     """Train each agent per seed, evaluate every N steps on `train`, report time to SR 0.8 / 0.9."""
-    from prsa_cli.bench.learn import SMOKE, bench_learn, plan_jobs
+    from prsa_cli.bench.learn import DEFAULT_AGENTS, SMOKE, bench_learn, plan_jobs
 
-    chosen = _agents(agents)
+    chosen = _agents(agents or ",".join(DEFAULT_AGENTS))
     seed_list = sorted(set(int_list(seeds, "--seeds", minimum=0, example="0,1,2")))
     extra = _overrides(overrides, chosen)
     if smoke:
@@ -88,16 +93,18 @@ def bench_learn_command(
 
 
 def _overrides(overrides: list[str] | None, agents: list[str]) -> list[str]:
-    """The --set options, which only our agents take."""
-    from prsa_cli.bench.learn import OURS
+    """The --set options, which only our agents (and the matched peers, which copy sac's) take."""
+    from prsa_cli.bench.learn import takes_overrides
 
     extra = list(overrides or [])
-    if extra and not any(a in OURS for a in agents):
+    if extra and not any(takes_overrides(a) for a in agents):
         raise input_error(
             None,
             "--set",
-            "--set changes our agents' configuration, and --agents names none of them",
-            "add irsac, sac or itd3 to --agents, or drop --set (the peers keep their own defaults)",
+            "--set changes our agents' configuration (and the matched peers'), "
+            "and --agents names none of them",
+            "add irsac, sac, itd3 or a *_matched peer to --agents, or drop --set "
+            "(the peers with their defaults keep them)",
         )
     return extra
 
@@ -154,7 +161,10 @@ def _print_tables(result: LearnBenchResult) -> None:
     columns = ["agent", "seed", "steps → 0.8", "min → 0.8", "steps → 0.9", "min → 0.9"]
     columns += ["final SR", "train min"]
     for column in columns:
-        runs.add_column(column, justify="left" if column == "agent" else "right")
+        if column == "agent":  # a name in full, however narrow the terminal
+            runs.add_column(column, min_width=max(len(r.agent) for r in result.runs), no_wrap=True)
+        else:
+            runs.add_column(column, justify="right")
     for r in result.runs:
         s8, s9 = r.steps_to["0.8"], r.steps_to["0.9"]
         runs.add_row(
@@ -169,17 +179,31 @@ def _print_tables(result: LearnBenchResult) -> None:
         )
     console.print(runs)
     ratios = Table(title="time to SR 0.9: peer's median / our worst seed (> 1: ours is faster)")
-    for column in ("agent", "peer", "peer median min", "our worst min", "ratio", "target"):
-        ratios.add_column(column, justify="left" if column in ("agent", "peer") else "right")
+    names = max((len(q.peer) for q in result.ratios), default=4)
+    ratios.add_column("agent", no_wrap=True)
+    ratios.add_column("peer", min_width=names, no_wrap=True)
+    ratios.add_column("peer settings")  # the peer's hyperparameters: its library's, or our sac's
+    for column in ("peer median min", "our worst min", "ratio", "target"):
+        ratios.add_column(column, justify="right")
+    settings = {"defaults": "library defaults", "matched": "our sac's"}
     for q in result.ratios:
         target = ""
         if q.target is not None:
             target = f"≥ {q.target:.1f} " + ("[green]met[/]" if q.met else "[red]missed[/]")
         ratio = "—" if q.ratio is None else f"{q.ratio:.2f}"
         ratios.add_row(
-            q.agent, q.peer, _minutes(q.peer_median_minutes), _minutes(q.agent_worst_minutes), ratio, target
+            q.agent,
+            q.peer,
+            settings[q.settings],
+            _minutes(q.peer_median_minutes),
+            _minutes(q.agent_worst_minutes),
+            ratio,
+            target,
         )
     console.print(ratios)
+    for agent, given in result.peer_settings.items():
+        if given.unmatched:  # settings of our sac that the matched peer has no argument for
+            console.print(f"{agent} differs from our sac in: " + "; ".join(given.unmatched))
     console.print(
         f"{result.jobs} runs side by side, one thread each; wall time {result.wall_minutes:.1f} min; "
         f"load average (1 min) before/after {result.load_average_1min_before:.2f} / "
