@@ -1,5 +1,6 @@
-"""Replay buffers: uniform (SAC, IRSAC, TD3) and proportional prioritized (TD3 option),
-both with optional n-step returns.
+"""Replay buffers: uniform (SAC, IRSAC, TD3), proportional prioritized (TD3 option), both
+with optional n-step returns, and uniform with a stored intrinsic reward (IRSAC with
+``intrinsic_at="collection"``).
 
 * Preallocated numpy arrays; ``add`` copies one transition in, ``sample`` gathers a batch.
 * ``terminated`` is stored apart from truncation: a time-limit truncation is *not*
@@ -12,7 +13,8 @@ both with optional n-step returns.
 
 Memory: every field is float32, so one transition of the 44-value PRSA state with a
 2-value action takes (44 + 44 + 2 + 1 + 1 + 1) · 4 = 372 bytes; 1M transitions take
-372 MB (plus 16.8 MB of float64 sum tree with ``prioritized``).
+372 MB (plus 16.8 MB of float64 sum tree with ``prioritized``, 4 MB of r_in with
+``IntrinsicReplayBuffer``).
 """
 
 from __future__ import annotations
@@ -39,6 +41,7 @@ class ReplayBatch(NamedTuple):
     discounts: Tensor  # (B,) γ^k applied to the bootstrap value
     weights: Tensor  # (B,) importance-sampling weights (all ones for uniform replay)
     indices: Tensor  # (B,) buffer rows, for priority updates
+    intrinsic_rewards: Tensor | None = None  # (B,) r_in stored at collection (IntrinsicReplayBuffer)
 
 
 def random_batch(batch_size: int, obs_dim: int, act_dim: int, seed: int = 0) -> ReplayBatch:
@@ -157,7 +160,7 @@ class ReplayBuffer:
         self.size = min(self.size + 1, self.capacity)
 
     def _on_write(self, index: int) -> None:
-        """Hook for the prioritized buffer."""
+        """Hook for the subclasses (priorities, unscored rows)."""
 
     # ---- reading -----------------------------------------------------------------------
 
@@ -219,6 +222,58 @@ class ReplayBuffer:
                 state["pending_obs"], state["pending_actions"], state["pending_rewards"], strict=True
             )
         )
+
+
+class IntrinsicReplayBuffer(ReplayBuffer):
+    """Uniform one-step replay whose rows also hold an intrinsic reward r_in, written once per
+    row by the agent (IRSAC with ``intrinsic_at="collection"``) and sampled beside r_ex.
+
+    A row is *unscored* from its write until the agent's next :meth:`store_intrinsic`; the
+    agent scores the unscored rows (the newest ones, ending at ``pos``) before it samples, and
+    :meth:`sample` refuses while any are left, so no batch carries a row without its r_in.
+    """
+
+    def __init__(self, obs_dim: int, act_dim: int, capacity: int, seed: int, gamma: float = 0.99) -> None:
+        super().__init__(obs_dim, act_dim, capacity, seed, 1, gamma)
+        self.intrinsic_rewards = np.zeros(capacity, dtype=np.float32)
+        self.unscored = 0  # rows written since the last store_intrinsic (at most capacity)
+
+    @property
+    def nbytes(self) -> int:
+        return super().nbytes + self.intrinsic_rewards.nbytes
+
+    def _on_write(self, index: int) -> None:
+        self.unscored = min(self.unscored + 1, self.capacity)
+
+    def unscored_rows(self) -> NDArray[np.int64]:
+        """Buffer rows written since the last :meth:`store_intrinsic`, oldest first."""
+        return (self.pos - self.unscored + np.arange(self.unscored, dtype=np.int64)) % self.capacity
+
+    def store_intrinsic(self, rows: NDArray[np.int64], r_in: FloatArray) -> None:
+        """Write the r_in of :meth:`unscored_rows` (all of them, in that order)."""
+        if not np.array_equal(rows, self.unscored_rows()):
+            raise ValueError("store_intrinsic must score exactly the rows of unscored_rows()")
+        self.intrinsic_rewards[rows] = r_in
+        self.unscored = 0
+
+    def sample(self, batch_size: int) -> ReplayBatch:
+        if self.unscored:
+            raise ValueError(f"{self.unscored} stored transition(s) have no r_in yet: store_intrinsic first")
+        return super().sample(batch_size)
+
+    def _gather(self, idx: NDArray[np.int64], weights: FloatArray) -> ReplayBatch:
+        batch = super()._gather(idx, weights)
+        return batch._replace(intrinsic_rewards=torch.from_numpy(self.intrinsic_rewards[idx]))
+
+    def state_dict(self) -> dict[str, Any]:
+        state = super().state_dict()
+        state.update(intrinsic_rewards=self.intrinsic_rewards[: self.size].copy(), unscored=self.unscored)
+        return state
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        super().load_state_dict(state)
+        self.intrinsic_rewards[: self.size] = np.asarray(state["intrinsic_rewards"])
+        self.unscored = int(state["unscored"])
 
 
 class PrioritizedReplayBuffer(ReplayBuffer):

@@ -24,6 +24,7 @@ this layout with what is written::
                                # or {actor} alone: an actor-only policy file (policy_only)
     ---- resumable checkpoints only
     buffer: {arrays as tensors, pos, size, rng state}
+                               # + r_in and its unscored count (IntrinsicReplayBuffer)
     rng: {python, numpy_trainer, torch, env}
     trainer: {exact flag, episode log, running episode, metric accumulators}
 

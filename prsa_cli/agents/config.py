@@ -14,7 +14,15 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    SerializerFunctionWrapHandler,
+    TypeAdapter,
+    model_serializer,
+    model_validator,
+)
 
 HiddenSizes = Annotated[
     tuple[Annotated[int, Field(gt=0, le=8192)], ...],
@@ -107,6 +115,20 @@ class IRSACConfig(_SACFields):
     icm_feature_dim: int = Field(64, gt=0, le=8192)
     icm_inverse_hidden: int = Field(256, gt=0, le=8192)
     icm_forward_hidden: int = Field(128, gt=0, le=8192)
+    intrinsic_at: Literal["update", "collection"] = Field(
+        "update",
+        description="when r_in (eq. 22) is computed: 'update' (the paper) from the current ICM on every "
+        "sampled batch; 'collection' (a deviation for speed, docs/agents.md) once per transition, from "
+        "the ICM as it is when the transition is stored, kept in the replay buffer beside r_ex",
+    )
+
+    @model_serializer(mode="wrap")
+    def _omit_default_intrinsic_at(self, handler: SerializerFunctionWrapHandler) -> dict[str, Any]:
+        # added after the first runs: left out at its default, so every older spec hash stays valid
+        data: dict[str, Any] = handler(self)
+        if data.get("intrinsic_at") == "update":
+            data.pop("intrinsic_at", None)
+        return data
 
 
 class TD3Config(_AgentBase):

@@ -5,6 +5,9 @@ standard loop, as in CleanRL's ``sac_continuous_action.py``):
 
 1. IRSAC only: r_in from the *current* ICM (no grad) on the batch, then one ICM step
    (its losses estimated on the first ``icm_batch_size`` rows, see ``ICM.split_terms``);
+   with ``intrinsic_at="collection"`` (a documented deviation) r_in is instead the one
+   stored with each transition, from the ICM as it was when the transition was stored
+   (``SAC._store_intrinsic``), and only the ICM step's rows run the ICM;
 2. critics: target Q̄ = r + (1-d)·γ·(min_i Q̄_i(s', ã') - α·log π(ã'|s')), eq. (6), with
    r = r_ex (+ r_in); loss ½·mean (Q_i - Q̄)², eq. (5), summed over both critics;
 3. actor: mean(α·log π(ã|s) - min_i Q_i(s, ã)), eq. (7), through the updated critics;
@@ -24,7 +27,7 @@ from numpy.typing import NDArray
 from torch import Tensor, nn
 
 from prsa_cli.agents.base import check_finite, obs_tensor, polyak_update
-from prsa_cli.agents.buffer import ReplayBatch, ReplayBuffer
+from prsa_cli.agents.buffer import IntrinsicReplayBuffer, ReplayBatch, ReplayBuffer
 from prsa_cli.agents.config import IRSACConfig, SACConfig
 from prsa_cli.agents.icm import ICM, icm_loss, intrinsic_reward
 from prsa_cli.agents.networks import EnsembleCritic, SquashedGaussianActor, frozen, make_encoder
@@ -121,12 +124,39 @@ class SAC:
 
     # ---- learning --------------------------------------------------------------------
 
+    @property
+    def intrinsic_at_collection(self) -> bool:
+        """IRSAC with r_in stored per transition (``intrinsic_at="collection"``)."""
+        return isinstance(self.config, IRSACConfig) and self.config.intrinsic_at == "collection"
+
     def make_buffer(self, capacity: int, seed: int) -> ReplayBuffer:
-        """Uniform replay of one-step transitions."""
+        """Uniform replay of one-step transitions (with a column of r_in at collection)."""
+        if self.intrinsic_at_collection:
+            return IntrinsicReplayBuffer(self.obs_dim, self.act_dim, capacity, seed, self.config.gamma)
         return ReplayBuffer(self.obs_dim, self.act_dim, capacity, seed, 1, self.config.gamma)
 
     def learn(self, buffer: ReplayBuffer, update_index: int) -> dict[str, Tensor]:
+        if self.intrinsic_at_collection:
+            if not isinstance(buffer, IntrinsicReplayBuffer):
+                raise TypeError("intrinsic_at='collection' learns from make_buffer's IntrinsicReplayBuffer")
+            self._store_intrinsic(buffer)
         return self.update(buffer.sample(self.config.batch_size), update_index)
+
+    @torch.no_grad()
+    def _store_intrinsic(self, buffer: IntrinsicReplayBuffer) -> None:
+        """r_in = λ/2·‖φ̂' - φ'‖² (eq. 22) of the transitions stored since the last update, in
+        one forward pass. The ICM changes only in updates, so this is the ICM as it was when
+        each of them was stored."""
+        assert isinstance(self.config, IRSACConfig) and self.icm is not None
+        rows = buffer.unscored_rows()
+        if rows.size == 0:
+            return
+        forward_error = self.icm.forward_error(
+            torch.from_numpy(buffer.obs[rows]),
+            torch.from_numpy(buffer.actions[rows]),
+            torch.from_numpy(buffer.next_obs[rows]),
+        )
+        buffer.store_intrinsic(rows, (self.config.icm_lambda * forward_error).numpy())
 
     def update(self, batch: ReplayBatch, update_index: int) -> dict[str, Tensor]:
         """One gradient update (the module docstring's steps 1-4); returns its metrics."""
@@ -150,12 +180,18 @@ class SAC:
         return metrics
 
     def _icm_step(self, batch: ReplayBatch, update_index: int) -> tuple[Tensor, dict[str, Tensor]]:
-        """Step 1: r_in from the ICM before its step (eq. 22), then one ICM step (eq. 23)."""
+        """Step 1: r_in from the ICM before its step (eq. 22), or as stored at collection, then
+        one ICM step (eq. 23)."""
         c, icm, opt = self.config, self.icm, self.icm_opt
         assert isinstance(c, IRSACConfig) and icm is not None and opt is not None
         B = batch.obs.shape[0]
         k = min(c.icm_batch_size or B, B)
-        if k == B:  # one pass: the detached forward error of the loss pass is r_in / λ
+        if c.intrinsic_at == "collection":  # r_in stored with each row; the ICM runs on its k rows only
+            if batch.intrinsic_rewards is None:
+                raise ValueError("intrinsic_at='collection' needs batches with intrinsic_rewards")
+            r_in = batch.intrinsic_rewards
+            terms = icm.terms(batch.obs[:k], batch.actions[:k], batch.next_obs[:k])
+        elif k == B:  # one pass: the detached forward error of the loss pass is r_in / λ
             terms = icm.terms(batch.obs, batch.actions, batch.next_obs)
             r_in = intrinsic_reward(terms, c.icm_lambda)
         else:  # r_in for every row; the losses on the first k rows (ICM.split_terms)
