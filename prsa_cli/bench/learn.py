@@ -33,25 +33,26 @@ import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, NamedTuple, Protocol
+from typing import Any, Protocol
 
 from pydantic import BaseModel, Field
 
+from prsa_cli.bench.learn_peers import (
+    MATCHED_TO,
+    PEERS,
+    PeerSettings,
+    matched_kwargs,
+)
 from prsa_cli.bench.learn_summary import (
     THRESHOLDS,
     AgentSummary,
     EvalPoint,
     LearnRun,
     PeerRatio,
-    Settings,
     first_crossing,
     summarize,
 )
-from prsa_cli.errors import input_error
 from prsa_cli.tracking.provenance import cpu_model, git_state
-
-if TYPE_CHECKING:
-    from prsa_cli.agents.config import SACConfig
 
 OURS: dict[str, tuple[str, str]] = {
     "irsac": ("table4", "prsa"),
@@ -60,27 +61,6 @@ OURS: dict[str, tuple[str, str]] = {
 }
 
 
-class PeerLibrary(NamedTuple):
-    package: str  # the import name; its top-level ``SAC`` is the algorithm
-    critic_lr: str | None  # SAC's argument for the critics' own learning rate (None: one rate for all)
-
-
-SB3 = PeerLibrary("stable_baselines3", None)
-SBX = PeerLibrary("sbx", "qf_learning_rate")
-
-
-class Peer(NamedTuple):
-    library: PeerLibrary
-    settings: Settings  # "defaults": the library's own; "matched": our MATCHED_TO agent's
-
-
-PEERS: dict[str, Peer] = {
-    "sb3_sac": Peer(SB3, "defaults"),
-    "sbx_sac": Peer(SBX, "defaults"),
-    "sb3_sac_matched": Peer(SB3, "matched"),
-    "sbx_sac_matched": Peer(SBX, "matched"),
-}
-MATCHED_TO = "sac"  # the matched peers train with this agent's configuration: its env and hyperparameters
 AGENTS: tuple[str, ...] = (*OURS, *PEERS)
 DEFAULT_AGENTS: tuple[str, ...] = ("irsac", "sac", *PEERS)
 PEER_ENV = OURS["irsac"]  # the peers with their defaults train on the paper's configuration's env
@@ -99,14 +79,6 @@ class LearnJob(BaseModel):
     overrides: list[str] = Field(default_factory=list)  # --set KEY=VALUE for our agents
     train_every: int = Field(gt=0)  # the peers' train_freq: the same update frequency as ours
     learning_starts: int | None = None  # None: each agent's own default
-
-
-class PeerSettings(BaseModel):
-    """What a peer was given: its SAC's constructor arguments beyond the env, the seed and the
-    device, and (matched peers) each setting of ours it has no argument for."""
-
-    arguments: dict[str, Any]
-    unmatched: list[str] = Field(default_factory=list)
 
 
 class LearnBenchResult(BaseModel):
@@ -227,46 +199,6 @@ def our_trainer(agent: str, steps: int, seed: int = 0, spec_path: str = "experim
         spec_path=spec_path, train_every=2,
     )  # fmt: skip
     return OurLearner(_configuration(job, *OURS[agent], ours=True), seed, steps).trainer
-
-
-def matched_kwargs(algorithm: SACConfig, library: PeerLibrary) -> tuple[dict[str, Any], list[str]]:
-    """The arguments that give ``library``'s SAC the hyperparameters of ``algorithm``, and a line
-    for each of them it has no argument for (what the peer does instead).
-
-    Both peers learn α with their actor's learning rate; SB3 has one rate for actor and critics.
-    Activation (ReLU), two critics, Polyak update every gradient step, log σ clamped to [-20, 2]
-    and a truncation not treated as terminal are both peers' defaults and ours.
-    """
-    if algorithm.ipaprec:
-        raise input_error(
-            None,
-            "algorithm.ipaprec",
-            f"the peers have no IPAPRec layer, so no peer can be matched to {MATCHED_TO}'s configuration",
-            "set algorithm.ipaprec=false, or leave the *_matched peers out of --agents",
-        )
-    a = algorithm
-    kwargs: dict[str, Any] = {
-        "policy_kwargs": {"net_arch": {"pi": list(a.actor_hidden), "qf": list(a.critic_hidden)}},
-        "learning_rate": a.lr_actor,
-        "batch_size": a.batch_size,
-        "buffer_size": a.buffer_size,
-        "learning_starts": a.learning_starts,  # uniform random actions until then, as ours
-        "gamma": a.gamma,
-        "tau": a.tau,
-        "train_freq": a.train_every,  # env steps between update phases
-        "gradient_steps": a.gradient_steps,  # updates per phase
-        # "auto_<α0>": α learnt from α0 (on log α, as ours); a number: α fixed
-        "ent_coef": f"auto_{a.alpha_init}" if a.autotune_alpha else a.alpha_init,
-        "target_entropy": "auto" if a.target_entropy is None else a.target_entropy,  # "auto": -|A|, as ours
-    }
-    unmatched: list[str] = []
-    if library.critic_lr is not None:
-        kwargs[library.critic_lr] = a.lr_critic
-    elif a.lr_critic != a.lr_actor:
-        unmatched.append(f"lr_critic {a.lr_critic:g}: the critics learn at learning_rate ({a.lr_actor:g})")
-    if a.autotune_alpha and a.lr_alpha != a.lr_actor:
-        unmatched.append(f"lr_alpha {a.lr_alpha:g}: α learns at learning_rate ({a.lr_actor:g})")
-    return kwargs, unmatched
 
 
 def peer_settings(job: LearnJob) -> PeerSettings:
