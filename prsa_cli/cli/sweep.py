@@ -1,5 +1,6 @@
-"""``prsa sweep``: an experiment's configurations × seeds as parallel background jobs; and
-its views (the live table, or one line per change off a terminal, and the summary).
+"""``prsa sweep``: the configurations × seeds of one or several experiments as parallel background
+jobs, in one pool; and its views (the plan, the live table or one line per change off a terminal,
+and the summary).
 
 Only typer is imported here; the specs, MLflow, torch and Ray are imported inside the
 command, so ``prsa --help`` stays fast.
@@ -17,7 +18,6 @@ import typer
 
 from prsa_cli.cli.common import (
     ConfigOption,
-    ExpOption,
     SeedOption,
     SetOption,
     SpecArgument,
@@ -33,9 +33,12 @@ if TYPE_CHECKING:
     from prsa_cli.experiments.sweep import JobState, SweepOptions, SweepResult
 
 HELP = (
-    "Train every configuration × seed of an experiment as parallel jobs, tracked in MLflow.\n\n"
-    "The spec is validated first; the MLflow experiment and one parent run per configuration are "
-    "created before any job starts. Finished jobs (same spec hash) are skipped. A job whose worker "
+    "Train every configuration × seed of one or several experiments (--exp A --exp B, or --all) as "
+    "parallel jobs in one pool, tracked in MLflow.\n\n"
+    "Every spec is validated first; the MLflow experiments and one parent run per configuration are "
+    "created before any job starts. A job that takes its policy from another (policy_from) waits for "
+    "it; among the others the longest expected starts first (the plan is printed before). "
+    "Finished jobs (same spec hash) are skipped. A job whose worker "
     "dies is retried from its last checkpoint. Ctrl-C checkpoints the running jobs (a second Ctrl-C "
     "kills them); continue with --resume.\n\n"
     "Workers log to MLFLOW_TRACKING_URI: across machines, a real `mlflow server`. docs/sweep.md "
@@ -62,6 +65,36 @@ def _ctrl_c(stop: threading.Event, force: threading.Event) -> Iterator[None]:
         yield
 
 
+ExpsOption = Annotated[
+    list[str] | None,
+    typer.Option(
+        "--exp", "-e", help="Experiment of the file to sweep (repeatable: one pool for all of them)."
+    ),
+]
+AllOption = Annotated[
+    bool, typer.Option("--all", help="Sweep every experiment of the file in one pool (jobs shared once).")
+]
+
+
+class OrderChoice(StrEnum):
+    longest = "longest"
+    spec = "spec"
+
+
+OrderOption = Annotated[
+    OrderChoice,
+    typer.Option(
+        "--order",
+        help="longest: the longest expected job first (a policy_from job after its source); "
+        "spec: the specs' order. Results do not depend on it.",
+    ),
+]
+DryRunOption = Annotated[
+    bool,
+    typer.Option(
+        "--dry-run", help="Print the plan and its expected makespan, then stop; nothing is created."
+    ),
+]
 BackendOption = Annotated[
     BackendChoice,
     typer.Option("--backend", "-b", help="local: a process pool on this machine; ray: a Ray cluster."),
@@ -103,7 +136,10 @@ EvalOption = Annotated[
 @friendly_errors
 def sweep(
     spec: SpecArgument,
-    exp: ExpOption = None,
+    exp: ExpsOption = None,
+    all_: AllOption = False,
+    order: OrderOption = OrderChoice.longest,
+    dry_run: DryRunOption = False,
     backend: BackendOption = BackendChoice.local,
     address: AddressOption = None,
     max_parallel: MaxParallelOption = None,
@@ -116,11 +152,12 @@ def sweep(
     seed: SeedOption = None,
     set_: SetOption = None,
 ) -> None:
-    """Train every configuration × seed of an experiment as parallel jobs (see ``HELP``)."""
-    from prsa_cli.experiments.spec import load_experiment
-    from prsa_cli.experiments.sweep.jobs import SweepOptions
+    """Train every configuration × seed of the experiments as parallel jobs (see ``HELP``)."""
+    from prsa_cli.experiments.sweep import SweepOptions, load_experiments
 
-    resolved = load_experiment(spec, exp, overrides=set_ or (), seeds=seed, configurations=config)
+    resolved = load_experiments(
+        spec, exp, every=all_, overrides=set_ or (), seeds=seed, configurations=config
+    )
     options = SweepOptions(
         backend="ray" if backend is BackendChoice.ray else "local",
         address=address,
@@ -130,11 +167,25 @@ def sweep(
         retries=retries,
         resume=resume,
         evaluate=evaluate,
+        order="spec" if order is OrderChoice.spec else "longest",
     )
+    if dry_run:
+        _print_plan_only(resolved, options)
+        return
     _run_and_report(resolved, options)
 
 
-def _run_and_report(resolved: ExperimentSpec, options: SweepOptions) -> None:
+def _print_plan_only(resolved: Sequence[ExperimentSpec], options: SweepOptions) -> None:
+    """The plan on ``--max-parallel`` slots, or as many as this machine's pool would have."""
+    from prsa_cli.experiments.sweep.backends import local_slots
+    from prsa_cli.experiments.sweep.driver import expect_makespan, plan
+
+    result, cpus = plan(resolved, options)
+    expect_makespan(result, local_slots(options, cpus, len(result.queue)))
+    make_console().print(plan_table(result))
+
+
+def _run_and_report(resolved: Sequence[ExperimentSpec], options: SweepOptions) -> None:
     """The sweep with its live view; Ctrl-C stops it (twice: kills the workers). Exit 130 / 1."""
     from prsa_cli.experiments.sweep import run_sweep
 
@@ -142,7 +193,12 @@ def _run_and_report(resolved: ExperimentSpec, options: SweepOptions) -> None:
     stop, force = threading.Event(), threading.Event()
     with _ctrl_c(stop, force):
         result = run_sweep(
-            resolved, options, view=lambda r: live_view(console, r), stop=stop, force_stop=force
+            resolved,
+            options,
+            view=lambda r: live_view(console, r),
+            on_plan=lambda r: console.print(plan_table(r)) if r.queue else None,
+            stop=stop,
+            force_stop=force,
         )
     console.print(summary_table(result))
     if result.interrupted:
@@ -183,6 +239,33 @@ def _counts(states: Sequence[JobState]) -> dict[str, int]:
 
 def _sr(value: float | None) -> str:
     return "" if value is None else f"{value * 100:.0f}%"
+
+
+def _minutes(seconds: float) -> str:
+    return f"{seconds / 60:.1f}"
+
+
+def plan_table(result: SweepResult) -> RenderableType:
+    """The queue in the order its jobs are taken, with their expected minutes, under one line with
+    the expected makespan (a list schedule of those minutes on the slots, not a timing)."""
+    from rich.console import Group
+    from rich.table import Table
+    from rich.text import Text
+
+    done = len(result.jobs) - len(result.queue)
+    by_hash = {s.job.spec_hash: s.job.name for s in result.jobs}
+    head = (
+        f"plan: {len(result.queue)} job(s) to run ({done} done already) on {result.slots} slot(s); "
+        f"expected makespan {_minutes(result.expected_makespan_s)} min "
+        f"(in spec order {_minutes(result.spec_order_makespan_s)} min)"
+    )
+    table = Table()
+    for col in ("#", "job", "expected min", "from", "waits for"):
+        table.add_column(col, justify="right" if col in ("#", "expected min") else "left")
+    for i, s in enumerate(result.queue, 1):
+        waits = ", ".join(by_hash[h] for h in s.waits_for if h in by_hash)
+        table.add_row(str(i), s.job.name, _minutes(s.expected.seconds), s.expected.source, waits)
+    return Group(Text(head), table)
 
 
 def progress_table(result: SweepResult) -> RenderableType:
@@ -252,6 +335,7 @@ def summary_table(result: SweepResult) -> RenderableType:
         + f" in {result.wall_s:,.0f} s"
     )
     table = Table(title=title)
+    several = len(result.experiments) > 1
     for col in ("configuration", "seed", "status", "attempts", "steps", "last eval SR", "run id", "note"):
         table.add_column(col)
     if any(s.eval_run for s in result.jobs):
@@ -259,7 +343,7 @@ def summary_table(result: SweepResult) -> RenderableType:
     for s in result.jobs:
         status = "not started" if s.status in ("queued", "cancelled") else s.status
         row = [
-            s.job.configuration,
+            f"{s.experiment}/{s.job.configuration}" if several else s.job.configuration,
             str(s.job.seed),
             f"[{_STYLE.get(status, 'white')}]{status}[/]",
             str(s.attempts),

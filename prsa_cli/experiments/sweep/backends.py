@@ -72,9 +72,13 @@ class Backend(Protocol):
 def open_backend(options: SweepOptions, cpus_per_job: int, *, slots_needed: int) -> Backend:
     if options.backend == "ray":
         return RayBackend(options, cpus_per_job, slots_needed)
-    cpus = machine_cpus()
-    slots = options.max_parallel or max(1, cpus // cpus_per_job)
-    return LocalBackend(min(slots, max(slots_needed, 1)), cpus_per_job, cpus)
+    return LocalBackend(local_slots(options, cpus_per_job, slots_needed), cpus_per_job, machine_cpus())
+
+
+def local_slots(options: SweepOptions, cpus_per_job: int, slots_needed: int) -> int:
+    """Worker processes of the local pool: ``--max-parallel``, else CPUs // CPUs per job."""
+    slots = options.max_parallel or max(1, machine_cpus() // cpus_per_job)
+    return min(slots, max(slots_needed, 1))
 
 
 # =========================================================================== local

@@ -1,19 +1,21 @@
-"""``prsa sweep``: every (configuration, seed) of an experiment as a background job.
+"""``prsa sweep``: every (configuration, seed) of one or several experiments as background jobs.
 
 The driver (this module) does, in order:
 
-1. classify each job from the tracking store, read-only: *finished* (skipped; with
-   ``evaluate``, evaluated if it has no evaluation yet), *unfinished* (resumed from its
-   checkpoint with ``resume``, else trained afresh, as ``prsa train`` would), or *live*
-   (a RUNNING run whose process is alive: the sweep refuses to start a second copy);
+1. plan (:mod:`.plan`, read-only): classify each job from the tracking store: *finished*
+   (skipped; with ``evaluate``, evaluated if it has no evaluation yet), *unfinished* (resumed
+   from its checkpoint with ``resume``, else trained afresh, as ``prsa train`` would), or *live*
+   (a RUNNING run whose process is alive: the sweep refuses to start a second copy); and order
+   the queue (:mod:`.schedule`: longest expected first, a ``policy_from`` job after its source);
 2. open the backend (:mod:`prsa_cli.experiments.sweep.backends`: a local pool of
    spawned processes, or a Ray cluster);
 3. create the MLflow experiment and one parent run per configuration with
    :func:`~prsa_cli.experiments.training.prepare`, before any job starts, so parallel
    workers never race on a fresh store;
-4. keep at most ``max_parallel`` jobs running, show one live view (queued, running,
-   done, failed; each job's step and last evaluation SR, read from the runs' tags), and
-   end with a summary.
+4. keep at most ``max_parallel`` jobs running, each free slot taking the first job of the
+   queue whose policy source is done (a job whose source failed is not run); show one live
+   view (queued, running, done, failed; each job's step and last evaluation SR, read from the
+   runs' tags), and end with a summary.
 
 Every job runs :func:`run_job` in a worker. It calls the same functions as ``prsa train``
 and ``prsa resume`` (:func:`~prsa_cli.experiments.training.train_run`,
@@ -41,18 +43,13 @@ import threading
 import time
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field, replace
-from typing import TYPE_CHECKING, Literal
+from typing import TYPE_CHECKING
 
-from prsa_cli.errors import InputError
-from prsa_cli.experiments.sweep.jobs import (
-    Job,
-    JobOutcome,
-    SweepOptions,
-    machine_cpus,
-)
+from prsa_cli.experiments.sweep.jobs import JobOutcome, SweepOptions
+from prsa_cli.experiments.sweep.plan import JobState, adopt, check_options, plan_sweep
+from prsa_cli.experiments.sweep.schedule import Schedule, dispatch_order, first_ready, simulate
 from prsa_cli.tracking import runs, tags, writes
-from prsa_cli.tracking.records import TrainRun
-from prsa_cli.tracking.tags import RESUMABLE, RunStatus
+from prsa_cli.tracking.tags import RunStatus
 
 if TYPE_CHECKING:
     from prsa_cli.experiments.run_result import Outcome
@@ -61,34 +58,11 @@ if TYPE_CHECKING:
     from prsa_cli.tracking.store import Store
 
 
-JobStatus = Literal[
-    "queued", "running", "cancelled", RunStatus.FINISHED, "skipped", RunStatus.KILLED, RunStatus.FAILED
-]
-"""A job's one status: queued → running → an :data:`Outcome` (FINISHED, skipped, KILLED, FAILED),
-or cancelled (a queued job that a stop kept from starting)."""
-
 PROGRESS_EVERY_S = 2.0  # [s] between reads of the runs' progress tags (the runs' logger writes every 2 s)
 REINTERRUPT_EVERY_S = 5.0  # [s] a stop request is repeated while a job has not stopped
 
 
 # =========================================================================== the driver
-@dataclass
-class JobState:
-    """The driver's view of one job."""
-
-    job: Job
-    total_steps: int
-    status: JobStatus = "queued"
-    attempts: int = 0
-    run_id: str | None = None
-    steps: int = 0
-    last_sr: float | None = None
-    message: str = ""
-    eval_run: str | None = None
-    started_at: float = 0.0  # [s] wall clock of the current attempt's start
-    wall_s: float = 0.0
-
-
 @dataclass
 class SweepResult:
     experiment: str
@@ -97,101 +71,15 @@ class SweepResult:
     jobs: list[JobState] = field(default_factory=list)
     interrupted: bool = False
     wall_s: float = 0.0
+    experiments: list[str] = field(default_factory=list)
+    queue: list[JobState] = field(default_factory=list)  # the jobs to run, in the order they are taken
+    slots: int = 0  # jobs at once
+    expected_makespan_s: float = 0.0  # [s] the list schedule of the queue's expected times on the slots
+    spec_order_makespan_s: float = 0.0  # [s] the same in spec order
 
     @property
     def failed(self) -> list[JobState]:
         return [j for j in self.jobs if j.status == RunStatus.FAILED]
-
-
-def threads_of(spec: ExperimentSpec) -> int:
-    """The torch threads of the experiment's most threaded configuration."""
-    return max(c.threads for c in spec.configurations)
-
-
-def check_options(spec: ExperimentSpec, options: SweepOptions) -> int:
-    """Validate the options against the spec; returns the CPUs reserved per job."""
-    threads = threads_of(spec)
-    cpus = options.cpus_per_job or threads
-    if cpus < threads:
-        worst = max(spec.configurations, key=lambda c: c.threads)
-        raise InputError(
-            f"--cpus-per-job {cpus} is fewer than the {threads} torch threads of configuration "
-            f"'{worst.name}' (algorithm.threads): the jobs would oversubscribe the cores. Fix: "
-            f"--cpus-per-job {threads}, or --set algorithm.threads={cpus} (that changes the spec hash "
-            "and the results: the thread count is part of the determinism key)."
-        )
-    if options.backend == "local":
-        if options.address is not None:
-            raise InputError("--address needs --backend ray. Fix: add --backend ray, or drop --address.")
-        if options.gpus_per_job:
-            raise InputError("--gpus-per-job needs --backend ray (the local pool schedules CPUs only).")
-        if cpus > machine_cpus():
-            raise InputError(
-                f"--cpus-per-job {cpus} exceeds the {machine_cpus()} CPUs of this machine. "
-                f"Fix: --cpus-per-job {machine_cpus()} or fewer."
-            )
-    return cpus
-
-
-def plan_jobs(store: Store | None, spec: ExperimentSpec, options: SweepOptions) -> list[JobState]:
-    """One job per (configuration, seed), classified from the store (read-only).
-
-    Finished jobs are "done" (status "skipped"), except that with ``evaluate`` one that has no
-    evaluation yet stays queued: its worker finds it finished and only evaluates it.
-    """
-    found = store.experiment(spec.tracking_name) if store is not None else None
-    states: list[JobState] = []
-    live: list[str] = []
-    for run_spec in spec.runs():
-        config = run_spec.configuration
-        job = Job(
-            name=f"{config.name} s{run_spec.seed}",
-            configuration=config.name,
-            seed=run_spec.seed,
-            spec_hash=run_spec.spec_hash,
-            run_spec_json=run_spec.model_dump_json(),
-            report_json=spec.report.model_dump_json(),
-            parent_id="",  # known after prepare()
-            config_index=spec.position(config.name),
-            evaluate=options.evaluate,
-        )
-        state = JobState(job, 0 if config.evaluation_only else config.training.total_steps)
-        states.append(state)
-        if store is None or found is None:
-            continue
-        exp_id = str(found.experiment_id)
-        trained = runs.training_runs(store, exp_id, job.spec_hash)
-        done = next((r for r in trained if r.complete), None)
-        if done is not None:
-            _adopt(state, done)
-            state.eval_run = (
-                runs.finished_evaluation_of(store, exp_id, state.run_id or "") if options.evaluate else None
-            )
-            if state.eval_run is not None or not options.evaluate:
-                state.status = "skipped"
-        elif trained:
-            newest = trained[0]
-            status = runs.display_status(newest)
-            if status == RunStatus.RUNNING:
-                live.append(
-                    f"{job.name}: run {newest.run_id} (pid {newest.pid or '?'} on {newest.host or '?'})"
-                )
-            elif options.resume and status in RESUMABLE:
-                state.job = replace(job, resume_run_id=newest.run_id)
-                _adopt(state, newest)
-    if live:
-        raise InputError(
-            "these jobs are being trained right now: "
-            + "; ".join(live)
-            + ". Fix: wait for them, or stop them first (a run whose process died shows as 'stale' in "
-            f"prsa runs after {tags.STALE_AFTER_ENV} = {runs.stale_after_s():.0f} s and is then resumed)."
-        )
-    return states
-
-
-def _adopt(state: JobState, run: TrainRun) -> None:
-    state.run_id = run.run_id
-    state.steps, state.last_sr = run.step, run.last_sr
 
 
 def worker_env(store: Store, options: SweepOptions) -> tuple[tuple[str, str], ...]:
@@ -210,45 +98,52 @@ def worker_env(store: Store, options: SweepOptions) -> tuple[tuple[str, str], ..
 
 
 def run_sweep(
-    spec: ExperimentSpec,
+    spec: ExperimentSpec | Sequence[ExperimentSpec],
     options: SweepOptions,
     *,
     view: Callable[[SweepResult], contextlib.AbstractContextManager[Callable[[], None]]] | None = None,
+    on_plan: Callable[[SweepResult], None] | None = None,
     stop: threading.Event | None = None,
     force_stop: threading.Event | None = None,
 ) -> SweepResult:
-    """Run every job of ``spec`` on the chosen backend; returns when all are over or stopped.
+    """Run every job of ``spec`` (one experiment, or several in one pool) on the chosen backend;
+    returns when all are over or stopped.
 
-    ``view(result)`` is entered around the run and yields a refresh callback (the CLI's live
-    table); ``stop`` (set by the CLI on Ctrl-C) asks the running jobs to checkpoint and stop
-    and starts no more; ``force_stop`` kills them.
+    ``on_plan(result)`` is called once the jobs are planned and ordered, before anything is
+    created (the CLI prints the plan); ``view(result)`` is entered around the run and yields a
+    refresh callback (the CLI's live table); ``stop`` (set by the CLI on Ctrl-C) asks the running
+    jobs to checkpoint and stop and starts no more; ``force_stop`` kills them.
     """
     from prsa_cli.experiments.sweep.backends import open_backend
     from prsa_cli.experiments.training import prepare
-    from prsa_cli.tracking.store import Store, sqlite_path, tracking_uri
+    from prsa_cli.tracking.store import Store
 
     t0 = time.monotonic()
     stop = stop or threading.Event()
     force_stop = force_stop or threading.Event()
-    cpus = check_options(spec, options)
-    db = sqlite_path(tracking_uri())
-    existing = Store.open(create=False) if db is None or db.exists() else None
-    states = plan_jobs(existing, spec, options)
-    todo = [s for s in states if s.status == "queued"]
+    specs = [spec] if not isinstance(spec, Sequence) else list(spec)
+    result, cpus = plan(specs, options)
+    todo = result.queue
     backend = open_backend(options, cpus, slots_needed=len(todo)) if todo else None
-    result = SweepResult(spec.name, options.backend, backend.describe() if backend else "nothing to run")
-    result.jobs = states
+    if backend is not None:
+        result.description = backend.describe()
+        expect_makespan(result, backend.slots)
+    if on_plan is not None:
+        on_plan(result)
     try:
         store = Store.open(create=True)
         if backend is not None:
             backend.check_store(store.uri)
-        plan = prepare(store, spec)  # the experiment and the parent runs, before any job starts
+        # the experiments and their parent runs, before any job starts
+        plans = {s.name: prepare(store, s) for s in specs}
         env = worker_env(store, options)
-        for s in states:
-            s.job = replace(s.job, parent_id=plan.parents[s.job.configuration], env=env)
+        for s in result.jobs:
+            p = plans[s.experiment]
+            s.experiment_id = p.experiment_id
+            s.job = replace(s.job, parent_id=p.parents[s.job.configuration], env=env)
         if backend is not None:
             with view(result) if view is not None else contextlib.nullcontext(_no_refresh) as refresh:
-                _drive(store, plan.experiment_id, backend, todo, options, stop, force_stop, refresh)
+                _drive(store, backend, result, options, stop, force_stop, refresh)
             result.interrupted = stop.is_set()
     finally:
         if backend is not None:
@@ -259,15 +154,44 @@ def run_sweep(
     return result
 
 
+def plan(specs: Sequence[ExperimentSpec], options: SweepOptions) -> tuple[SweepResult, int]:
+    """Validate the options, plan and order the jobs (read-only); also returns the CPUs per job."""
+    from prsa_cli.tracking.store import Store, sqlite_path, tracking_uri
+
+    cpus = max(check_options(s, options) for s in specs)
+    db = sqlite_path(tracking_uri())
+    existing = Store.open(create=False) if db is None or db.exists() else None
+    states = plan_sweep(existing, specs, options)
+    queued = [s for s in states if s.status == "queued"]
+    names = [s.name for s in specs]
+    title = " + ".join(names) if len(names) <= 3 else f"{len(names)} experiments"
+    result = SweepResult(title, options.backend, "nothing to run", states, experiments=names)
+    result.queue = dispatch_order(queued, lambda s: s.expected.seconds, options.order)
+    return result, cpus
+
+
+def expect_makespan(result: SweepResult, slots: int) -> None:
+    """The expected makespan of the queue on ``slots`` (and of the spec order, for comparison)."""
+    result.slots = slots
+    result.expected_makespan_s = _simulate(result.queue, slots).makespan
+    spec_order = [s for s in result.jobs if s.status == "queued"]
+    result.spec_order_makespan_s = _simulate(spec_order, slots).makespan
+
+
+def _simulate(queue: Sequence[JobState], slots: int) -> Schedule:
+    index = {s.job.spec_hash: i for i, s in enumerate(queue)}
+    waits = [[index[h] for h in s.waits_for if h in index] for s in queue]
+    return simulate([s.expected.seconds for s in queue], waits, slots)
+
+
 def _no_refresh() -> None:
     """The view of a sweep run without one (tests, scripts)."""
 
 
 def _drive(
     store: Store,
-    experiment_id: str,
     backend: Backend,
-    todo: list[JobState],
+    result: SweepResult,
     options: SweepOptions,
     stop: threading.Event,
     force_stop: threading.Event,
@@ -275,7 +199,8 @@ def _drive(
 ) -> None:
     from prsa_cli.experiments.sweep.backends import Cancelled, Died, Finished
 
-    queue = list(todo)
+    queue = list(result.queue)
+    by_hash = {s.job.spec_hash: s for s in result.jobs}
     running: dict[int, JobState] = {}
     next_ticket = 0
     stopping = killed = False
@@ -294,38 +219,70 @@ def _drive(
         if force_stop.is_set() and not killed:
             killed = True
             backend.kill()
-        while queue and not stopping and len(running) < backend.slots:
-            s = queue.pop(0)
-            s.attempts += 1
-            s.status, s.started_at = "running", time.time()
-            running[next_ticket] = s
-            backend.submit(next_ticket, s.job)
+        while not stopping and len(running) < backend.slots:
+            taken = _take_ready(store, queue, by_hash, bool(running))
+            if taken is None:
+                break
+            taken.attempts += 1
+            taken.status, taken.started_at = "running", time.time()
+            running[next_ticket] = taken
+            backend.submit(next_ticket, taken.job)
             next_ticket += 1
         for ticket, event in backend.wait(options.poll_s):
             s = running.pop(ticket)
             if isinstance(event, Finished):
                 _finish(s, event.outcome)
             elif isinstance(event, Cancelled):
-                _settle_from_store(store, experiment_id, s, RunStatus.KILLED, event.reason)
-            elif isinstance(event, Died):
-                retry = _after_death(store, experiment_id, s, event.reason, options.retries, stopping)
-                if retry:
-                    queue.insert(0, s)
+                _settle_from_store(store, s, RunStatus.KILLED, event.reason)
+            elif isinstance(event, Died) and _after_death(store, s, event.reason, options.retries, stopping):
+                queue.insert(0, s)  # its retry resumes its run, first
         now = time.monotonic()
         if running and now - last_progress >= PROGRESS_EVERY_S:
-            _progress(store, experiment_id, running.values())
+            _progress(store, running.values())
             last_progress = now
         refresh()
 
 
-def _after_death(
-    store: Store, experiment_id: str, s: JobState, reason: str, retries: int, stopping: bool
-) -> bool:
+def _take_ready(
+    store: Store, queue: list[JobState], by_hash: dict[str, JobState], others_running: bool
+) -> JobState | None:
+    """Take the first job of ``queue`` whose policy sources are done; a job whose source ended
+    without a policy is settled as FAILED, unrun. None: no job can start now."""
+    verdicts = {id(s): _sources_done(store, s, by_hash) for s in queue}
+    for s in [s for s in queue if verdicts[id(s)] is None]:
+        queue.remove(s)
+        sources = ", ".join(by_hash[h].job.name for h in s.waits_for)
+        s.status, s.message = RunStatus.FAILED, f"not run: its policy source {sources} did not finish"
+    pick = first_ready(queue, lambda s: bool(verdicts[id(s)]))
+    if pick is not None:
+        return queue.pop(pick)
+    if others_running or not queue:
+        return None
+    raise AssertionError(f"sweep: {len(queue)} job(s) wait for jobs that never run")  # a planning bug
+
+
+def _sources_done(store: Store, s: JobState, by_hash: dict[str, JobState]) -> bool | None:
+    """Whether the jobs ``s`` takes its policy from are done: True, False (still to come) or None
+    (one ended without a complete training run: ``s`` cannot run)."""
+    for h in s.waits_for:
+        source = by_hash[h]
+        if source.status in (RunStatus.FINISHED, "skipped"):
+            continue
+        if source.status in ("queued", "running"):
+            return False
+        # FAILED, KILLED, cancelled: its training may still have finished (an evaluation failed)
+        if runs.complete_training_run(store, source.experiment_id, h) is None:
+            return None
+    return True
+
+
+def _after_death(store: Store, s: JobState, reason: str, retries: int, stopping: bool) -> bool:
     """Settle a job whose worker died; True when it goes back in the queue (resuming its run)."""
-    _bury(store, experiment_id, s, reason)
+    experiment_id = s.experiment_id
+    _bury(store, s, reason)
     done = runs.complete_training_run(store, experiment_id, s.job.spec_hash)
     if done is not None and not s.job.evaluate:
-        _adopt(s, done)
+        adopt(s, done)
         s.status = RunStatus.FINISHED
     elif s.attempts <= retries and not stopping:
         unfinished = runs.training_runs(store, experiment_id, s.job.spec_hash)
@@ -350,42 +307,43 @@ def _finish(s: JobState, outcome: JobOutcome) -> None:
     s.eval_run = outcome.eval_run
 
 
-def _settle_from_store(store: Store, experiment_id: str, s: JobState, status: Outcome, reason: str) -> None:
+def _settle_from_store(store: Store, s: JobState, status: Outcome, reason: str) -> None:
     """A job whose result did not come back: its status is what its newest run says."""
-    trained = runs.training_runs(store, experiment_id, s.job.spec_hash)
+    trained = runs.training_runs(store, s.experiment_id, s.job.spec_hash)
     if trained:
-        _adopt(s, trained[0])
+        adopt(s, trained[0])
         status = RunStatus.FINISHED if trained[0].complete else status
     s.status, s.message = status, reason
 
 
-def _bury(store: Store, experiment_id: str, s: JobState, reason: str) -> None:
+def _bury(store: Store, s: JobState, reason: str) -> None:
     """Mark the RUNNING run(s) of a dead attempt FAILED, so it can be resumed at once.
 
     Only runs of this attempt are touched: the one it resumed, or those created since it started
     (the driver refused to start a job that had a live run).
     """
-    for run in runs.training_runs(store, experiment_id, s.job.spec_hash):
+    for run in runs.training_runs(store, s.experiment_id, s.job.spec_hash):
         if run.status == RunStatus.RUNNING and runs.belongs_to_attempt(
             run, s.job.resume_run_id, s.started_at
         ):
             writes.mark_worker_died(store, run.run_id, reason)
 
 
-def _progress(store: Store, experiment_id: str, running: Iterable[JobState]) -> None:
+def _progress(store: Store, running: Iterable[JobState]) -> None:
     """Each running job's step and last SR, from the tags its run's logger refreshes."""
     jobs = {s.job.spec_hash: s for s in running}
-    try:
-        found = runs.running_training_runs(store, experiment_id)
-    except Exception:  # a busy store: the view is refreshed next time
-        return
-    for run in found:
-        s = jobs.get(run.spec_hash)
-        if s is None:
-            continue
-        if runs.belongs_to_attempt(run, s.job.resume_run_id, s.started_at):
-            _adopt(s, run)
-            jobs.pop(s.job.spec_hash)
+    for experiment_id in sorted({s.experiment_id for s in jobs.values()}):
+        try:
+            found = runs.running_training_runs(store, experiment_id)
+        except Exception:  # a busy store: the view is refreshed next time
+            return
+        for run in found:
+            s = jobs.get(run.spec_hash)
+            if s is None:
+                continue
+            if runs.belongs_to_attempt(run, s.job.resume_run_id, s.started_at):
+                adopt(s, run)
+                jobs.pop(s.job.spec_hash)
 
 
 def _tag_attempts(store: Store, states: Sequence[JobState]) -> None:

@@ -27,6 +27,7 @@ if TYPE_CHECKING:
     from prsa_cli.tracking.store import Store
 
 BackendName = Literal["local", "ray"]
+OrderName = Literal["longest", "spec"]
 
 
 @dataclass(frozen=True)
@@ -41,6 +42,7 @@ class SweepOptions:
     retries: int = 2  # attempts after the first, for a job whose worker died
     resume: bool = False  # unfinished jobs continue their run from its checkpoint
     evaluate: bool = False  # `prsa eval` each trained job in its worker
+    order: OrderName = "longest"  # longest expected job first, or the specs' order (schedule.py)
     poll_s: float = 1.0  # [s] the driver's wait between looks at the workers
 
 
