@@ -8,6 +8,7 @@ this test is what a fresh clone does by hand (``prsa import docs/reproduction/bu
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import pytest
 from typer.testing import CliRunner
@@ -52,7 +53,7 @@ def test_committed_bundles_regenerate_the_committed_table(
         ).read_bytes()
 
 
-def _reproduce_module():  # type: ignore[no-untyped-def]
+def _reproduce_module() -> Any:
     import importlib.util
 
     spec = importlib.util.spec_from_file_location("reproduce", HERE / "reproduce.py")

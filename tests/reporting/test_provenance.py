@@ -14,6 +14,7 @@ from pathlib import Path
 from prsa_cli.reporting.provenance import UNKNOWN, RunCode, provenance_of, run_code
 from prsa_cli.tracking import tags as t
 from prsa_cli.tracking.records import RunRecord
+from prsa_cli.tracking.store import Store
 from prsa_cli.tracking.tags import RunStatus
 
 A = "a" * 40
@@ -39,13 +40,11 @@ def test_a_run_started_clean_and_resumed_dirty_at_another_commit_is_both_mixed_a
     assert old.commits == (UNKNOWN,) and old.unknown
 
 
-def _store(runs_dir: Path):  # type: ignore[no-untyped-def]
-    from prsa_cli.tracking.store import Store
-
+def _store(runs_dir: Path) -> Store:
     return Store.open(create=True)
 
 
-def _run(store, experiment_id: str, **run_tags: str) -> str:  # type: ignore[no-untyped-def]
+def _run(store: Store, experiment_id: str, **run_tags: str) -> str:
     return str(store.client.create_run(experiment_id, tags=run_tags).info.run_id)
 
 
