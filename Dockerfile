@@ -1,6 +1,7 @@
 # prsa in a container: CPU-only torch, the project installed, a non-root user (docs/docker.md).
 #
-#   DOCKER_BUILDKIT=1 docker build --build-arg PRSA_GIT_COMMIT=$(git rev-parse HEAD) -t prsa .
+#   DOCKER_BUILDKIT=1 docker build --build-arg PRSA_GIT_COMMIT=$(git rev-parse HEAD) \
+#       --build-arg PRSA_GIT_DIRTY=$(test -z "$(git status --porcelain)" && echo false || echo true) -t prsa .
 #   docker run --rm -v "$PWD/runs:/app/runs" prsa train experiments.toml --exp quickstart
 #   docker run --rm -v "$PWD/runs:/app/runs" prsa eval --exp quickstart
 #   docker run --rm -v "$PWD/runs:/app/runs" prsa table quickstart
@@ -68,9 +69,11 @@ RUN --mount=type=secret,id=pip-ca \
     && pip install --no-deps . && rm -rf build prsa.egg-info
 COPY experiments.toml ./
 
-# Runs are logged with the commit they came from; there is no .git in the image.
+# Runs are logged with the commit they came from and whether the tree was dirty; there is no .git
+# in the image (PRSA_GIT_DIRTY: true or false; anything else is recorded as unknown).
 ARG PRSA_GIT_COMMIT=unknown
-ENV PRSA_GIT_COMMIT=${PRSA_GIT_COMMIT}
+ARG PRSA_GIT_DIRTY=unknown
+ENV PRSA_GIT_COMMIT=${PRSA_GIT_COMMIT} PRSA_GIT_DIRTY=${PRSA_GIT_DIRTY}
 
 RUN useradd --create-home --uid 1000 --shell /usr/sbin/nologin prsa \
     && mkdir -p /app/runs \

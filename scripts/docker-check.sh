@@ -230,13 +230,17 @@ choose_inputs() {
 }
 
 build() {
-    local commit old new
+    local commit dirty old new
     commit="$(git -C "$REPO" rev-parse HEAD 2>/dev/null || echo unknown)"
+    dirty=unknown
+    if status="$(git -C "$REPO" status --porcelain 2>/dev/null)"; then
+        if [ -z "$status" ]; then dirty=false; else dirty=true; fi
+    fi
     old="$("$DOCKER" image inspect -f '{{.Id}}' "$IMAGE" 2>/dev/null)"
     say "DOCKER_BUILDKIT=1 $DOCKER build --progress=plain ${BUILD_ARGS[*]} --build-arg PRSA_GIT_COMMIT=$commit" \
-        "-t $IMAGE ."
+        "--build-arg PRSA_GIT_DIRTY=$dirty -t $IMAGE ."
     DOCKER_BUILDKIT=1 "$DOCKER" build --progress=plain "${BUILD_ARGS[@]}" \
-        --build-arg "PRSA_GIT_COMMIT=$commit" -t "$IMAGE" . >"$WORK/build.log" 2>&1
+        --build-arg "PRSA_GIT_COMMIT=$commit" --build-arg "PRSA_GIT_DIRTY=$dirty" -t "$IMAGE" . >"$WORK/build.log" 2>&1
     local rc=$?
     # One line per build step: its time (or CACHED) and its first line; the whole log is kept on failure.
     awk '/^#[0-9]+ / && !($1 in name) { n = $1; sub(/^#[0-9]+ /, ""); gsub(/ +/, " "); name[n] = substr($0, 1, 110) }

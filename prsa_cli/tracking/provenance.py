@@ -15,8 +15,8 @@ PACKAGES = ("prsa", "torch", "numpy", "gymnasium", "pymunk", "numba", "pydantic"
 def git_state(start: Path | None = None) -> tuple[str, bool | None]:
     """``(commit, dirty)`` of the repository holding the prsa sources.
 
-    Without git or a repository, ``$PRSA_GIT_COMMIT`` (set by the Docker build) or
-    ``"unknown"``, and dirty ``None``.
+    Without git or a repository, ``$PRSA_GIT_COMMIT`` and ``$PRSA_GIT_DIRTY`` (``true`` /
+    ``false``, set by the Docker build) or ``"unknown"`` and ``None``.
     """
     where = start or Path(__file__).resolve().parents[2]
     try:
@@ -33,7 +33,8 @@ def git_state(start: Path | None = None) -> tuple[str, bool | None]:
         ).stdout
     except (OSError, subprocess.SubprocessError):
         # no git or no repository (a Docker image): the commit baked in at build time, if any
-        return os.environ.get("PRSA_GIT_COMMIT", "unknown") or "unknown", None
+        dirty = {"true": True, "false": False}.get(os.environ.get("PRSA_GIT_DIRTY", "").strip().lower())
+        return os.environ.get("PRSA_GIT_COMMIT", "unknown") or "unknown", dirty
     return commit or "unknown", bool(status.strip())
 
 
