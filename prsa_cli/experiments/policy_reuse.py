@@ -73,7 +73,7 @@ def reuse_policy(
         writes.copy_metrics(store, source, run_id)
         _copy_models(store, source, run_id)
         copied = {
-            tags.POLICY_FROM: source.run_id,
+            tags.POLICY_FROM: source.origin,  # its original id: an imported copy is found by it anywhere
             tags.STEP: str(source.step),
             **({tags.LAST_EVAL_SR: f"{source.last_sr}"} if source.last_sr is not None else {}),
         }

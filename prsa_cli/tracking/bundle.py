@@ -277,7 +277,7 @@ def _add_run(
         status=run.info.status,
         start_time=run.info.start_time,
         end_time=run.info.end_time,
-        tags=_exported_tags(run, origins),
+        tags=_exported_tags(run, origins, _policy_origin(store, run)),
         params=dict(run.data.params),
         artifacts=files,
         tensor_artifacts=tensors,
@@ -287,8 +287,22 @@ def _add_run(
     writer.add_json(run_member(run_id, "run.json"), doc.model_dump(mode="json"))
 
 
-def _exported_tags(run: Run, origins: dict[str, str]) -> dict[str, str]:
-    """The run's tags as they travel: links to other runs by their original ids, and without the
+def _policy_origin(store: Store, run: Run) -> str | None:
+    """The original id of the run a reused run took its policy from (``prsa.policy_from``): that
+    run is in another experiment, so outside the bundle, and may itself be an imported copy."""
+    source = run.data.tags.get(tags.POLICY_FROM)
+    if not source:
+        return None
+    try:
+        found = store.client.get_run(source)
+    except Exception:  # not in this store (already an original id from elsewhere): keep it
+        return source
+    return str(found.data.tags.get(tags.BUNDLE_ORIGIN, source))
+
+
+def _exported_tags(run: Run, origins: dict[str, str], policy_origin: str | None = None) -> dict[str, str]:
+    """The run's tags as they travel: links to other runs by their original ids (the policy's
+    source too, so that a fresh store finds it by ``prsa.bundle.origin_run``), and without the
     provenance tags an import adds (the bundle id says where the run came from)."""
     out = {
         k: v
@@ -298,6 +312,8 @@ def _exported_tags(run: Run, origins: dict[str, str]) -> dict[str, str]:
     for key in (tags.PARENT, tags.SOURCE_RUN):
         if key in out:
             out[key] = origins.get(out[key], out[key])
+    if policy_origin is not None:
+        out[tags.POLICY_FROM] = policy_origin
     return out
 
 

@@ -124,3 +124,19 @@ def test_a_run_without_a_recorded_tree_state_keeps_a_report_from_being_clean() -
     report = Provenance((known, RunCode("r2", "evaluation", (A,), None)))  # a Docker run: no git
     assert not report.clean and report.commits() == {A: 2}
     assert report.text().endswith("FLAGGED: 1 of unrecorded origin (r2).")
+
+
+def test_a_bundle_names_a_reused_policy_by_the_original_id_of_its_source(seeded_store: Path) -> None:
+    """An imported copy's local id means nothing in another store: the export writes the
+    source's original id, which a fresh store finds again as ``prsa.bundle.origin_run``."""
+    from prsa_cli.tracking.bundle import _exported_tags, _policy_origin
+
+    store = _store(seeded_store)
+    exp = store.ensure_experiment("table4")
+    copy = _run(store, exp, **{t.RUN_TYPE: "train", t.BUNDLE_ORIGIN: "f" * 32})
+    reused = _run(store, exp, **{t.RUN_TYPE: "train", t.MODE: "reused", t.POLICY_FROM: copy})
+    elsewhere = _run(store, exp, **{t.RUN_TYPE: "train", t.MODE: "reused", t.POLICY_FROM: "e" * 32})
+    run = store.client.get_run(reused)
+    assert _policy_origin(store, run) == "f" * 32
+    assert _exported_tags(run, {}, _policy_origin(store, run))[t.POLICY_FROM] == "f" * 32
+    assert _policy_origin(store, store.client.get_run(elsewhere)) == "e" * 32  # kept as it is
