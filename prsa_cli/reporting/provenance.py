@@ -35,7 +35,7 @@ MAX_REUSE_CHAIN = 8  # policy_from links followed from a reused run to the run t
 class RunCode:
     """The code one run ran: the commit it started at, then each resume's."""
 
-    run_id: str
+    run_id: str  # where it was first recorded (an imported run's prsa.bundle.origin_run)
     role: str  # "training" or "evaluation"
     commits: tuple[str, ...]
     dirty: bool | None  # True: some part ran from a modified tree; None: not recorded
@@ -50,12 +50,17 @@ class RunCode:
         return UNKNOWN in self.commits or self.dirty is None
 
 
+def origin_id(run: RunRecord) -> str:
+    """The run's id where it was first recorded: the same in every store it is imported into."""
+    return run.tags.get(t.BUNDLE_ORIGIN, run.run_id)
+
+
 def run_code(run: RunRecord, role: str) -> RunCode:
     first = run.git_commit or UNKNOWN
     resumes = [(str(c) or UNKNOWN, d) for c, d in json.loads(run.tags.get(t.RESUME_COMMITS, "[]"))]
     flags = [run.git_dirty, *(d if isinstance(d, bool) else None for _, d in resumes)]
     dirty = True if any(f is True for f in flags) else (None if any(f is None for f in flags) else False)
-    return RunCode(run.run_id, role, (first, *(c for c, _ in resumes)), dirty)
+    return RunCode(origin_id(run), role, (first, *(c for c, _ in resumes)), dirty)
 
 
 @dataclass(frozen=True)
@@ -167,7 +172,7 @@ def provenance_of(
                 break
             trained = run_by_origin(store, trained.tags[t.POLICY_FROM])
         if trained is None:
-            out[found.run_id] = RunCode(found.run_id, "training", (UNKNOWN,), None, source_missing=True)
+            out[found.run_id] = RunCode(origin_id(found), "training", (UNKNOWN,), None, source_missing=True)
         else:
             out[trained.run_id] = run_code(trained, "training")
     return Provenance(tuple(out.values()))
