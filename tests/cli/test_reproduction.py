@@ -7,6 +7,7 @@ this test is what a fresh clone does by hand (``prsa import docs/reproduction/bu
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -17,10 +18,10 @@ from prsa_cli.cli.app import app
 
 REPO = Path(__file__).resolve().parents[2]
 HERE = REPO / "docs" / "reproduction"
-TABLE_NUMBER = {"table3": "3", "table4": "4", "fig10": "10", "fig11": "11"}
-RUNS_OF = {"table3": "table3", "table4": "table4", "fig10": "fig10", "fig11": "fig10"}  # bundles' experiment
+TABLE_NUMBER = {"table3": "3", "table4": "4", "fig10": "10", "fig11": "11", "robustness": "robustness"}
 
-SLOW = (pytest.mark.timeout(900), pytest.mark.slow)
+# one import of every bundle (6-10 min on 2 busy cores), shared by the table checks
+SLOW = (pytest.mark.timeout(1800), pytest.mark.slow)
 
 
 def _committed_tables() -> list[str]:
@@ -32,22 +33,32 @@ def test_there_is_a_committed_reproduction_to_check() -> None:
     assert sorted((HERE / "bundles").glob("*.zip"))
 
 
+@pytest.fixture(scope="module")
+def reproduced(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Path]:
+    """Every committed bundle imported into one fresh embedded store, as a fresh clone does: a
+    table's provenance line names the training runs of the policies it reuses, which live in
+    other experiments' bundles."""
+    runs = tmp_path_factory.mktemp("reproduced") / "runs"
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setenv("PRSA_RUNS_DIR", str(runs))
+        patch.delenv("MLFLOW_TRACKING_URI", raising=False)
+        patch.chdir(REPO)  # the table layout comes from ./experiments.toml
+        result = CliRunner().invoke(app, ["import", *map(str, sorted((HERE / "bundles").glob("*.zip")))])
+        assert result.exit_code == 0, result.output
+        yield runs
+
+
 @pytest.mark.parametrize("name", _committed_tables() or ["(none)"])
 @SLOW[0]
 @SLOW[1]
 def test_committed_bundles_regenerate_the_committed_table(
-    name: str, store_dir: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+    name: str, reproduced: Path, tmp_path: Path
 ) -> None:
     assert name in TABLE_NUMBER, "no committed table"
-    bundles = sorted((HERE / "bundles").glob(f"{RUNS_OF[name]}-*.zip"))
-    assert bundles, f"no bundles of {RUNS_OF[name]}"
-    monkeypatch.chdir(REPO)  # the table layout comes from ./experiments.toml
-    runner = CliRunner()
-    result = runner.invoke(app, ["import", *map(str, bundles)])
+    result = CliRunner().invoke(app, ["table", TABLE_NUMBER[name], "--out", str(tmp_path)])
     assert result.exit_code == 0, result.output
-    result = runner.invoke(app, ["table", TABLE_NUMBER[name], "--out", str(tmp_path)])
-    assert result.exit_code == 0, result.output
-    for suffix in ("md", "csv", "tex"):
+    suffixes = ("md", "csv") if name == "robustness" else ("md", "csv", "tex")  # robustness: no LaTeX
+    for suffix in suffixes:
         assert (tmp_path / f"{name}.{suffix}").read_bytes() == (
             HERE / "tables" / f"{name}.{suffix}"
         ).read_bytes()

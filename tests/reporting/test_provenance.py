@@ -54,14 +54,14 @@ def test_a_reused_run_stands_for_the_run_that_trained_its_policy(seeded_store: P
     clean = {t.GIT_COMMIT: A, t.GIT_DIRTY: "false"}
     trained = _run(store, exp, **{t.RUN_TYPE: "train", t.MODE: "trained", **clean})
     # an imported copy of a run first recorded elsewhere as 'f' * 32
-    copy = _run(store, exp, **{t.RUN_TYPE: "train", t.MODE: "trained", t.BUNDLE_ORIGIN: "f" * 32, **clean})
+    _run(store, exp, **{t.RUN_TYPE: "train", t.MODE: "trained", t.BUNDLE_ORIGIN: "f" * 32, **clean})
     reused = _run(store, exp, **{t.RUN_TYPE: "train", t.MODE: "reused", t.POLICY_FROM: trained, **clean})
     via_copy = _run(store, exp, **{t.RUN_TYPE: "train", t.MODE: "reused", t.POLICY_FROM: "f" * 32, **clean})
     lost = _run(store, exp, **{t.RUN_TYPE: "train", t.MODE: "reused", t.POLICY_FROM: "0" * 32, **clean})
     evaluated = _run(store, exp, **{t.RUN_TYPE: "eval", **clean})
 
     one = provenance_of(store, [reused, via_copy], [evaluated])
-    assert {r.run_id for r in one.runs} == {trained, copy, evaluated}
+    assert {r.run_id for r in one.runs} == {trained, "f" * 32, evaluated}  # the copy by its original id
     assert one.commits() == {A: 3} and one.clean
     assert one.text() == (
         f"Provenance: 1 evaluation and 2 training run(s), from 1 commit(s): {A[:7]} (3); "
