@@ -14,6 +14,7 @@ from __future__ import annotations
 import csv
 import io
 import math
+import textwrap
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -263,6 +264,9 @@ def make_robustness_table(
     return table, table.write(out_dir or runs_dir() / "reports")
 
 
+MARKERS = ("o", "s", "^", "D", "v", "P", "X", "*")
+
+
 def draw_robustness(out: Path, which: str = EXPERIMENT) -> Path:
     """``prsa figure robustness``: SR against sensor level, one line per method, one panel per
     world and one for every world pooled; bars: the 95 % interval. The CSV holds each point."""
@@ -290,7 +294,9 @@ def draw_robustness(out: Path, which: str = EXPERIMENT) -> Path:
             high = np.array([cells[levels[i]].high for i in xs])
             known = np.isfinite(low) & np.isfinite(high)
             err = [np.where(known, ys - low, 0.0), np.where(known, high - ys, 0.0)]
-            ax.errorbar(xs, ys, yerr=err, marker="o", capsize=2, label=method)
+            k = methods.index(method)  # tab20 and a marker cycle: a dozen methods stay apart
+            style = {"color": plt.get_cmap("tab20")(k % 20), "marker": MARKERS[k % len(MARKERS)]}
+            ax.errorbar(xs, ys, yerr=err, capsize=2, label=method, **style)
             for i in xs:
                 e = cells[levels[i]]
                 points.append({"configuration": method, "world": world, "level": levels[i], "SR": e.value,
@@ -303,6 +309,8 @@ def draw_robustness(out: Path, which: str = EXPERIMENT) -> Path:
         ax.axis("off")
     axes[0][0].legend(fontsize=6)
     fig.suptitle(
-        f"{table.title}\n(SR against sensor level; bars: 95 % hierarchical-bootstrap interval)", fontsize=9
+        textwrap.fill(table.title, 150)
+        + "\n(SR against sensor level; bars: 95 % hierarchical-bootstrap interval)",
+        fontsize=9,
     )
     return save_figure(fig, out, points, note=table.provenance.text() if table.provenance else None)
