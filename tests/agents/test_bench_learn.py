@@ -11,7 +11,8 @@ import pytest
 from typer.testing import CliRunner
 
 from prsa_cli.agents.config import SACConfig
-from prsa_cli.bench.learn import OURS, PEERS, SMOKE, make_learner, peer_settings, plan_jobs
+from prsa_cli.bench.learn import OURS, SMOKE, make_learner, peer_settings, plan_jobs
+from prsa_cli.bench.learn_peers import PEERS
 from prsa_cli.bench.learn_summary import EvalPoint, LearnRun, first_crossing, summarize
 from prsa_cli.cli.app import app
 from prsa_cli.errors import InputError

@@ -25,7 +25,7 @@ from prsa_cli.agents.seed_ensemble import SeedEnsemble
 from prsa_cli.errors import TrainingError
 
 OBS, ACT, N_UPDATES = 44, 2, 50
-CONFIGS = {"sac": SACConfig(), "irsac": IRSACConfig()}
+CONFIGS: dict[str, SACConfig | IRSACConfig] = {"sac": SACConfig(), "irsac": IRSACConfig()}
 GROUPS = {2: [3, 1], 3: [0, 4, 2], 5: [4, 2, 0, 3, 1]}  # seeds in shuffled positions
 
 
