@@ -28,7 +28,6 @@ EXPERIMENT = "robustness"
 STATIC = ("senv0", "senv1", "senv2", "senv3")
 LOSS_TARGETS = {"prsa": 5.0, "prsa-realistic": 2.0}  # [SR points] at realistic, on STATIC
 SHIELDED = ("prsa-shield", "prsa-guided-shield")
-STATIC_HIT = 0.35 + 0.005  # [m] D_COLL + 5 mm, as docs/safety/make_table.py
 
 
 def main() -> None:
@@ -36,6 +35,9 @@ def main() -> None:
     parser.add_argument("--out", type=Path, help="also write the Markdown here")
     args = parser.parse_args()
     sys.path.insert(0, str(ROOT))
+    sys.path.insert(0, str(ROOT / "docs" / "safety"))
+    from make_table import STATIC_HIT  # the safety table's rule for a collision on static geometry
+
     from prsa_cli.fileio import atomic_write
     from prsa_cli.reporting.eval_sets import collect_eval_sets
     from prsa_cli.reporting.provenance import of_sets

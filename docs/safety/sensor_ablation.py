@@ -15,7 +15,6 @@ from typing import Any
 
 import numpy as np
 
-STATIC_HIT = 0.35 + 0.005  # [m] D_COLL + 5 mm, as docs/safety/make_table.py
 GROUPS: dict[str, tuple[str, ...]] = {  # each model with the fields it owns
     "range noise": ("range_sigma0", "range_sigma_k"),
     "dropout": ("dropout",),
@@ -28,6 +27,8 @@ GROUPS: dict[str, tuple[str, ...]] = {  # each model with the fields it owns
 
 
 def main() -> None:
+    from make_table import STATIC_HIT  # this folder's rule for a collision on static geometry
+
     from prsa_cli.agents.policy_file import load_policy_file
     from prsa_cli.evaluation.episodes import fixed_tasks, load_scenario_world, make_env, parse_envs
     from prsa_cli.experiments.spec import RunSpec
